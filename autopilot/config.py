@@ -1,0 +1,241 @@
+"""The vehicle and controller configuration: typed, frozen, validated when loaded.
+
+Frame used throughout the project: z positive down (depth), θ positive nose-up, thrust
+positive when it pushes the vehicle down (the vertical tunnel thrusters of Fig. 2).
+
+Every value in ``configs/delphin2.yaml`` says where it comes from: the paper's Table 1 or
+Table 2, its text, eq. (3), or "assumed" where the paper is silent (see
+``../shared/seed/README.md`` and ``docs/model.md``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from autopilot.typedyaml import Invalid, load_yaml_dataclass
+
+DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "delphin2.yaml"
+
+POSITIVE = {"gt": 0.0}
+NON_NEGATIVE = {"ge": 0.0}
+
+Pair = tuple[float, float]
+"""(front, rear) thruster values, in that order everywhere."""
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Rigid-body and hydrodynamic parameters of eqs. (1), (2) and (4)."""
+
+    rho_kg_m3: float = field(metadata=POSITIVE)
+    """Water density ρ (Table 1)."""
+    ref_area_m2: float = field(metadata=POSITIVE)
+    """Reference area V^(2/3) (Table 1 prints it as "V (velocity) 0.08 m²")."""
+    mass_heave_kg: float = field(metadata=POSITIVE)
+    """m_z, mass including added mass in heave (Table 1)."""
+    inertia_pitch_kg_m2: float = field(metadata=POSITIVE)
+    """I_y, moment of inertia about y including added inertia (Table 1)."""
+    weight_n: float = field(metadata=POSITIVE)
+    """W (Table 1)."""
+    k_z: float = field(metadata=NON_NEGATIVE)
+    """Linear heave damping coefficient of the design model (4) (Table 1)."""
+    k_q: float = field(metadata=NON_NEGATIVE)
+    """Linear pitch damping coefficient of the design model (4) (Table 1)."""
+    x_front_m: float = field(metadata=POSITIVE)
+    """Lever arm of the front vertical thruster, forward of the CG (Table 1, x_Tvf)."""
+    x_rear_m: float = field(metadata={"lt": 0.0})
+    """Lever arm of the rear vertical thruster, aft of the CG, negative (Table 1, x_Tvr)."""
+    z_g_m: float = field(metadata=POSITIVE)
+    """Distance of the CG below the centre of buoyancy (assumed; the paper does not give it)."""
+    buoyancy_surplus_n: float
+    """B − W: positive means positively buoyant (assumed 4 N; the paper's ascents show B > W)."""
+    c_dw: float = field(metadata=NON_NEGATIVE)
+    """Quadratic heave drag coefficient C_Dw of eq. (2), against V^(2/3) (assumed)."""
+    c_dq: float = field(metadata=NON_NEGATIVE)
+    """Quadratic pitch drag coefficient C_Dq of eq. (1), against V^(2/3) (assumed)."""
+
+
+@dataclass(frozen=True)
+class ThrusterParams:
+    """Eq. (3), n = 60·sqrt(T / (ρ K_T D⁴)), and the actuator command scaling."""
+
+    k_t: float = field(metadata=POSITIVE)
+    """Thrust coefficient K_T (assumed: with D below, 10 N ≈ 1800 rpm and 0.7 N ≈ 500 rpm)."""
+    diameter_m: float = field(metadata=POSITIVE)
+    """Propeller diameter D (assumed)."""
+    max_rpm: float = field(metadata=POSITIVE)
+    """The rpm that a normalised actuator command of ±1 stands for."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Amplitude (17) and rate (18) constraints on the thrust of each thruster, (front, rear)."""
+
+    u_min_n: Pair
+    u_max_n: Pair
+    du_min_n: Pair
+    du_max_n: Pair
+
+    def validate(self) -> None:
+        for i, name in enumerate(("front", "rear")):
+            if self.u_min_n[i] > self.u_max_n[i]:
+                raise Invalid(
+                    f"u_min_n.{i}",
+                    f"{name} u_min {self.u_min_n[i]} N exceeds u_max {self.u_max_n[i]} N",
+                )
+            if not self.du_min_n[i] < 0.0 < self.du_max_n[i]:
+                raise Invalid(
+                    f"du_min_n.{i}",
+                    f"{name} rate limits must satisfy du_min < 0 < du_max, "
+                    f"got {self.du_min_n[i]} and {self.du_max_n[i]}",
+                )
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """One MPC parameter set of Table 2."""
+
+    np: int = field(metadata={"ge": 1, "le": 1000})
+    """Prediction horizon N_p, samples."""
+    nc: int = field(metadata={"ge": 1, "le": 100})
+    """Control horizon N_c, samples (N_c ≤ N_p)."""
+    r_w: float = field(metadata=POSITIVE)
+    """Move weight: R̄ = r_w·I in the cost (14)."""
+    r_o: float = field(metadata=POSITIVE)
+    """Observer measurement weight: R_ob = r_o·I (section 3)."""
+    output_weights: Pair = field(metadata=POSITIVE)
+    """Weights on the (depth, pitch) tracking errors in (14); Table 2's last column, 1."""
+
+    def validate(self) -> None:
+        if self.nc > self.np:
+            raise Invalid(
+                "nc", f"control horizon Nc={self.nc} exceeds prediction horizon Np={self.np}"
+            )
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """OSQP settings; the defaults of OSQP (1e-3) are too loose for a 1e-3 N first move."""
+
+    eps_abs: float = field(metadata={"gt": 0.0, "le": 1e-2})
+    eps_rel: float = field(metadata={"gt": 0.0, "le": 1e-2})
+    max_iter: int = field(metadata={"ge": 10})
+    time_limit_s: float = field(metadata={"gt": 0.0, "le": 1.0})
+    """Wall-clock cap per solve; a solve that hits it is reported as failed, never applied."""
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    """Sampling, the active tuning and the observer of eq. (19)."""
+
+    sample_time_s: float = field(metadata={"gt": 0.0, "le": 10.0})
+    """h, the zero-order-hold sampling period of (5) (paper: 0.1 s)."""
+    tuning: str
+    """Name of the tuning in ``tunings`` that is active at start."""
+    tunings: dict[str, Tuning]
+    q_ob: float = field(metadata=POSITIVE)
+    """Observer state weight: Q_ob = q_ob·I (the paper's Q_ob = I)."""
+    solver: SolverSettings
+
+    def validate(self) -> None:
+        if self.tuning not in self.tunings:
+            raise Invalid(
+                "tuning", f"unknown tuning {self.tuning!r} (defined: {', '.join(self.tunings)})"
+            )
+
+
+@dataclass(frozen=True)
+class SimThrusterParams:
+    """The simulated thruster and its ESC (assumed: the paper gives no thruster dynamics)."""
+
+    time_constant_s: float = field(metadata=POSITIVE)
+    """First-order lag of the actual rpm behind the commanded rpm."""
+    slew_rpm_per_s: float = field(metadata=POSITIVE)
+    """Largest rate of change of the actual rpm."""
+    dead_band_rpm: float = field(metadata=NON_NEGATIVE)
+    """Below this commanded speed the motor does not turn (text section 2: about 500 rpm)."""
+    command_timeout_s: float = field(metadata=POSITIVE)
+    """The ESC stops the thruster when no command arrived for this long."""
+
+
+@dataclass(frozen=True)
+class SimSensorParams:
+    """Simulated sensors: what the board reports and how noisy it is (noise is assumed)."""
+
+    rate_hz: float = field(metadata={"gt": 0.0, "le": 1000.0})
+    """ATTITUDE, SCALED_PRESSURE2 and ESC_STATUS rate."""
+    surface_pressure_hpa: float = field(metadata=POSITIVE)
+    """Air pressure at the water surface."""
+    gravity_m_s2: float = field(metadata=POSITIVE)
+    depth_noise_m: float = field(metadata=NON_NEGATIVE)
+    """Standard deviation of the depth (as pressure) noise."""
+    pitch_noise_rad: float = field(metadata=NON_NEGATIVE)
+    pitch_rate_noise_rad_s: float = field(metadata=NON_NEGATIVE)
+    rpm_noise: float = field(metadata=NON_NEGATIVE)
+    seed: int = field(metadata={"ge": 0})
+    """Seed of the noise generator: the same seed gives the same run."""
+
+
+@dataclass(frozen=True)
+class BuoyancyStep:
+    """At ``time_s`` the buoyancy surplus B − W changes by ``change_n`` (negative: heavier)."""
+
+    time_s: float = field(metadata=NON_NEGATIVE)
+    change_n: float
+
+
+@dataclass(frozen=True)
+class SimulatorParams:
+    """The SITL vehicle: integration, the tank, thrusters, sensors and disturbances."""
+
+    substeps: int = field(metadata={"ge": 1, "le": 1000})
+    """RK4 steps per control sample."""
+    tank_depth_m: float = field(metadata=POSITIVE)
+    """The floor (text section 4: the tank is 4 m deep)."""
+    initial_depth_m: float = field(metadata=NON_NEGATIVE)
+    initial_pitch_rad: float
+    thruster: SimThrusterParams
+    sensors: SimSensorParams
+    buoyancy_steps: tuple[BuoyancyStep, ...] = field(metadata={"allow_empty": True})
+
+    def validate(self) -> None:
+        if self.initial_depth_m > self.tank_depth_m:
+            raise Invalid("initial_depth_m", "starts below the tank floor")
+        times = [step.time_s for step in self.buoyancy_steps]
+        if times != sorted(times):
+            raise Invalid("buoyancy_steps", "steps must be in time order")
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The whole of ``configs/delphin2.yaml``."""
+
+    vehicle: VehicleParams
+    thrusters: ThrusterParams
+    limits: Limits
+    controller: ControllerParams
+    simulator: SimulatorParams
+
+    def validate(self) -> None:
+        # The thrust limits must be reachable by the thrusters at their rated speed.
+        rated = max(abs(v) for v in (*self.limits.u_max_n, *self.limits.u_min_n))
+        v, t = self.vehicle, self.thrusters
+        max_thrust = v.rho_kg_m3 * t.k_t * t.diameter_m**4 * (t.max_rpm / 60.0) ** 2
+        if rated > max_thrust:
+            raise Invalid(
+                "thrusters.max_rpm",
+                f"{t.max_rpm} rpm gives {max_thrust:.2f} N by eq. (3), "
+                f"less than the {rated} N thrust limit",
+            )
+        if not math.isfinite(max_thrust):
+            raise Invalid("thrusters", "eq. (3) constants give a non-finite thrust")
+
+    def active_tuning(self) -> Tuning:
+        return self.controller.tunings[self.controller.tuning]
+
+
+def load_config(path: str | Path = DEFAULT_CONFIG) -> VehicleConfig:
+    """Load and validate a vehicle config; raises :class:`autopilot.errors.ConfigError`."""
+    return load_yaml_dataclass(VehicleConfig, path)

@@ -1,0 +1,130 @@
+"""One controller sample: MPC on the observer's estimate, eq. (16), the observer (19), eq. (3).
+
+Per sample k, given the estimate x̂(k), the measurement y(k), the set-point r(k) and the
+input applied at k−1:
+
+1. solve the QP for ΔU (section 3) from x̂(k);
+2. take its first move Δu(k) and apply u(k) = u(k−1) + Δu(k) (16) — or, when the solve failed,
+   the next move of the last good plan, clipped to the limits (at most ``max_fallback`` samples;
+   after that the result says ``degraded`` and the caller must go to its safe command);
+3. advance the observer, x̂(k+1) from x̂(k), y(k) and the Δu(k) actually applied;
+4. convert u(k) to thruster rpm by eq. (3).
+
+Everything here is pure: time is the sample index, the caller owns the state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.config import Limits, SolverSettings, Tuning, VehicleConfig
+from autopilot.core.model import StateSpace, design_model
+from autopilot.core.mpc import ConstrainedMPC, Plan
+from autopilot.core.observer import Observer, observer_gain
+from autopilot.core.thrusters import ThrustMap
+
+Vector = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """What the controller carries from one sample to the next."""
+
+    estimate: Vector
+    """x̂(k) = [Δx̂_m(k); ŷ(k)] of eq. (19)."""
+    u_n: Vector
+    """u(k−1), the thrust applied at the previous sample, (front, rear), N."""
+    last_moves: NDArray[np.float64] | None = None
+    """The remaining moves of the last good plan, for a failed solve."""
+    fallback_count: int = 0
+    """Consecutive samples run on the last good plan."""
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """The output of one sample."""
+
+    plan: Plan
+    du_n: Vector
+    u_n: Vector
+    rpm: Vector
+    fallback: bool
+    """True when the solve failed and the last good plan supplied Δu(k)."""
+    degraded: bool
+    """True when no good plan is left: the caller must apply its safe command."""
+
+
+class Controller:
+    """The paper's controller for one tuning and one set of limits."""
+
+    def __init__(
+        self,
+        config: VehicleConfig,
+        tuning: Tuning | None = None,
+        limits: Limits | None = None,
+        solver: SolverSettings | None = None,
+        max_fallback: int = 5,
+    ) -> None:
+        self.config = config
+        self.tuning = tuning if tuning is not None else config.active_tuning()
+        self.limits = limits if limits is not None else config.limits
+        self.model: StateSpace = design_model(config.vehicle, config.controller.sample_time_s)
+        self.mpc = ConstrainedMPC(
+            self.model,
+            self.tuning,
+            self.limits,
+            solver if solver is not None else config.controller.solver,
+        )
+        self.observer = Observer(
+            self.model, observer_gain(self.model, config.controller.q_ob, self.tuning.r_o)
+        )
+        self.thrust_map = ThrustMap.from_config(config.thrusters, config.vehicle.rho_kg_m3)
+        self.max_fallback = max_fallback
+
+    def start(self, y0: Vector, u0_n: Vector | None = None) -> ControllerState:
+        """Initial state: x̂(0) = [0; y(0)] and u(−1) = the thrust already applied (0 at rest)."""
+        u0 = np.zeros(2) if u0_n is None else np.asarray(u0_n, dtype=float).copy()
+        return ControllerState(self.observer.initial(np.asarray(y0, dtype=float)), u0)
+
+    def handover(self, state: ControllerState) -> ControllerState:
+        """The state to continue with after a tuning or limit change (same estimate and u)."""
+        return replace(state, last_moves=None, fallback_count=0)
+
+    def step(
+        self, state: ControllerState, y: Vector, reference: Vector
+    ) -> tuple[StepResult, ControllerState]:
+        """One sample; ``y`` and ``reference`` are (depth m, pitch rad)."""
+        plan = self.mpc.solve(state.estimate, reference, state.u_n)
+        fallback = degraded = False
+        if plan.ok and plan.moves is not None and plan.du is not None:
+            du = plan.du
+            remaining: NDArray[np.float64] | None = plan.moves[1:]
+            count = 0
+        elif (
+            state.last_moves is not None
+            and len(state.last_moves)
+            and (state.fallback_count < self.max_fallback)
+        ):
+            du = self.mpc.clip_move(state.last_moves[0], state.u_n)
+            remaining = state.last_moves[1:]
+            count = state.fallback_count + 1
+            fallback = True
+        else:
+            du = self.mpc.clip_move(np.zeros(2), state.u_n)
+            remaining = None
+            count = state.fallback_count + 1
+            degraded = True
+        u = state.u_n + du
+        estimate = self.observer.update(state.estimate, y, du)
+        rpm = self.thrust_map.rpm_pair(u)
+        result = StepResult(plan, du, u, rpm, fallback, degraded)
+        return result, ControllerState(estimate, u, remaining, count)
+
+    def applied(self, state: ControllerState, u_n: Vector, y: Vector) -> ControllerState:
+        """Advance the observer when the caller applied ``u_n`` itself (safe command, manual)."""
+        du = np.asarray(u_n, dtype=float) - state.u_n
+        estimate = self.observer.update(state.estimate, y, du)
+        return ControllerState(estimate, np.asarray(u_n, dtype=float).copy(), None, 0)

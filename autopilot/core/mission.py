@@ -1,0 +1,184 @@
+"""Missions of depth set-points: the stored items, their validation, and the pure sequencer.
+
+A mission is stored as the MAVLink items it was uploaded as (so a download returns exactly what
+was sent) and flown as a list of :class:`Setpoint`. The conventions, after ArduSub's:
+
+* a flown item is MAV_CMD_NAV_WAYPOINT in MAV_FRAME_GLOBAL_RELATIVE_ALT (3) or its ``_INT``
+  twin (6), z = −depth in m, param1 = hold time in s, param2 = acceptance band in m
+  (0 means :data:`DEFAULT_BAND_M`), lat/lon, param3 and param4 ignored;
+* item 0 in MAV_FRAME_GLOBAL (0) is the home position that MAVProxy and Mission Planner put at
+  the head of a saved file: it is accepted and stored, and never flown;
+* the next set-point starts once the depth has stayed inside the band for the hold time
+  (section 4: ±0.2 m for 60 s); leaving the band restarts the clock. After the last item the
+  vehicle holds its depth and the mission is complete.
+
+The MAV_* numbers are MAVLink's (common.xml); this module does not import pymavlink.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+FLOWN_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+MAV_MISSION_TYPE_MISSION = 0
+
+MAV_MISSION_ACCEPTED = 0
+MAV_MISSION_ERROR = 1
+MAV_MISSION_UNSUPPORTED_FRAME = 2
+MAV_MISSION_UNSUPPORTED = 3
+MAV_MISSION_NO_SPACE = 4
+MAV_MISSION_INVALID = 5
+MAV_MISSION_INVALID_PARAM1 = 6
+MAV_MISSION_INVALID_PARAM2 = 7
+MAV_MISSION_INVALID_PARAM5_X = 10
+MAV_MISSION_INVALID_PARAM6_Y = 11
+MAV_MISSION_INVALID_PARAM7 = 12
+MAV_MISSION_INVALID_SEQUENCE = 13
+MAV_MISSION_DENIED = 14
+
+DEFAULT_BAND_M = 0.2
+"""Section 4: the vehicle must stay within ±0.2 m of the set-point."""
+MAX_HOLD_S = 86_400.0
+"""A day: a longer hold is taken as a typing error."""
+MAX_ITEMS = 1000
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One item as MISSION_ITEM_INT carries it (x, y in degE7); stored and returned verbatim.
+
+    The deprecated float MISSION_ITEM is converted at the protocol edge, which rejects a
+    non-finite x or y there (MAV_MISSION_INVALID_PARAM5_X / _PARAM6_Y).
+    """
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int = MAV_MISSION_TYPE_MISSION
+
+
+@dataclass(frozen=True)
+class Setpoint:
+    """A flown item: hold ``depth_m`` within ``band_m`` for ``hold_s``; ``seq`` is its index."""
+
+    seq: int
+    depth_m: float
+    hold_s: float
+    band_m: float
+    pitch_rad: float = 0.0
+
+
+def is_home(item: MissionItem) -> bool:
+    return item.seq == 0 and item.frame == MAV_FRAME_GLOBAL
+
+
+def waypoint(seq: int, depth_m: float, hold_s: float, band_m: float = 0.0) -> MissionItem:
+    """The item a ground station would send for a depth set-point."""
+    return MissionItem(
+        seq=seq,
+        frame=MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+        command=MAV_CMD_NAV_WAYPOINT,
+        current=1 if seq == 0 else 0,
+        autocontinue=1,
+        param1=hold_s,
+        param2=band_m,
+        param3=0.0,
+        param4=0.0,
+        x=0,
+        y=0,
+        z=-depth_m,
+    )
+
+
+def check_item(item: MissionItem, max_depth_m: float) -> int:
+    """The MAV_MISSION_RESULT for one item: MAV_MISSION_ACCEPTED or the specific reason."""
+    if is_home(item):
+        return MAV_MISSION_ACCEPTED if math.isfinite(item.z) else MAV_MISSION_INVALID_PARAM7
+    if item.command != MAV_CMD_NAV_WAYPOINT:
+        return MAV_MISSION_UNSUPPORTED
+    if item.frame not in FLOWN_FRAMES:
+        return MAV_MISSION_UNSUPPORTED_FRAME
+    if not (math.isfinite(item.param1) and 0.0 <= item.param1 <= MAX_HOLD_S):
+        return MAV_MISSION_INVALID_PARAM1
+    if not (math.isfinite(item.param2) and item.param2 >= 0.0):
+        return MAV_MISSION_INVALID_PARAM2
+    if not math.isfinite(item.z) or item.z > 0.0 or -item.z > max_depth_m:
+        return MAV_MISSION_INVALID_PARAM7
+    return MAV_MISSION_ACCEPTED
+
+
+def check_mission(items: tuple[MissionItem, ...], max_depth_m: float) -> tuple[int, int | None]:
+    """(result, index of the first bad item or None) for a whole mission."""
+    if len(items) > MAX_ITEMS:
+        return MAV_MISSION_NO_SPACE, None
+    for index, item in enumerate(items):
+        if item.seq != index:
+            return MAV_MISSION_INVALID_SEQUENCE, index
+        result = check_item(item, max_depth_m)
+        if result != MAV_MISSION_ACCEPTED:
+            return result, index
+    return MAV_MISSION_ACCEPTED, None
+
+
+def setpoints(items: tuple[MissionItem, ...]) -> tuple[Setpoint, ...]:
+    """The flown set-points of a checked mission, in order (the home item is skipped)."""
+    return tuple(
+        Setpoint(
+            item.seq,
+            -item.z,
+            item.param1,
+            item.param2 if item.param2 > 0.0 else DEFAULT_BAND_M,
+        )
+        for item in items
+        if not is_home(item)
+    )
+
+
+@dataclass(frozen=True)
+class Progress:
+    """Where a mission stands: the index into its set-points, and since when it is in band."""
+
+    index: int = 0
+    inside_since_s: float | None = None
+    complete: bool = False
+
+
+def advance(
+    plan: tuple[Setpoint, ...], progress: Progress, depth_m: float, t_s: float
+) -> tuple[Progress, Setpoint | None]:
+    """Update progress with the depth at time t_s; returns the set-point just reached, if any.
+
+    Pure: the caller passes the time (sensor time, not wall time).
+    """
+    if progress.complete or not plan:
+        return Progress(progress.index, None, True), None
+    current = plan[progress.index]
+    if abs(depth_m - current.depth_m) > current.band_m:
+        return Progress(progress.index, None, False), None
+    since = progress.inside_since_s if progress.inside_since_s is not None else t_s
+    if t_s - since < current.hold_s:
+        return Progress(progress.index, since, False), None
+    if progress.index + 1 >= len(plan):
+        return Progress(progress.index, None, True), current
+    return Progress(progress.index + 1, None, False), current
+
+
+def target(plan: tuple[Setpoint, ...], progress: Progress) -> Setpoint | None:
+    """The set-point being flown (the last one is held once complete)."""
+    if not plan:
+        return None
+    return plan[min(progress.index, len(plan) - 1)]

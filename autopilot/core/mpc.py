@@ -1,0 +1,259 @@
+"""Constrained receding-horizon MPC of section 3: prediction (12)–(13), cost (14), limits (17)–(18).
+
+The decision variable is ΔU of (10), Nc moves of m = 2 thrusters, move-major:
+ΔU = [Δu_f(k), Δu_r(k), Δu_f(k+1), Δu_r(k+1), …]. With Q = diag(output weights) repeated
+over the horizon, cost (14) is, up to a constant,
+
+    J = ½ ΔUᵀ H ΔU + ΔUᵀ (G_x x(k) − G_r r(k)),
+    H = 2(Φᵀ Q Φ + R̄),  G_x = 2 Φᵀ Q F,  G_r = 2 Φᵀ Q S,
+
+where S stacks Np identity blocks (R_s = S r). The constraints hold on every move j = 0…Nc−1 of
+the horizon and per thruster:
+
+* rate (18): Δu_min ≤ Δu(k+j) ≤ Δu_max — a box on ΔU;
+* amplitude (17): u_min ≤ u(k−1) + Σ_{i≤j} Δu(k+i) ≤ u_max — a lower-triangular block.
+
+When u(k−1) lies outside [u_min, u_max] (start-up from rest, or limits changed at run time)
+the amplitude bounds of move j are widened to what the rate limit can reach,
+lo_j = min(u_min, u(k−1) + (j+1)Δu_max) and hi_j = max(u_max, u(k−1) + (j+1)Δu_min),
+so the QP stays feasible and u slews back inside at the maximum allowed rate.
+
+OSQP is set up once per tuning; a sample changes only q, l and u and warm-starts from the
+previous solution. The first move is accepted only when OSQP reports "solved"; anything else
+comes back as a :class:`Plan` with ``ok = False`` for the caller to handle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from autopilot.config import Limits, SolverSettings, Tuning
+from autopilot.core.model import StateSpace
+from autopilot.errors import ModelError, SolverError
+
+Vector = NDArray[np.float64]
+
+# OSQP status values (osqp.constant) mapped to the names a Plan reports.
+_STATUS_NAMES = {
+    1: "solved",
+    2: "solved_inaccurate",
+    3: "primal_infeasible",
+    4: "primal_infeasible_inaccurate",
+    5: "dual_infeasible",
+    6: "dual_infeasible_inaccurate",
+    7: "max_iter_reached",
+    8: "time_limit_reached",
+    9: "non_convex",
+    10: "interrupted",
+    11: "unsolved",
+}
+_SOLVED = 1
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One solve of the QP. ``du`` and ``moves`` are None unless ``ok``."""
+
+    ok: bool
+    status: str
+    du: Vector | None
+    """The first move Δu(k), per thruster (front, rear), N."""
+    moves: NDArray[np.float64] | None
+    """All Nc planned moves, shape (Nc, 2), N; row 0 is ``du``."""
+    iterations: int
+    solve_time_s: float
+    """OSQP's own solve time."""
+
+
+def prediction_matrices(model: StateSpace, np_: int, nc: int) -> tuple[NDArray[Any], NDArray[Any]]:
+    """F and Φ of (13) for the augmented model, for any Np ≥ Nc ≥ 1.
+
+    Row block i (i = 1…Np) of F is C Aⁱ; block (i, j) of Φ is C A^(i−j) B for j ≤ i, else 0.
+    """
+    if not 1 <= nc <= np_:
+        raise ModelError(f"need Np ≥ Nc ≥ 1, got Np={np_}, Nc={nc}")
+    A, B, C = model.A, model.B, model.C
+    q, m = model.n_outputs, model.n_inputs
+    F = np.zeros((q * np_, model.n_states))
+    markov = np.zeros((np_, q, m))  # C A^i B for i = 0 … Np−1
+    power = np.eye(model.n_states)
+    for i in range(np_):
+        markov[i] = C @ power @ B
+        power = A @ power
+        F[q * i : q * (i + 1)] = C @ power
+    Phi = np.zeros((q * np_, m * nc))
+    for i in range(np_):
+        for j in range(min(i + 1, nc)):
+            Phi[q * i : q * (i + 1), m * j : m * (j + 1)] = markov[i - j]
+    return F, Phi
+
+
+class MpcProblem:
+    """The QP of one tuning and one set of limits without a solver: matrices and sample vectors.
+
+    A backend subclasses it and implements :meth:`solve`; :class:`ConstrainedMPC` is the OSQP one.
+    """
+
+    def __init__(self, model: StateSpace, tuning: Tuning, limits: Limits) -> None:
+        if model.dt_s is None:
+            raise ModelError("the MPC needs the discrete augmented model")
+        self.model = model
+        self.tuning = tuning
+        self.limits = limits
+        m, q = model.n_inputs, model.n_outputs
+        nc, np_ = tuning.nc, tuning.np
+        if len(tuning.output_weights) != q:
+            raise ModelError(f"need {q} output weights, got {len(tuning.output_weights)}")
+        self.F, self.Phi = prediction_matrices(model, np_, nc)
+        Q = np.tile(np.asarray(tuning.output_weights, dtype=float), np_)
+        PhiTQ = self.Phi.T * Q
+        S = np.tile(np.eye(q), (np_, 1))
+        self.H = 2.0 * (PhiTQ @ self.Phi + tuning.r_w * np.eye(m * nc))
+        self._G = np.hstack([2.0 * PhiTQ @ self.F, -2.0 * PhiTQ @ S])  # q = G @ [x; r]
+        self._n_x = model.n_states
+
+        def tiled(values: tuple[float, float]) -> Vector:
+            return np.tile(np.asarray(values, dtype=float), nc)
+
+        n_var = m * nc
+        self._u_min, self._u_max = tiled(limits.u_min_n), tiled(limits.u_max_n)
+        du_min, du_max = tiled(limits.du_min_n), tiled(limits.du_max_n)
+        steps = np.repeat(np.arange(1.0, nc + 1.0), m)
+        # What the rate limit lets u(k+j) − u(k−1) reach after j+1 moves, down and up.
+        self._reach_down = steps * du_min
+        self._reach_up = steps * du_max
+        self._lower = np.concatenate([du_min, np.empty(n_var)])
+        self._upper = np.concatenate([du_max, np.empty(n_var)])
+        self._lower_amp = self._lower[n_var:]
+        self._upper_amp = self._upper[n_var:]
+        self._lower_amp[:] = self._u_min
+        self._upper_amp[:] = self._u_max
+        self._u_prev_tiled = np.empty(n_var)
+        self._u_prev_rows = self._u_prev_tiled.reshape(nc, m)
+        self._stacked = np.empty(self._n_x + q)
+        # Per-thruster limits as floats for the two-element clip on the hot path.
+        self._first_limits = tuple(
+            zip(limits.du_min_n, limits.du_max_n, limits.u_min_n, limits.u_max_n, strict=True)
+        )
+        cumulative = np.kron(np.tril(np.ones((nc, nc))), np.eye(m))
+        self.constraints = np.vstack([np.eye(n_var), cumulative])
+        """Rows: the Nc·m moves (18), then the Nc·m cumulative sums u(k+j) − u(k−1) (17)."""
+        self._n_var = n_var
+        self._m = m
+
+    def solve(self, x: Vector, r: Vector, u_prev: Vector) -> Plan:
+        """Solve the QP for estimate x(k), set-point r(k) = (depth, pitch) and u(k−1)."""
+        raise NotImplementedError
+
+    @property
+    def n_variables(self) -> int:
+        return self._n_var
+
+    @property
+    def n_inputs(self) -> int:
+        return self._m
+
+    def qp_vectors(self, x: Vector, r: Vector, u_prev: Vector) -> tuple[Vector, Vector, Vector]:
+        """q, l and u of the QP for estimate x(k), set-point r(k) and applied input u(k−1).
+
+        The arrays are the MPC's own buffers, overwritten by the next call.
+        """
+        stacked = self._stacked
+        stacked[: self._n_x] = x
+        stacked[self._n_x :] = r
+        q = self._G @ stacked
+        self._u_prev_rows[:] = u_prev
+        # min(u_min, u(k−1) + reach) − u(k−1) = min(u_min − u(k−1), reach), and likewise above.
+        np.subtract(self._u_min, self._u_prev_tiled, out=self._lower_amp)
+        np.minimum(self._lower_amp, self._reach_up, out=self._lower_amp)
+        np.subtract(self._u_max, self._u_prev_tiled, out=self._upper_amp)
+        np.maximum(self._upper_amp, self._reach_down, out=self._upper_amp)
+        return q, self._lower, self._upper
+
+    def unconstrained(self, x: Vector, r: Vector) -> Vector:
+        """Eq. (15): ΔU = (ΦᵀQΦ + R̄)⁻¹ ΦᵀQ (R_s − F x), the optimum with no active limit."""
+        stacked = np.concatenate([x, r])
+        return np.asarray(np.linalg.solve(self.H, -(self._G @ stacked)))
+
+    def clip_move(self, du: Vector, u_prev: Vector) -> Vector:
+        """The move nearest ``du`` that meets (17)–(18) exactly, or slews toward (17) at full rate.
+
+        Applied to every solution to remove OSQP's tolerance-sized overshoot of a bound.
+        """
+        out = np.empty(len(self._first_limits))
+        for i, (du_lo, du_hi, u_lo, u_hi) in enumerate(self._first_limits):
+            prev = float(u_prev[i])
+            move = min(max(float(du[i]), du_lo), du_hi)
+            low = min(u_lo, prev + du_hi)
+            high = max(u_hi, prev + du_lo)
+            out[i] = min(max(prev + move, low), high) - prev
+        return out
+
+
+class ConstrainedMPC(MpcProblem):
+    """The constrained MPC solved by OSQP, set up once; solve once per sample."""
+
+    def __init__(
+        self, model: StateSpace, tuning: Tuning, limits: Limits, settings: SolverSettings
+    ) -> None:
+        super().__init__(model, tuning, limits)
+        self.settings = settings
+        n_var = self._n_var
+        self._solver = osqp.OSQP()
+        try:
+            self._solver.setup(
+                sp.csc_matrix(np.triu(self.H)),
+                np.zeros(n_var),
+                sp.csc_matrix(self.constraints),
+                self._lower.copy(),
+                self._upper.copy(),
+                verbose=False,
+                eps_abs=settings.eps_abs,
+                eps_rel=settings.eps_rel,
+                max_iter=settings.max_iter,
+                time_limit=settings.time_limit_s,
+                # Polishing stays off: OSQP 1.x prints "Polishing not needed" on stdout whenever
+                # no bound is active, whatever `verbose` says (osqp/osqp#785), and it can accept a
+                # polished point far outside tolerance (osqp/osqp#790). Tight ADMM tolerances
+                # give the 1e-3 N first-move accuracy instead (tests/test_mpc.py shows it).
+                polishing=False,
+                warm_starting=True,
+            )
+        except Exception as exc:  # osqp raises ValueError or its own OSQPException
+            raise SolverError(f"OSQP setup failed: {exc}") from exc
+        # The bound C++ object avoids the Python wrapper's per-call namespace building, which
+        # costs more than the solve itself on this small QP; fall back to the public API.
+        self._raw = getattr(self._solver, "_solver", None)
+
+    def solve(self, x: Vector, r: Vector, u_prev: Vector) -> Plan:
+        """Solve the QP for estimate x(k), set-point r(k) = (depth, pitch) and u(k−1)."""
+        q, lower, upper = self.qp_vectors(x, r, u_prev)
+        raw = self._raw
+        if raw is not None:
+            raw.update_data_vec(q=q, l=lower, u=upper)
+            raw.solve()
+            info = raw.info
+            solution = raw.solution.x
+        else:  # pragma: no cover - only for an osqp without the bound object
+            self._solver.update(q=q, l=lower, u=upper)
+            result = self._solver.solve(raise_error=False)
+            info, solution = result.info, result.x
+        status = int(info.status_val)
+        name = _STATUS_NAMES.get(status, f"osqp_status_{status}")
+        iterations = int(info.iter)
+        solve_time = float(info.solve_time)
+        if status != _SOLVED:
+            return Plan(False, name, None, None, iterations, solve_time)
+        # One dot product is the cheapest finiteness test: NaN or inf anywhere makes it non-finite.
+        if not math.isfinite(float(solution @ solution)):
+            return Plan(False, "non_finite_solution", None, None, iterations, solve_time)
+        moves = np.array(solution, dtype=float).reshape(self.tuning.nc, self._m)
+        first = self.clip_move(moves[0], u_prev)
+        return Plan(True, name, first, moves, iterations, solve_time)

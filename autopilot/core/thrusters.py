@@ -1,0 +1,68 @@
+"""Thrust ↔ thruster speed by eq. (3), n = 60·sqrt(T / (ρ K_T D⁴)), for signed thrust.
+
+The sign carries through: a negative thrust (upward) is a negative rpm. Thrust is in N, speed
+in rev/min. ``max_rpm`` scales the normalised actuator command (±1) that the board takes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.config import ThrusterParams
+
+Vector = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ThrustMap:
+    """Eq. (3) and its inverse for one water density and thruster geometry."""
+
+    rho_kg_m3: float
+    k_t: float
+    diameter_m: float
+    max_rpm: float
+
+    @classmethod
+    def from_config(cls, thrusters: ThrusterParams, rho_kg_m3: float) -> ThrustMap:
+        return cls(rho_kg_m3, thrusters.k_t, thrusters.diameter_m, thrusters.max_rpm)
+
+    @property
+    def coefficient(self) -> float:
+        """ρ K_T D⁴, in N per (rev/s)²."""
+        return self.rho_kg_m3 * self.k_t * self.diameter_m**4
+
+    def rpm(self, thrust_n: Vector) -> Vector:
+        """Eq. (3): rpm for a signed thrust."""
+        thrust = np.asarray(thrust_n, dtype=float)
+        return np.asarray(60.0 * np.sign(thrust) * np.sqrt(np.abs(thrust) / self.coefficient))
+
+    def rpm_pair(self, thrust_n: Vector) -> Vector:
+        """Eq. (3) for the two thrusters, without numpy's per-call overhead (the hot path)."""
+        scale = 60.0 / math.sqrt(self.coefficient)
+        front, rear = float(thrust_n[0]), float(thrust_n[1])
+        return np.array(
+            [
+                math.copysign(scale * math.sqrt(abs(front)), front),
+                math.copysign(scale * math.sqrt(abs(rear)), rear),
+            ]
+        )
+
+    def thrust(self, rpm: Vector) -> Vector:
+        """Inverse of eq. (3): T = ρ K_T D⁴ (n/60)², signed by n."""
+        rps = np.asarray(rpm, dtype=float) / 60.0
+        return np.asarray(self.coefficient * np.sign(rps) * rps * rps)
+
+    def rpm_scalar(self, thrust_n: float) -> float:
+        return math.copysign(60.0 * math.sqrt(abs(thrust_n) / self.coefficient), thrust_n)
+
+    def thrust_scalar(self, rpm: float) -> float:
+        rps = rpm / 60.0
+        return math.copysign(self.coefficient * rps * rps, rps)
+
+    def command(self, rpm: Vector) -> Vector:
+        """The normalised actuator command: rpm / max_rpm, clipped to [−1, 1]."""
+        return np.asarray(np.clip(np.asarray(rpm, dtype=float) / self.max_rpm, -1.0, 1.0))

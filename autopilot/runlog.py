@@ -1,0 +1,103 @@
+"""The run log: one CSV row per control sample, written by the offline loop and the service alike.
+
+Columns (units in the names; angles in rad, thrust in N, speeds in rev/min):
+
+    t_s, depth_m, pitch_rad, depth_ref_m, pitch_ref_rad, u_front_n, u_rear_n, du_front_n,
+    du_rear_n, rpm_front, rpm_rear, solve_us, solver_status, mission_seq, iterations, step_us,
+    mode, true_depth_m, true_pitch_rad, buoyancy_surplus_n
+
+``depth_m`` and ``pitch_rad`` are what the controller measured; ``true_*`` and
+``buoyancy_surplus_n`` are the simulator's truth, empty when the run is on a real board.
+``solve_us`` is OSQP's own solve time; ``step_us`` the wall time of the whole controller step
+(observer, QP, eq. (3)), empty where no clock was used. ``mission_seq`` is the index of the
+mission item being flown, −1 outside a mission.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Iterable, Iterator
+from dataclasses import astuple, dataclass, fields
+from pathlib import Path
+from typing import IO
+
+
+@dataclass(frozen=True)
+class Sample:
+    t_s: float
+    depth_m: float
+    pitch_rad: float
+    depth_ref_m: float
+    pitch_ref_rad: float
+    u_front_n: float
+    u_rear_n: float
+    du_front_n: float
+    du_rear_n: float
+    rpm_front: float
+    rpm_rear: float
+    solve_us: float
+    solver_status: str
+    mission_seq: int
+    iterations: int = 0
+    step_us: float = math.nan
+    mode: str = "AUTO"
+    true_depth_m: float = math.nan
+    true_pitch_rad: float = math.nan
+    buoyancy_surplus_n: float = math.nan
+
+
+COLUMNS = tuple(f.name for f in fields(Sample))
+_TYPES = {f.name: f.type for f in fields(Sample)}
+
+
+def _cell(value: object) -> str:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(value)
+    return str(value)
+
+
+class RunLogWriter:
+    """Writes samples to an open text stream with a header; flushes on request."""
+
+    def __init__(self, stream: IO[str]) -> None:
+        self._stream = stream
+        self._writer = csv.writer(stream, lineterminator="\n")
+        self._writer.writerow(COLUMNS)
+
+    def write(self, sample: Sample) -> None:
+        self._writer.writerow([_cell(v) for v in astuple(sample)])
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+
+def write_run_log(path: str | Path, samples: Iterable[Sample]) -> int:
+    """Write all samples to ``path``; returns how many."""
+    count = 0
+    with open(path, "w", encoding="utf-8", newline="") as stream:
+        writer = RunLogWriter(stream)
+        for sample in samples:
+            writer.write(sample)
+            count += 1
+    return count
+
+
+def _parse(name: str, text: str) -> object:
+    kind = _TYPES[name]
+    if kind in ("float", float):
+        return math.nan if text == "" else float(text)
+    if kind in ("int", int):
+        return int(text)
+    return text
+
+
+def read_run_log(path: str | Path) -> Iterator[Sample]:
+    """Read a run log written by :class:`RunLogWriter` (unknown extra columns are ignored)."""
+    with open(path, encoding="utf-8", newline="") as stream:
+        reader = csv.DictReader(stream)
+        missing = [c for c in COLUMNS if c not in (reader.fieldnames or [])]
+        if missing:
+            raise ValueError(f"{path}: run log lacks columns {', '.join(missing)}")
+        for row in reader:
+            yield Sample(**{name: _parse(name, row[name]) for name in COLUMNS})  # type: ignore[arg-type]

@@ -1,0 +1,82 @@
+# Delphin2 hover-capable AUV: vehicle, thrusters, limits and MPC tunings.
+#
+# Source of every value: "Table 1" / "Table 2" / "text" / "eq. 3" refer to Steenson et al.,
+# "Experimentally verified depth regulation for AUVs using constrained MPC" (../shared/seed).
+# "assumed" marks values the paper does not give (see docs/model.md for the reasoning).
+# Frame: z positive down, pitch positive nose-up, thrust positive pushing the vehicle down.
+
+vehicle:
+  rho_kg_m3: 1000.0          # Table 1, water density
+  ref_area_m2: 0.08          # Table 1, printed "V (velocity) 0.08 m^2": the area V^(2/3)
+  mass_heave_kg: 167.5       # Table 1, m_z
+  inertia_pitch_kg_m2: 70.0  # Table 1, I_y
+  weight_n: 540.0            # Table 1, W
+  k_z: 0.0862                # Table 1, linear heave damping of the design model (4)
+  k_q: 0.0131                # Table 1, linear pitch damping of the design model (4)
+  x_front_m: 0.55            # Table 1, x_Tvf (forward of the CG)
+  x_rear_m: -0.49            # Table 1, x_Tvr (aft of the CG)
+  z_g_m: 0.03                # assumed: CG 3 cm below the centre of buoyancy
+  buoyancy_surplus_n: 4.0    # assumed: B - W = 4 N, positively buoyant (the paper's ascents)
+  c_dw: 5.0                  # assumed: heave drag coefficient against V^(2/3)
+  c_dq: 2.0                  # assumed: pitch drag coefficient against V^(2/3)
+
+thrusters:
+  k_t: 0.46                  # assumed: with D below, eq. 3 gives 10 N = 1805 rpm, 0.7 N = 478 rpm
+  diameter_m: 0.07           # assumed
+  max_rpm: 2500.0            # assumed: the rpm a normalised actuator command of 1.0 stands for
+
+limits:                      # [front, rear]
+  u_min_n: [0.7, 0.7]        # text section 2: 0.7 N, about 500 rpm, above the motor dead band
+  u_max_n: [10.0, 10.0]      # text section 2: 10 N, about 1800 rpm
+  du_min_n: [-2.0, -2.0]     # text section 2: +-2 N per sample
+  du_max_n: [2.0, 2.0]
+
+controller:
+  sample_time_s: 0.1         # text section 2: zero-order hold at 0.1 s
+  tuning: aggressive         # the tuning active at start
+  q_ob: 1.0                  # Q_ob = I (section 3)
+  tunings:                   # Table 2; output_weights = its last column "1" (depth, pitch)
+    aggressive:
+      np: 60
+      nc: 8
+      r_w: 0.5
+      r_o: 50.0              # text section 4: r_o = 50 in the tank tests
+      output_weights: [1.0, 1.0]
+    balanced:
+      np: 80
+      nc: 8
+      r_w: 4.0
+      r_o: 50.0
+      output_weights: [1.0, 1.0]
+    conservative:
+      np: 100
+      nc: 8
+      r_w: 8.0               # Table 2 (the caption of Fig. 6 says 12.0; Table 2 is used)
+      r_o: 50.0
+      output_weights: [1.0, 1.0]
+  solver:                    # OSQP; its default 1e-3 tolerances miss the 1e-3 N accuracy goal
+    eps_abs: 1.0e-6
+    eps_rel: 1.0e-6
+    max_iter: 4000
+    time_limit_s: 0.02       # a fifth of the sample: a slower solve is a failed solve
+
+simulator:                   # the SITL vehicle (sitl/); the paper gives none of these
+  substeps: 10               # assumed: RK4 steps per 0.1 s sample
+  tank_depth_m: 4.0          # text section 4: the tank is 4 m deep
+  initial_depth_m: 0.0       # assumed: floating at the surface
+  initial_pitch_rad: 0.0     # assumed
+  thruster:                  # assumed: a small brushless tunnel thruster and its ESC
+    time_constant_s: 0.15    # assumed: first-order lag of the rpm loop
+    slew_rpm_per_s: 4000.0   # assumed
+    dead_band_rpm: 300.0     # assumed: below this the motor stalls (text: nonlinear below 500 rpm)
+    command_timeout_s: 0.5   # assumed: the ESC stops without a command for this long
+  sensors:
+    rate_hz: 10.0            # text section 2: one sample per 0.1 s
+    surface_pressure_hpa: 1013.25  # assumed: standard atmosphere
+    gravity_m_s2: 9.80665    # standard gravity
+    depth_noise_m: 0.01      # assumed: 1 cm pressure-sensor noise (the paper adds "realistic" noise)
+    pitch_noise_rad: 0.003   # assumed: about 0.2 degrees
+    pitch_rate_noise_rad_s: 0.002  # assumed
+    rpm_noise: 5.0           # assumed
+    seed: 1                  # any fixed seed makes runs reproduce
+  buoyancy_steps: []         # none by default; scenarios add e.g. {time_s: 200, change_n: -10}

@@ -1,0 +1,153 @@
+"""The nonlinear Delphin2 of eqs. (1)–(2), its thrusters and ESCs, as one pure step function.
+
+Frame: z positive down, θ positive nose-up, thrust positive pushing the vehicle down.
+
+    ẇ = [ (T_vf + T_vr) cos θ + (W − B) − ½ρV^(2/3) C_Dw |w| w ] / m_z                 (2)
+    q̇ = −[ x_vf T_vf + x_vr T_vr + z_g W sin θ + ½ρV^(2/3) C_Dq |q| q ] / I_y          (1)
+
+Eq. (1) as printed has −z_g W sin θ inside the bracket, an unstable pendulum when the CG hangs
+below the centre of buoyancy (z_g > 0); the sign here restores, as the linear model (4) does
+(see docs/model.md). The pipeline of one control sample, after ArduPilot's SIM_Submarine:
+disturbances → for each substep: ESC and rotor (lag, slew, dead band, timeout) → thrust by
+eq. (3) → forces → RK4 → surface and floor bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from autopilot.config import SimulatorParams, ThrusterParams, VehicleParams
+from autopilot.core.thrusters import ThrustMap
+
+
+@dataclass(frozen=True)
+class RigidBody:
+    """Depth (m), heave rate (m/s, down positive), pitch (rad), pitch rate (rad/s)."""
+
+    depth_m: float
+    heave_m_s: float
+    pitch_rad: float
+    pitch_rate_rad_s: float
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """Everything the simulated vehicle carries from one step to the next."""
+
+    t_s: float
+    body: RigidBody
+    rpm: tuple[float, float]
+    """Actual rotor speeds (front, rear), rev/min."""
+    buoyancy_surplus_n: float
+    """B − W now, after any disturbance."""
+    applied_steps: int = 0
+    """How many of the configured buoyancy steps have happened."""
+
+
+@dataclass(frozen=True)
+class Command:
+    """The last actuator command the ESCs received: signed rpm set-points and when."""
+
+    rpm: tuple[float, float]
+    received_s: float
+
+
+NO_COMMAND = Command((0.0, 0.0), -math.inf)
+
+
+class Delphin2:
+    """Eqs. (1)–(2) with the thrusters of Fig. 2; ``step`` is pure."""
+
+    def __init__(
+        self, vehicle: VehicleParams, thrusters: ThrusterParams, sim: SimulatorParams
+    ) -> None:
+        self.vehicle = vehicle
+        self.sim = sim
+        self.thrust_map = ThrustMap.from_config(thrusters, vehicle.rho_kg_m3)
+        drag = 0.5 * vehicle.rho_kg_m3 * vehicle.ref_area_m2
+        self._heave_drag = drag * vehicle.c_dw
+        self._pitch_drag = drag * vehicle.c_dq
+        self._lever = (vehicle.x_front_m, vehicle.x_rear_m)
+
+    def initial_state(self) -> VehicleState:
+        body = RigidBody(self.sim.initial_depth_m, 0.0, self.sim.initial_pitch_rad, 0.0)
+        return VehicleState(0.0, body, (0.0, 0.0), self.vehicle.buoyancy_surplus_n)
+
+    def accelerations(
+        self, body: RigidBody, thrust_n: tuple[float, float], surplus_n: float
+    ) -> tuple[float, float]:
+        """(ẇ, q̇) of eqs. (2) and (1) for the given thrusts and buoyancy surplus B − W."""
+        v = self.vehicle
+        w, theta, q = body.heave_m_s, body.pitch_rad, body.pitch_rate_rad_s
+        front, rear = thrust_n
+        heave = (front + rear) * math.cos(theta) - surplus_n - self._heave_drag * abs(w) * w
+        moment = (
+            self._lever[0] * front
+            + self._lever[1] * rear
+            + v.z_g_m * v.weight_n * math.sin(theta)
+            + self._pitch_drag * abs(q) * q
+        )
+        return heave / v.mass_heave_kg, -moment / v.inertia_pitch_kg_m2
+
+    def _derivative(
+        self, y: tuple[float, float, float, float], thrust: tuple[float, float], surplus: float
+    ) -> tuple[float, float, float, float]:
+        body = RigidBody(*y)
+        w_dot, q_dot = self.accelerations(body, thrust, surplus)
+        return (y[1], w_dot, y[3], q_dot)
+
+    def _rk4(
+        self, body: RigidBody, thrust: tuple[float, float], surplus: float, dt: float
+    ) -> RigidBody:
+        y0 = (body.depth_m, body.heave_m_s, body.pitch_rad, body.pitch_rate_rad_s)
+        k1 = self._derivative(y0, thrust, surplus)
+        y1 = tuple(a + 0.5 * dt * b for a, b in zip(y0, k1, strict=True))
+        k2 = self._derivative(y1, thrust, surplus)  # type: ignore[arg-type]
+        y2 = tuple(a + 0.5 * dt * b for a, b in zip(y0, k2, strict=True))
+        k3 = self._derivative(y2, thrust, surplus)  # type: ignore[arg-type]
+        y3 = tuple(a + dt * b for a, b in zip(y0, k3, strict=True))
+        k4 = self._derivative(y3, thrust, surplus)  # type: ignore[arg-type]
+        y = [
+            a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+            for a, b1, b2, b3, b4 in zip(y0, k1, k2, k3, k4, strict=True)
+        ]
+        return self._bounded(RigidBody(*y))
+
+    def _bounded(self, body: RigidBody) -> RigidBody:
+        """The surface (the hull floats at z = 0) and the tank floor stop heave motion."""
+        if body.depth_m <= 0.0:
+            return replace(body, depth_m=0.0, heave_m_s=max(body.heave_m_s, 0.0))
+        if body.depth_m >= self.sim.tank_depth_m:
+            return replace(body, depth_m=self.sim.tank_depth_m, heave_m_s=min(body.heave_m_s, 0.0))
+        return body
+
+    def rotor(self, rpm: float, command_rpm: float, dt: float) -> float:
+        """One ESC and rotor over dt: dead band, first-order lag, slew limit."""
+        p = self.sim.thruster
+        target = 0.0 if abs(command_rpm) < p.dead_band_rpm else command_rpm
+        change = (target - rpm) * (1.0 - math.exp(-dt / p.time_constant_s))
+        limit = p.slew_rpm_per_s * dt
+        return rpm + max(-limit, min(limit, change))
+
+    def thrust(self, rpm: tuple[float, float]) -> tuple[float, float]:
+        """Eq. (3) inverted: thrust of each rotor at its actual speed."""
+        return (self.thrust_map.thrust_scalar(rpm[0]), self.thrust_map.thrust_scalar(rpm[1]))
+
+    def step(self, state: VehicleState, command: Command, dt_s: float) -> VehicleState:
+        """Advance by dt_s (one control sample) with ``command`` held, in ``substeps`` steps."""
+        surplus, applied = state.buoyancy_surplus_n, state.applied_steps
+        steps = self.sim.buoyancy_steps
+        while applied < len(steps) and steps[applied].time_s <= state.t_s:
+            surplus += steps[applied].change_n
+            applied += 1
+        n = self.sim.substeps
+        dt = dt_s / n
+        body, rpm, t = state.body, state.rpm, state.t_s
+        for _ in range(n):
+            stale = t - command.received_s > self.sim.thruster.command_timeout_s
+            commanded = (0.0, 0.0) if stale else command.rpm
+            rpm = (self.rotor(rpm[0], commanded[0], dt), self.rotor(rpm[1], commanded[1], dt))
+            body = self._rk4(body, self.thrust(rpm), surplus, dt)
+            t += dt
+        return VehicleState(state.t_s + dt_s, body, rpm, surplus, applied)
