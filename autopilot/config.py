@@ -14,6 +14,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from autopilot.errors import LinkError
+from autopilot.linkurl import parse_url
 from autopilot.typedyaml import Invalid, load_yaml_dataclass
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "delphin2.yaml"
@@ -209,6 +211,40 @@ class SimulatorParams:
 
 
 @dataclass(frozen=True)
+class ServiceParams:
+    """The onboard service: MAVLink identity and links, depth sensing, telemetry rates."""
+
+    system_id: int = field(metadata={"ge": 1, "le": 255})
+    component_id: int = field(metadata={"ge": 1, "le": 255})
+    vehicle_link: str
+    """The sensor/actuator board (autopilot-sitl listens on udpin:127.0.0.1:14560 by default)."""
+    gcs_links: tuple[str, ...]
+    """Ground-station links; udpout:127.0.0.1:14550 is where ground stations listen."""
+    surface_pressure_hpa: float | None = field(metadata=POSITIVE)
+    """Pressure at the surface; null: calibrate from the first samples at start (at the surface)."""
+    calibration_samples: int = field(metadata={"ge": 1, "le": 1000})
+    gravity_m_s2: float = field(metadata=POSITIVE)
+    max_depth_m: float = field(metadata=POSITIVE)
+    """The deepest set-point a mission may have (and the over-depth failsafe)."""
+    attitude_hz: float = field(metadata={"gt": 0.0, "le": 50.0})
+    """ATTITUDE to ground stations (wall clock)."""
+    position_hz: float = field(metadata={"gt": 0.0, "le": 50.0})
+    """GLOBAL_POSITION_INT and VFR_HUD to ground stations (wall clock)."""
+    gcs_max_datagrams_per_s: float = field(metadata=POSITIVE)
+    """What one ground-station peer may make the service parse; the rest is dropped."""
+    gcs_max_bytes_per_s: float = field(metadata=POSITIVE)
+
+    def validate(self) -> None:
+        for key, url in [("vehicle_link", self.vehicle_link)] + [
+            (f"gcs_links.{i}", u) for i, u in enumerate(self.gcs_links)
+        ]:
+            try:
+                parse_url(url)
+            except LinkError as exc:
+                raise Invalid(key, str(exc)) from None
+
+
+@dataclass(frozen=True)
 class VehicleConfig:
     """The whole of ``configs/delphin2.yaml``."""
 
@@ -217,6 +253,7 @@ class VehicleConfig:
     limits: Limits
     controller: ControllerParams
     simulator: SimulatorParams
+    service: ServiceParams
 
     def validate(self) -> None:
         # The thrust limits must be reachable by the thrusters at their rated speed.
@@ -231,6 +268,11 @@ class VehicleConfig:
             )
         if not math.isfinite(max_thrust):
             raise Invalid("thrusters", "eq. (3) constants give a non-finite thrust")
+        if self.service.max_depth_m > self.simulator.tank_depth_m:
+            raise Invalid(
+                "service.max_depth_m",
+                f"{self.service.max_depth_m} m is below the {self.simulator.tank_depth_m} m floor",
+            )
 
     def active_tuning(self) -> Tuning:
         return self.controller.tunings[self.controller.tuning]

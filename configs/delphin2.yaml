@@ -80,3 +80,17 @@ simulator:                   # the SITL vehicle (sitl/); the paper gives none of
     rpm_noise: 5.0           # assumed
     seed: 1                  # any fixed seed makes runs reproduce
   buoyancy_steps: []         # none by default; scenarios add e.g. {time_s: 200, change_n: -10}
+
+service:                     # the onboard daemon, `autopilot`
+  system_id: 1               # MAVLink system id of the vehicle
+  component_id: 1            # MAV_COMP_ID_AUTOPILOT1
+  vehicle_link: udpout:127.0.0.1:14560   # the board; autopilot-sitl listens here by default
+  gcs_links: [udpout:127.0.0.1:14550]    # where MAVProxy and QGroundControl listen
+  surface_pressure_hpa: null # null: calibrate at start from the first samples (at the surface)
+  calibration_samples: 10    # one second of pressure samples
+  gravity_m_s2: 9.80665      # standard gravity, for depth from pressure
+  max_depth_m: 3.8           # text section 4: a 4 m tank; keep 0.2 m off the floor
+  attitude_hz: 10.0          # ATTITUDE to ground stations
+  position_hz: 4.0           # GLOBAL_POSITION_INT and VFR_HUD to ground stations
+  gcs_max_datagrams_per_s: 500.0   # per ground-station peer; a flood beyond is dropped
+  gcs_max_bytes_per_s: 100000.0

@@ -1,22 +1,22 @@
 """``autopilot-sitl``: the simulated vehicle (default), the offline closed loop, and plots.
 
-    autopilot-sitl [run] [options]        the MAVLink SITL vehicle (sitl/endpoint.py)
-    autopilot-sitl simulate …             the offline closed loop (sitl/offline.py)
-    autopilot-sitl plot RUN.csv …         Figs. 4–6 from a run log (sitl/offline.py)
+autopilot-sitl [run] [options]        the MAVLink SITL vehicle (sitl/endpoint.py)
+autopilot-sitl simulate …             the offline closed loop (sitl/offline.py)
+autopilot-sitl plot RUN.csv …         Figs. 4–6 from a run log (sitl/offline.py)
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+
+from sitl import endpoint, offline
 
 SUBCOMMANDS = ("run", "simulate", "plot")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from sitl import endpoint, offline
-
     parser = argparse.ArgumentParser(prog="autopilot-sitl", description=__doc__.split("\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     endpoint.add_arguments(sub.add_parser("run", help="the MAVLink SITL vehicle (default)"))
@@ -30,9 +30,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args_list or args_list[0] not in (*SUBCOMMANDS, "-h", "--help"):
         args_list.insert(0, "run")
     args = build_parser().parse_args(args_list)
-    from sitl import endpoint, offline
-
-    handlers = {"run": endpoint.run, "simulate": offline.simulate, "plot": offline.plot}
+    handlers: dict[str, Callable[[argparse.Namespace], int]] = {
+        "run": endpoint.run,
+        "simulate": offline.simulate,
+        "plot": offline.plot,
+    }
     return handlers[args.command](args)
 
 

@@ -1,0 +1,207 @@
+"""A small ground station on pymavlink: what the demo, ``autopilot-mission`` and the tests speak.
+
+Blocking by design (it is a client tool, not the vehicle): each call waits for its answer with
+a timeout. It implements the ground-station side of the MAVLink command and mission protocols.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.core.mission import MissionItem
+from autopilot.errors import AutopilotError
+
+Message = Any
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = mavlink2.MAV_COMP_ID_MISSIONPLANNER
+ITEM_TIMEOUT_S = 1.5
+RETRIES = 5
+
+
+class GcsError(AutopilotError):
+    """The vehicle did not answer, or answered with an error."""
+
+
+class GroundStation:
+    """A MAVLink 2 ground station on one link (``udpin:127.0.0.1:0`` picks a free port)."""
+
+    def __init__(
+        self,
+        url: str = "udpin:127.0.0.1:0",
+        system_id: int = GCS_SYSTEM_ID,
+        component_id: int = GCS_COMPONENT_ID,
+        on_message: Callable[[Message], None] | None = None,
+    ) -> None:
+        self.conn = mavutil.mavlink_connection(
+            url, source_system=system_id, source_component=component_id, dialect="common"
+        )
+        self.conn.WIRE_PROTOCOL_VERSION = "2.0"
+        self.mav = self.conn.mav
+        self.target_system = 1
+        self.target_component = 1
+        self.on_message = on_message
+        self.statustexts: list[str] = []
+
+    @property
+    def port(self) -> int:
+        return int(self.conn.port.getsockname()[1])
+
+    def close(self) -> None:
+        self.conn.close()
+
+    # ---- receive -----------------------------------------------------------------------
+    def recv(self, timeout_s: float) -> Message | None:
+        msg = self.conn.recv_match(blocking=True, timeout=max(0.0, timeout_s))
+        if msg is None:
+            return None
+        if msg.get_type() == "STATUSTEXT":
+            self.statustexts.append(str(msg.text))
+        if self.on_message is not None:
+            self.on_message(msg)
+        return msg
+
+    def wait(
+        self,
+        types: str | Iterable[str],
+        timeout_s: float,
+        predicate: Callable[[Message], bool] | None = None,
+    ) -> Message | None:
+        wanted = {types} if isinstance(types, str) else set(types)
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            msg = self.recv(left)
+            if msg is None:
+                continue
+            if msg.get_type() in wanted and (predicate is None or predicate(msg)):
+                return msg
+        return None
+
+    def wait_heartbeat(self, timeout_s: float = 10.0) -> Message:
+        msg = self.wait("HEARTBEAT", timeout_s, lambda m: m.type == mavlink2.MAV_TYPE_SUBMARINE)
+        if msg is None:
+            raise GcsError(f"no vehicle heartbeat within {timeout_s} s")
+        self.target_system = msg.get_srcSystem()
+        self.target_component = msg.get_srcComponent()
+        return msg
+
+    def heartbeat(self) -> None:
+        self.mav.heartbeat_send(
+            mavlink2.MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE
+        )
+
+    # ---- commands ----------------------------------------------------------------------
+    def command(self, command: int, *params: float, timeout_s: float = 3.0) -> int:
+        """COMMAND_LONG with retries; returns the MAV_RESULT of its COMMAND_ACK."""
+        padded = [*params, *([0.0] * (7 - len(params)))]
+        for attempt in range(RETRIES):
+            self.mav.command_long_send(
+                self.target_system, self.target_component, command, attempt, *padded
+            )
+            ack = self.wait("COMMAND_ACK", timeout_s / RETRIES * 2, lambda m: m.command == command)
+            if ack is not None:
+                return int(ack.result)
+        raise GcsError(f"no COMMAND_ACK for command {command}")
+
+    def arm(self, arm: bool = True) -> int:
+        return self.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0)
+
+    def set_mode(self, custom_mode: int) -> int:
+        return self.command(
+            mavlink2.MAV_CMD_DO_SET_MODE,
+            float(mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED),
+            float(custom_mode),
+        )
+
+    def mission_start(self, first: int = 0) -> int:
+        return self.command(mavlink2.MAV_CMD_MISSION_START, float(first), 0.0)
+
+    # ---- missions ----------------------------------------------------------------------
+    def upload(self, items: tuple[MissionItem, ...], timeout_s: float = 10.0) -> int:
+        """The upload sequence of the mission protocol; returns the MAV_MISSION_RESULT."""
+        deadline = time.monotonic() + timeout_s
+        self.mav.mission_count_send(
+            self.target_system, self.target_component, len(items), mavlink2.MAV_MISSION_TYPE_MISSION
+        )
+        while time.monotonic() < deadline:
+            msg = self.wait(
+                ("MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"),
+                min(ITEM_TIMEOUT_S, deadline - time.monotonic()),
+            )
+            if msg is None:
+                continue
+            if msg.get_type() == "MISSION_ACK":
+                return int(msg.type)
+            if 0 <= msg.seq < len(items):
+                self._send_item(items[msg.seq])
+        raise GcsError("mission upload timed out")
+
+    def _send_item(self, item: MissionItem) -> None:
+        self.mav.mission_item_int_send(
+            self.target_system, self.target_component, item.seq, item.frame, item.command,
+            item.current, item.autocontinue, item.param1, item.param2, item.param3, item.param4,
+            item.x, item.y, item.z, item.mission_type,
+        )  # fmt: skip
+
+    def download(self, timeout_s: float = 10.0) -> tuple[MissionItem, ...]:
+        """The download sequence; returns the items as the vehicle stores them."""
+        self.mav.mission_request_list_send(
+            self.target_system, self.target_component, mavlink2.MAV_MISSION_TYPE_MISSION
+        )
+        count_msg = self.wait("MISSION_COUNT", timeout_s)
+        if count_msg is None:
+            raise GcsError("no MISSION_COUNT")
+        items: list[MissionItem] = []
+        for seq in range(int(count_msg.count)):
+            for _ in range(RETRIES):
+                self.mav.mission_request_int_send(
+                    self.target_system,
+                    self.target_component,
+                    seq,
+                    mavlink2.MAV_MISSION_TYPE_MISSION,
+                )
+                msg = self.wait("MISSION_ITEM_INT", ITEM_TIMEOUT_S, _has_seq(seq))
+                if msg is not None:
+                    items.append(
+                        MissionItem(
+                            msg.seq,
+                            msg.frame,
+                            msg.command,
+                            msg.current,
+                            msg.autocontinue,
+                            msg.param1,
+                            msg.param2,
+                            msg.param3,
+                            msg.param4,
+                            msg.x,
+                            msg.y,
+                            msg.z,
+                            msg.mission_type,
+                        )
+                    )
+                    break
+            else:
+                raise GcsError(f"no MISSION_ITEM_INT for item {seq}")
+        self.mav.mission_ack_send(
+            self.target_system, self.target_component, mavlink2.MAV_MISSION_ACCEPTED,
+            mavlink2.MAV_MISSION_TYPE_MISSION,
+        )  # fmt: skip
+        return tuple(items)
+
+    def clear(self, timeout_s: float = 5.0) -> int:
+        self.mav.mission_clear_all_send(
+            self.target_system, self.target_component, mavlink2.MAV_MISSION_TYPE_MISSION
+        )
+        ack = self.wait("MISSION_ACK", timeout_s)
+        if ack is None:
+            raise GcsError("no MISSION_ACK to MISSION_CLEAR_ALL")
+        return int(ack.type)
+
+
+def _has_seq(seq: int) -> Callable[[Message], bool]:
+    return lambda msg: bool(msg.seq == seq)

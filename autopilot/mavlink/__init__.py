@@ -1,0 +1,1 @@
+"""The MAVLink edge: links, telemetry logs and the protocol servers (missions, parameters)."""

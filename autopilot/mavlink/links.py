@@ -1,0 +1,338 @@
+"""MAVLink 2 links on asyncio transports: URLs as pymavlink and MAVProxy users write them.
+
+    udpin:HOST:PORT    bind HOST:PORT; talk to every peer that sends to it (PORT 0: any free port)
+    udpout:HOST:PORT   send to HOST:PORT from an ephemeral port; also answer whoever replies
+    tcp:HOST:PORT      connect to a TCP server, reconnecting while the link is open
+    tcpin:HOST:PORT    accept TCP clients on HOST:PORT
+
+Each peer (UDP source address or TCP connection) gets its own pymavlink parser, so a stream from
+one cannot corrupt another's framing. Received bytes are fed to ``parse_buffer`` from the
+transport callbacks: there is no blocking receive and no polling. A link may bound what one
+peer can make it parse (``RateLimit``), so that a flood costs a counter, not control time.
+Every frame sent and received can be recorded in a telemetry log (:mod:`autopilot.mavlink.tlog`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.errors import LinkError
+from autopilot.linkurl import LinkUrl, parse_url
+from autopilot.mavlink import dialect  # noqa: F401 - registers messages pymavlink lacks
+from autopilot.mavlink.tlog import TlogWriter
+
+log = logging.getLogger(__name__)
+
+Message = Any
+"""A pymavlink MAVLink_message (pymavlink ships no type information)."""
+
+PEER_EXPIRY_S = 30.0
+"""A UDP peer not heard from for this long is forgotten (the udpout target never is)."""
+MAX_PEERS = 16
+
+
+@dataclass
+class RateLimit:
+    """A token bucket per peer: at most ``datagrams_per_s`` and ``bytes_per_s`` sustained."""
+
+    datagrams_per_s: float
+    bytes_per_s: float
+    burst_s: float = 1.0
+
+
+@dataclass
+class LinkStats:
+    rx_bytes: int = 0
+    rx_messages: int = 0
+    rx_dropped: int = 0
+    """Datagrams or chunks dropped by the rate limit or the peer limit."""
+    rx_errors: int = 0
+    """Frames that failed to parse (bad CRC, bad length, unknown id, bad signature…)."""
+    tx_messages: int = 0
+    tx_errors: int = 0
+
+
+@dataclass
+class Peer:
+    """One remote end of a link: its address, its parser, and what it is allowed to send."""
+
+    address: Any
+    decoder: mavlink2.MAVLink
+    last_heard: float = 0.0
+    tokens_datagrams: float = 0.0
+    tokens_bytes: float = 0.0
+    refilled_at: float = 0.0
+    system_id: int | None = None
+    component_id: int | None = None
+    stream: asyncio.Transport | None = field(default=None, repr=False)
+    """The TCP connection of a stream peer; None for a UDP peer."""
+
+    def admit(self, size: int, now: float, limit: RateLimit | None) -> bool:
+        if limit is None:
+            return True
+        elapsed = max(0.0, now - self.refilled_at)
+        self.refilled_at = now
+        self.tokens_datagrams = min(
+            limit.datagrams_per_s * limit.burst_s,
+            self.tokens_datagrams + elapsed * limit.datagrams_per_s,
+        )
+        self.tokens_bytes = min(
+            limit.bytes_per_s * limit.burst_s, self.tokens_bytes + elapsed * limit.bytes_per_s
+        )
+        if self.tokens_datagrams < 1.0 or self.tokens_bytes < size:
+            return False
+        self.tokens_datagrams -= 1.0
+        self.tokens_bytes -= size
+        return True
+
+
+MessageHandler = Callable[["Link", Peer, Message], None]
+
+
+class Link:
+    """One MAVLink link. ``on_message(link, peer, msg)`` is called for every good message."""
+
+    def __init__(
+        self,
+        name: str,
+        url: str | LinkUrl,
+        system_id: int,
+        component_id: int,
+        on_message: MessageHandler,
+        tlog: TlogWriter | None = None,
+        rate_limit: RateLimit | None = None,
+        clock: Callable[[], float] | None = None,
+    ) -> None:
+        self.name = name
+        self.url = url if isinstance(url, LinkUrl) else parse_url(url)
+        self.system_id = system_id
+        self.component_id = component_id
+        self.on_message = on_message
+        self.tlog = tlog
+        self.rate_limit = rate_limit
+        self.stats = LinkStats()
+        self.encoder = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.peers: dict[Any, Peer] = {}
+        self._clock = clock
+        self._transport: asyncio.DatagramTransport | None = None
+        self._server: asyncio.base_events.Server | None = None
+        self._reconnect: asyncio.Task[None] | None = None
+        self._target: tuple[str, int] | None = None
+        self._closed = False
+
+    # ---- set-up -------------------------------------------------------------------------
+    def now(self) -> float:
+        return self._clock() if self._clock is not None else asyncio.get_running_loop().time()
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        url = self.url
+        try:
+            if url.kind == "udpin":
+                transport, _ = await loop.create_datagram_endpoint(
+                    lambda: _DatagramProtocol(self), local_addr=(url.host, url.port)
+                )
+                self._transport = transport
+            elif url.kind == "udpout":
+                self._target = (url.host, url.port)
+                transport, _ = await loop.create_datagram_endpoint(
+                    lambda: _DatagramProtocol(self), local_addr=("0.0.0.0", 0)
+                )
+                self._transport = transport
+                self._peer(self._target)
+            elif url.kind == "tcpin":
+                self._server = await loop.create_server(
+                    lambda: _StreamProtocol(self), url.host, url.port
+                )
+            else:  # tcp client
+                self._reconnect = asyncio.create_task(
+                    self._keep_connected(), name=f"{self.name}-tcp"
+                )
+        except OSError as exc:
+            raise LinkError(f"{self.name} link {url}: {exc.strerror or exc}") from exc
+        log.info("%s link open on %s (local %s)", self.name, url, self.local_address)
+
+    async def _keep_connected(self) -> None:
+        loop = asyncio.get_running_loop()
+        while not self._closed:
+            try:
+                _transport, protocol = await loop.create_connection(
+                    lambda: _StreamProtocol(self), self.url.host, self.url.port
+                )
+            except OSError as exc:
+                log.debug("%s link: connect to %s failed: %s", self.name, self.url, exc)
+                await asyncio.sleep(1.0)
+                continue
+            await protocol.closed
+            if not self._closed:
+                await asyncio.sleep(0.5)
+
+    @property
+    def local_address(self) -> tuple[str, int] | None:
+        if self._transport is not None:
+            address = self._transport.get_extra_info("sockname")
+            return (address[0], address[1]) if address else None
+        if self._server is not None and self._server.sockets:
+            address = self._server.sockets[0].getsockname()
+            return (address[0], address[1])
+        return None
+
+    async def aclose(self) -> None:
+        """Close the sockets and stop reconnecting; safe to call twice."""
+        self._closed = True
+        if self._transport is not None:
+            self._transport.close()
+        if self._server is not None:
+            self._server.close()
+        for peer in self.peers.values():
+            if peer.stream is not None:
+                peer.stream.close()
+        self.peers.clear()
+        if self._reconnect is not None:
+            self._reconnect.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._reconnect
+            self._reconnect = None
+
+    # ---- peers --------------------------------------------------------------------------
+    def _peer(self, address: Any, stream: asyncio.Transport | None = None) -> Peer | None:
+        peer = self.peers.get(address)
+        if peer is not None:
+            return peer
+        if len(self.peers) >= MAX_PEERS:
+            self._expire()
+            if len(self.peers) >= MAX_PEERS:
+                return None
+        decoder = mavlink2.MAVLink(None, srcSystem=self.system_id, srcComponent=self.component_id)
+        decoder.robust_parsing = True
+        now = self.now()
+        peer = Peer(address, decoder, last_heard=now, refilled_at=now, stream=stream)
+        if self.rate_limit is not None:
+            peer.tokens_datagrams = self.rate_limit.datagrams_per_s * self.rate_limit.burst_s
+            peer.tokens_bytes = self.rate_limit.bytes_per_s * self.rate_limit.burst_s
+        self.peers[address] = peer
+        return peer
+
+    def _expire(self) -> None:
+        cutoff = self.now() - PEER_EXPIRY_S
+        for address in [a for a, p in self.peers.items() if p.last_heard < cutoff]:
+            if address != self._target and self.peers[address].stream is None:
+                del self.peers[address]
+
+    def forget(self, address: Any) -> None:
+        self.peers.pop(address, None)
+
+    # ---- receive ------------------------------------------------------------------------
+    def feed(self, peer: Peer, data: bytes) -> None:
+        """Parse bytes from one peer and hand every good message to ``on_message``."""
+        now = self.now()
+        if not peer.admit(len(data), now, self.rate_limit):
+            self.stats.rx_dropped += 1
+            return
+        peer.last_heard = now
+        self.stats.rx_bytes += len(data)
+        try:
+            messages = peer.decoder.parse_buffer(data) or []
+        except Exception:  # pymavlink raises a variety of errors on hostile input
+            self.stats.rx_errors += 1
+            peer.decoder.buf = bytearray()
+            peer.decoder.buf_index = 0
+            peer.decoder.expected_length = mavlink2.HEADER_LEN_V1 + 2
+            return
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                self.stats.rx_errors += 1
+                continue
+            self.stats.rx_messages += 1
+            peer.system_id = msg.get_srcSystem()
+            peer.component_id = msg.get_srcComponent()
+            if self.tlog is not None:
+                self.tlog.write(msg.get_msgbuf())
+            try:
+                self.on_message(self, peer, msg)
+            except Exception:
+                log.exception("%s link: handler failed on %s", self.name, msg.get_type())
+
+    # ---- send ---------------------------------------------------------------------------
+    def encode(self, msg: Message) -> bytes:
+        buf: bytes = msg.pack(self.encoder)
+        self.encoder.seq = (self.encoder.seq + 1) % 256
+        self.encoder.total_packets_sent += 1
+        self.encoder.total_bytes_sent += len(buf)
+        return buf
+
+    def send(self, msg: Message, peer: Peer | None = None) -> None:
+        """Send to one peer, or to every known peer (and the udpout target) when None."""
+        try:
+            buf = self.encode(msg)
+        except Exception:
+            self.stats.tx_errors += 1
+            log.exception("%s link: cannot encode %s", self.name, msg.get_type())
+            return
+        if self.tlog is not None:
+            self.tlog.write(buf)
+        targets = [peer] if peer is not None else list(self.peers.values())
+        for target in targets:
+            self._write(target, buf)
+        self.stats.tx_messages += 1
+
+    def _write(self, peer: Peer, buf: bytes) -> None:
+        try:
+            if peer.stream is not None:
+                peer.stream.write(buf)
+            elif self._transport is not None:
+                self._transport.sendto(buf, peer.address)
+        except OSError:
+            self.stats.tx_errors += 1
+
+    @property
+    def has_peers(self) -> bool:
+        return bool(self.peers)
+
+
+class _DatagramProtocol(asyncio.DatagramProtocol):
+    def __init__(self, link: Link) -> None:
+        self.link = link
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        peer = self.link._peer(addr)
+        if peer is None:
+            self.link.stats.rx_dropped += 1
+            return
+        self.link.feed(peer, data)
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable when the other end is not up yet: harmless, keep going.
+        self.link.stats.tx_errors += 1
+
+
+class _StreamProtocol(asyncio.Protocol):
+    def __init__(self, link: Link) -> None:
+        self.link = link
+        self.peer: Peer | None = None
+        self.closed: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        if not isinstance(transport, asyncio.Transport):
+            return
+        address = transport.get_extra_info("peername")
+        self.peer = self.link._peer(address, stream=transport)
+        if self.peer is None:
+            transport.close()
+
+    def data_received(self, data: bytes) -> None:
+        if self.peer is not None:
+            self.link.feed(self.peer, data)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if self.peer is not None:
+            self.link.forget(self.peer.address)
+        if not self.closed.done():
+            self.closed.set_result(None)

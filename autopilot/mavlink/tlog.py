@@ -1,0 +1,71 @@
+"""Telemetry logs as MAVProxy writes them: per frame an 8-byte big-endian µs stamp, then the frame.
+
+Writes go through a buffered file and are flushed periodically and at close, so a clean stop
+never leaves a partial frame. A write error (full disk, directory gone) is reported once and
+disables the log: telemetry logging must never stop the control loop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import struct
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import BinaryIO
+
+log = logging.getLogger(__name__)
+
+_STAMP = struct.Struct(">Q")
+
+
+class TlogWriter:
+    """Append MAVLink frames with wall-clock timestamps; never raises on I/O errors."""
+
+    def __init__(self, path: str | Path, clock: Callable[[], float] = time.time) -> None:
+        self.path = Path(path)
+        self._clock = clock
+        self._file: BinaryIO | None = None
+        self.failed: str | None = None
+        self.frames = 0
+        try:
+            self._file = open(self.path, "ab")  # noqa: SIM115 - closed in close()
+        except OSError as exc:
+            self._fail(exc)
+
+    def _fail(self, exc: OSError) -> None:
+        self.failed = f"{self.path}: {exc.strerror or exc}"
+        log.error("telemetry log disabled: %s", self.failed)
+        if self._file is not None:
+            with contextlib.suppress(OSError):
+                self._file.close()
+        self._file = None
+
+    def write(self, frame: bytes) -> None:
+        if self._file is None:
+            return
+        try:
+            self._file.write(_STAMP.pack(int(self._clock() * 1e6)) + bytes(frame))
+            self.frames += 1
+        except OSError as exc:
+            self._fail(exc)
+
+    def flush(self) -> None:
+        if self._file is None:
+            return
+        try:
+            self._file.flush()
+        except OSError as exc:
+            self._fail(exc)
+
+    def close(self) -> None:
+        if self._file is None:
+            return
+        try:
+            self._file.flush()
+            self._file.close()
+        except OSError as exc:
+            self.failed = f"{self.path}: {exc.strerror or exc}"
+            log.error("telemetry log close failed: %s", self.failed)
+        self._file = None

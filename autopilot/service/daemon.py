@@ -1,0 +1,613 @@
+"""The onboard service: board link → observer and MPC → board, with ground stations alongside.
+
+Control follows sensor time. The board sends ATTITUDE and SCALED_PRESSURE2 stamped with its
+``time_boot_ms``; when a pressure sample at or after the next sample instant arrives, one
+control sample runs, synchronously, inside the link's receive callback: depth from pressure,
+mission sequencing, the controller step (observer (19), QP, eq. (3)), and one
+SET_ACTUATOR_CONTROL_TARGET back to the board with ``time_usec`` naming the sample it answers.
+So the same code runs against a real board in real time and against the lockstep SITL as fast
+as it can go. Ground-station traffic and periodic telemetry run on wall-clock timers beside it.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot import __version__
+from autopilot.aio import serve_until
+from autopilot.config import VehicleConfig
+from autopilot.core.controller import Controller, ControllerState, StepResult
+from autopilot.core.mission import MissionItem, Progress, Setpoint, advance, setpoints, target
+from autopilot.core.modes import Decision, Mode, can_arm, can_enter
+from autopilot.core.sensing import depth_from_pressure
+from autopilot.mavlink.links import Link, Message, Peer, RateLimit
+from autopilot.mavlink.tlog import TlogWriter
+from autopilot.runlog import RunLogWriter, Sample
+from autopilot.service import telemetry
+from autopilot.service.telemetry import Snapshot
+
+log = logging.getLogger(__name__)
+
+FORCE_ARM_MAGIC = 21196
+_MAJOR, _MINOR, _PATCH = (int(x) for x in __version__.split(".")[:3])
+SOFTWARE_VERSION = (_MAJOR, _MINOR, _PATCH)
+LOG_FLUSH_S = 1.0
+SAFE_STOP_REPEATS = 3
+
+
+@dataclass
+class SensorState:
+    """The latest board data, in the board's time."""
+
+    pressure_ms: int | None = None
+    attitude_ms: int | None = None
+    pitch_rad: float = 0.0
+    pitch_rate_rad_s: float = 0.0
+    depth_m: float = math.nan
+    rpm: tuple[float, float] = (0.0, 0.0)
+    true_depth_m: float = math.nan
+    true_pitch_rad: float = math.nan
+
+
+class Autopilot:
+    """The service: owns the links, the controller, the mission, the logs."""
+
+    def __init__(
+        self,
+        config: VehicleConfig,
+        vehicle_url: str | None = None,
+        gcs_urls: tuple[str, ...] | None = None,
+        log_dir: Path | None = None,
+        state_dir: Path | None = None,
+    ) -> None:
+        self.config = config
+        svc = config.service
+        self.system_id = svc.system_id
+        self.component_id = svc.component_id
+        self.vehicle_link = Link(
+            "vehicle", vehicle_url or svc.vehicle_link, svc.system_id, svc.component_id,
+            self._on_vehicle_message,
+        )  # fmt: skip
+        limit = RateLimit(svc.gcs_max_datagrams_per_s, svc.gcs_max_bytes_per_s)
+        self.gcs_links = [
+            Link(
+                f"gcs{i}",
+                url,
+                svc.system_id,
+                svc.component_id,
+                self._on_gcs_message,
+                rate_limit=limit,
+            )
+            for i, url in enumerate(gcs_urls if gcs_urls is not None else svc.gcs_links)
+        ]
+        self.log_dir = log_dir
+        self.state_dir = state_dir
+        self.controller = Controller(config)
+        self.ctrl_state: ControllerState | None = None
+        self.sensors = SensorState()
+        self.surface_hpa = svc.surface_pressure_hpa
+        self._calibration: list[float] = []
+        self.h_ms = round(config.controller.sample_time_s * 1000.0)
+        self.next_sample_ms: int | None = None
+        self.samples = 0
+        self.armed = False
+        self.mode = Mode.STANDBY
+        self.hold_depth_m = 0.0
+        self.mission: tuple[MissionItem, ...] = ()
+        self.plan: tuple[Setpoint, ...] = ()
+        self.progress = Progress()
+        self.mission_running = False
+        self.last_result: StepResult | None = None
+        self.u_applied = np.zeros(2)
+        self.failsafe: str | None = None
+        self.board: Peer | None = None
+        self.boot = time.monotonic()
+        self._statustext_id = 0
+        self.runlog: RunLogWriter | None = None
+        self._runlog_file: Any = None
+        self.tlog: TlogWriter | None = None
+        self.ready = asyncio.Event()
+        self.on_sample: Callable[[Sample], None] | None = None
+
+    # ---- lifecycle ---------------------------------------------------------------------
+    def time_boot_ms(self) -> int:
+        return int((time.monotonic() - self.boot) * 1000.0) & 0xFFFFFFFF
+
+    def _open_logs(self) -> None:
+        if self.log_dir is None:
+            return
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        try:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
+            path = self.log_dir / f"run-{stamp}.csv"
+            self._runlog_file = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115
+            self.runlog = RunLogWriter(self._runlog_file)
+        except OSError as exc:
+            log.error("run log disabled: %s: %s", self.log_dir, exc.strerror or exc)
+            self.runlog = None
+        self.tlog = TlogWriter(self.log_dir / f"flight-{stamp}.tlog")
+        if self.tlog.failed is None:
+            for link in (self.vehicle_link, *self.gcs_links):
+                link.tlog = self.tlog
+        log.info("logs in %s", self.log_dir)
+
+    def _close_logs(self) -> None:
+        if self._runlog_file is not None:
+            try:
+                self._runlog_file.close()
+            except OSError as exc:
+                log.error("run log close failed: %s", exc)
+        if self.tlog is not None:
+            self.tlog.close()
+
+    def _flush_logs(self) -> None:
+        if self._runlog_file is not None:
+            try:
+                self._runlog_file.flush()
+            except OSError as exc:
+                log.error("run log disabled: %s", exc.strerror or exc)
+                self._runlog_file = None
+                self.runlog = None
+        if self.tlog is not None:
+            self.tlog.flush()
+
+    async def run(self, stop: asyncio.Event) -> None:
+        """Open links and logs, serve until ``stop`` is set, then stop the thrusters and close."""
+        self._open_logs()
+        try:
+            await self.vehicle_link.open()
+            for link in self.gcs_links:
+                await link.open()
+            svc = self.config.service
+            await serve_until(
+                stop,
+                self._every(1.0, self._send_heartbeats),
+                self._every(1.0 / svc.attitude_hz, self._send_attitude),
+                self._every(1.0 / svc.position_hz, self._send_position),
+                self._every(1.0, self._send_status),
+                self._every(LOG_FLUSH_S, self._flush_logs),
+            )
+        finally:
+            self._safe_stop()
+            self._close_logs()
+            for link in (self.vehicle_link, *self.gcs_links):
+                await link.aclose()
+            log.info("stopped after %d control samples", self.samples)
+
+    async def _every(self, period_s: float, action: Callable[[], None]) -> None:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time()
+        while True:
+            try:
+                action()
+            except Exception:
+                log.exception("periodic %s failed", getattr(action, "__name__", action))
+            deadline += period_s
+            now = loop.time()
+            deadline = max(deadline, now)
+            await asyncio.sleep(deadline - now)
+
+    def _safe_stop(self) -> None:
+        """Thrusters off on the way out: the vehicle is positively buoyant and rises."""
+        if self.board is None:
+            return
+        for _ in range(SAFE_STOP_REPEATS):
+            self._send_command(self.sensors.pressure_ms or 0, np.zeros(2))
+
+    # ---- board -------------------------------------------------------------------------
+    def _on_vehicle_message(self, link: Link, peer: Peer, msg: Message) -> None:
+        kind = msg.get_type()
+        if kind == "SCALED_PRESSURE2":
+            self.board = peer
+            self._on_pressure(int(msg.time_boot_ms), float(msg.press_abs))
+        elif kind == "ATTITUDE":
+            self.sensors.attitude_ms = int(msg.time_boot_ms)
+            self.sensors.pitch_rad = float(msg.pitch)
+            self.sensors.pitch_rate_rad_s = float(msg.pitchspeed)
+        elif kind == "ESC_STATUS":
+            self.sensors.rpm = (float(msg.rpm[0]), float(msg.rpm[1]))
+        elif kind == "SIM_STATE":  # simulator truth: logged, never used for control
+            self.sensors.true_depth_m = -float(msg.alt)
+            self.sensors.true_pitch_rad = float(msg.pitch)
+
+    def _on_pressure(self, t_ms: int, press_hpa: float) -> None:
+        if self.sensors.pressure_ms is not None and t_ms + 1000 < self.sensors.pressure_ms:
+            log.warning(
+                "board time went back from %d to %d ms: board restarted",
+                self.sensors.pressure_ms,
+                t_ms,
+            )
+            self.next_sample_ms = None
+        self.sensors.pressure_ms = t_ms
+        if self.surface_hpa is None:
+            self._calibrate(press_hpa)
+            self._send_command(t_ms, np.zeros(2))
+            return
+        svc = self.config.service
+        self.sensors.depth_m = depth_from_pressure(
+            press_hpa, self.surface_hpa, self.config.vehicle.rho_kg_m3, svc.gravity_m_s2
+        )
+        if self.next_sample_ms is not None and t_ms < self.next_sample_ms - self.h_ms // 2:
+            return  # the board samples faster than the controller: wait for the next instant
+        self.next_sample_ms = t_ms + self.h_ms
+        self._control_sample(t_ms)
+
+    def _calibrate(self, press_hpa: float) -> None:
+        if math.isfinite(press_hpa) and press_hpa > 0:
+            self._calibration.append(press_hpa)
+        if len(self._calibration) >= self.config.service.calibration_samples:
+            self.surface_hpa = float(np.mean(self._calibration))
+            self.statustext(
+                mavlink2.MAV_SEVERITY_INFO, f"surface pressure {self.surface_hpa:.2f} hPa"
+            )
+
+    def _control_sample(self, t_ms: int) -> None:
+        y = np.array([self.sensors.depth_m, self.sensors.pitch_rad])
+        if self.ctrl_state is None:
+            self.ctrl_state = self.controller.start(y)
+            self.ready.set()
+        reference: Setpoint | None = None
+        if self.armed and self.mode is Mode.AUTO and self.mission_running:
+            reference = self._advance_mission(y[0], t_ms / 1000.0)
+        elif self.armed and self.mode is Mode.DEPTH_HOLD:
+            reference = Setpoint(-1, self.hold_depth_m, 0.0, 0.0)
+        if reference is not None:
+            started = time.perf_counter()
+            result, self.ctrl_state = self.controller.step(
+                self.ctrl_state, y, np.array([reference.depth_m, reference.pitch_rad])
+            )
+            step_us = (time.perf_counter() - started) * 1e6
+            u = result.u_n
+            self.last_result = result
+        else:
+            u = self._uncontrolled_thrust()
+            self.ctrl_state = self.controller.applied(self.ctrl_state, u, y)
+            result, step_us = None, math.nan
+        self.u_applied = u
+        self._send_command(t_ms, u)
+        self.samples += 1
+        self._log_sample(t_ms, y, reference, u, result, step_us)
+
+    def _uncontrolled_thrust(self) -> np.ndarray:
+        """SURFACE: slew to the minimum thrust at the rate limit; otherwise thrusters stopped."""
+        if self.armed and self.mode is Mode.SURFACE:
+            safe = np.asarray(self.config.limits.u_min_n, dtype=float)
+            return self.u_applied + self.controller.mpc.clip_move(
+                safe - self.u_applied, self.u_applied
+            )
+        return np.zeros(2)
+
+    def _advance_mission(self, depth_m: float, t_s: float) -> Setpoint | None:
+        before = self.progress
+        self.progress, reached = advance(self.plan, self.progress, depth_m, t_s)
+        if reached is not None:
+            self._broadcast(mavlink2.MAVLink_mission_item_reached_message(reached.seq))
+            self.statustext(
+                mavlink2.MAV_SEVERITY_INFO, f"reached item {reached.seq}: {reached.depth_m:.2f} m"
+            )
+        if self.progress.complete and not before.complete:
+            self.statustext(mavlink2.MAV_SEVERITY_NOTICE, "mission complete: holding depth")
+        elif self.progress.index != before.index:
+            nxt = target(self.plan, self.progress)
+            if nxt is not None:
+                self.statustext(mavlink2.MAV_SEVERITY_INFO, f"item {nxt.seq}: {nxt.depth_m:.2f} m")
+        return target(self.plan, self.progress)
+
+    def _send_command(self, t_ms: int, u_n: np.ndarray) -> None:
+        rpm = self.controller.thrust_map.rpm_pair(u_n)
+        command = self.controller.thrust_map.command(rpm)
+        controls = [float(command[0]), float(command[1]), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+        peer = self.board
+        msg = mavlink2.MAVLink_set_actuator_control_target_message(
+            t_ms * 1000,
+            0,
+            peer.system_id if peer is not None and peer.system_id is not None else 0,
+            peer.component_id if peer is not None and peer.component_id is not None else 0,
+            controls,
+        )
+        self.vehicle_link.send(msg, peer)
+
+    def _log_sample(
+        self,
+        t_ms: int,
+        y: np.ndarray,
+        reference: Setpoint | None,
+        u: np.ndarray,
+        result: StepResult | None,
+        step_us: float,
+    ) -> None:
+        du = result.du_n if result is not None else np.zeros(2)
+        rpm = self.controller.thrust_map.rpm_pair(u)
+        sample = Sample(
+            t_s=t_ms / 1000.0,
+            depth_m=float(y[0]),
+            pitch_rad=float(y[1]),
+            depth_ref_m=reference.depth_m if reference is not None else math.nan,
+            pitch_ref_rad=reference.pitch_rad if reference is not None else math.nan,
+            u_front_n=float(u[0]),
+            u_rear_n=float(u[1]),
+            du_front_n=float(du[0]),
+            du_rear_n=float(du[1]),
+            rpm_front=float(rpm[0]),
+            rpm_rear=float(rpm[1]),
+            solve_us=result.plan.solve_time_s * 1e6 if result is not None else math.nan,
+            solver_status=result.plan.status if result is not None else "idle",
+            mission_seq=reference.seq if reference is not None else -1,
+            iterations=result.plan.iterations if result is not None else 0,
+            step_us=step_us,
+            mode=self.mode.name if self.armed else "DISARMED",
+            true_depth_m=self.sensors.true_depth_m,
+            true_pitch_rad=self.sensors.true_pitch_rad,
+        )
+        if self.runlog is not None:
+            try:
+                self.runlog.write(sample)
+            except OSError as exc:
+                log.error("run log disabled: %s", exc.strerror or exc)
+                self.runlog = None
+        if self.on_sample is not None:
+            self.on_sample(sample)
+
+    # ---- ground stations ---------------------------------------------------------------
+    def _broadcast(self, msg: Message) -> None:
+        for link in self.gcs_links:
+            link.send(msg)
+
+    def statustext(self, severity: int, text: str) -> None:
+        level = logging.WARNING if severity <= mavlink2.MAV_SEVERITY_WARNING else logging.INFO
+        log.log(level, "%s", text)
+        self._statustext_id = self._statustext_id % 255 + 1
+        for msg in telemetry.statustext_chunks(severity, text, self._statustext_id):
+            self._broadcast(msg)
+
+    def snapshot(self) -> Snapshot:
+        if self.failsafe is not None:
+            status = mavlink2.MAV_STATE_CRITICAL
+        elif self.armed:
+            status = mavlink2.MAV_STATE_ACTIVE
+        elif self.surface_hpa is None or self.ctrl_state is None:
+            status = mavlink2.MAV_STATE_BOOT
+        else:
+            status = mavlink2.MAV_STATE_STANDBY
+        heave = 0.0
+        if self.ctrl_state is not None:
+            heave = float(self.ctrl_state.estimate[0]) / self.config.controller.sample_time_s
+        depth = self.sensors.depth_m if math.isfinite(self.sensors.depth_m) else 0.0
+        return Snapshot(
+            time_boot_ms=self.time_boot_ms(),
+            armed=self.armed,
+            mode=self.mode,
+            system_status=status,
+            depth_m=depth,
+            heave_m_s=heave,
+            pitch_rad=self.sensors.pitch_rad,
+            pitch_rate_rad_s=self.sensors.pitch_rate_rad_s,
+            thrust_n=(float(self.u_applied[0]), float(self.u_applied[1])),
+            max_thrust_n=max(self.config.limits.u_max_n),
+            sensors_healthy=self.sensors.pressure_ms is not None,
+        )
+
+    def _send_heartbeats(self) -> None:
+        snap = self.snapshot()
+        self._broadcast(telemetry.heartbeat(snap))
+        # The board learns where the autopilot is from this (a udpout link to a udpin board).
+        self.vehicle_link.send(telemetry.heartbeat(snap), self.board)
+
+    def _send_attitude(self) -> None:
+        self._broadcast(telemetry.attitude(self.snapshot()))
+
+    def _send_position(self) -> None:
+        snap = self.snapshot()
+        self._broadcast(telemetry.global_position(snap))
+        self._broadcast(telemetry.vfr_hud(snap))
+
+    def _send_status(self) -> None:
+        self._broadcast(telemetry.sys_status(self.snapshot(), 0))
+        self._broadcast(self.mission_current())
+
+    def mission_current(self) -> Message:
+        total = len(self.mission)
+        if total == 0:
+            state = mavlink2.MISSION_STATE_NO_MISSION
+        elif self.progress.complete:
+            state = mavlink2.MISSION_STATE_COMPLETE
+        elif self.mission_running and self.mode is Mode.AUTO:
+            state = mavlink2.MISSION_STATE_ACTIVE if self.armed else mavlink2.MISSION_STATE_PAUSED
+        else:
+            state = mavlink2.MISSION_STATE_NOT_STARTED
+        current = target(self.plan, self.progress)
+        seq = current.seq if current is not None else 0
+        return mavlink2.MAVLink_mission_current_message(seq, total, state, 0)
+
+    def _on_gcs_message(self, link: Link, peer: Peer, msg: Message) -> None:
+        kind = msg.get_type()
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self._on_command(link, peer, msg)
+        elif kind == "SET_MODE" and msg.target_system in (0, self.system_id):
+            decision = self.set_mode(int(msg.custom_mode))
+            self._ack(link, peer, mavlink2.MAV_CMD_DO_SET_MODE, decision)
+
+    def _targets_us(self, msg: Message) -> bool:
+        return msg.target_system in (0, self.system_id) and msg.target_component in (
+            0,
+            self.component_id,
+        )
+
+    def _on_command(self, link: Link, peer: Peer, msg: Message) -> None:
+        if not self._targets_us(msg):
+            return
+        command = int(msg.command)
+        params = [float(getattr(msg, f"param{i}")) for i in range(1, 5)]
+        if command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            decision = (
+                self.arm(params[0] == 1.0, force=params[1] == FORCE_ARM_MAGIC)
+                if params[0] in (0.0, 1.0)
+                else Decision(False, "arm: param1 must be 0 or 1")
+            )
+        elif command == mavlink2.MAV_CMD_DO_SET_MODE:
+            decision = (
+                self.set_mode(int(params[1]))
+                if int(params[0]) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                else Decision(False, "DO_SET_MODE needs a custom mode")
+            )
+        elif command == mavlink2.MAV_CMD_MISSION_START:
+            decision = self.mission_start(int(params[0]) if math.isfinite(params[0]) else 0)
+        elif command == mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE:
+            decision = self.change_depth(-params[0])
+        elif command in (
+            mavlink2.MAV_CMD_REQUEST_MESSAGE,
+            mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
+        ):
+            wanted = (
+                int(params[0])
+                if command == mavlink2.MAV_CMD_REQUEST_MESSAGE and math.isfinite(params[0])
+                else mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+            )
+            reply = self._requested_message(wanted)
+            if reply is None:
+                self._ack(
+                    link,
+                    peer,
+                    command,
+                    Decision(False, f"cannot send message {wanted}"),
+                    unsupported=True,
+                )
+                return
+            self._ack(link, peer, command, Decision(True, ""))
+            link.send(reply, peer)
+            return
+        else:
+            self._ack(link, peer, command, Decision(False, "unsupported"), unsupported=True)
+            return
+        self._ack(link, peer, command, decision)
+
+    def _ack(
+        self, link: Link, peer: Peer, command: int, decision: Decision, unsupported: bool = False
+    ) -> None:
+        if decision.accepted:
+            result = mavlink2.MAV_RESULT_ACCEPTED
+        elif unsupported:
+            result = mavlink2.MAV_RESULT_UNSUPPORTED
+        elif decision.temporary:
+            result = mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+        else:
+            result = mavlink2.MAV_RESULT_DENIED
+        link.send(
+            mavlink2.MAVLink_command_ack_message(
+                command, result, 0, 0, peer.system_id or 0, peer.component_id or 0
+            ),
+            peer,
+        )
+        if not decision.accepted and decision.reason and not unsupported:
+            self.statustext(mavlink2.MAV_SEVERITY_WARNING, decision.reason)
+
+    def _requested_message(self, msg_id: int) -> Message | None:
+        snap = self.snapshot()
+        builders: dict[int, Callable[[], Message]] = {
+            mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda: telemetry.autopilot_version(
+                self.system_id, SOFTWARE_VERSION
+            ),
+            mavlink2.MAVLINK_MSG_ID_HEARTBEAT: lambda: telemetry.heartbeat(snap),
+            mavlink2.MAVLINK_MSG_ID_ATTITUDE: lambda: telemetry.attitude(snap),
+            mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda: telemetry.global_position(snap),
+            mavlink2.MAVLINK_MSG_ID_VFR_HUD: lambda: telemetry.vfr_hud(snap),
+            mavlink2.MAVLINK_MSG_ID_SYS_STATUS: lambda: telemetry.sys_status(snap, 0),
+            mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
+        }
+        builder = builders.get(msg_id)
+        return builder() if builder is not None else None
+
+    # ---- requests --------------------------------------------------------------------------
+    def _ready_reason(self) -> str | None:
+        if self.surface_hpa is None:
+            return "surface pressure not calibrated yet"
+        if self.ctrl_state is None or self.sensors.pressure_ms is None:
+            return "no depth data from the board"
+        return None
+
+    def arm(self, arm: bool, force: bool = False) -> Decision:
+        if not arm:
+            was = self.armed
+            self.armed = False
+            self.mode = Mode.STANDBY
+            self.mission_running = False
+            if was:
+                self.statustext(mavlink2.MAV_SEVERITY_NOTICE, "disarmed")
+            return Decision(True, "disarmed")
+        if self.armed:
+            return Decision(True, "already armed")
+        reason = self._ready_reason()
+        decision = can_arm(reason is None, reason or "", None if force else self.failsafe)
+        if decision.accepted:
+            self.armed = True
+            self.statustext(mavlink2.MAV_SEVERITY_NOTICE, "armed")
+        return decision
+
+    def set_mode(self, custom_mode: int) -> Decision:
+        try:
+            mode = Mode(custom_mode)
+        except ValueError:
+            return Decision(False, f"unknown mode {custom_mode}")
+        decision = can_enter(mode, bool(self.plan), self.failsafe)
+        if not decision.accepted:
+            return decision
+        if mode is self.mode:
+            return decision
+        if mode is Mode.DEPTH_HOLD:
+            self.hold_depth_m = self._current_depth()
+        if mode is Mode.AUTO:
+            self.mission_running = True
+        self.mode = mode
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"mode {mode.name}")
+        return decision
+
+    def mission_start(self, first: int) -> Decision:
+        if not self.plan:
+            return Decision(False, "mission start refused: no mission stored", temporary=True)
+        indices = [i for i, sp in enumerate(self.plan) if sp.seq >= first]
+        if not indices:
+            return Decision(False, f"mission start refused: no item at or after {first}")
+        decision = can_enter(Mode.AUTO, True, self.failsafe)
+        if not decision.accepted:
+            return decision
+        self.progress = Progress(indices[0])
+        self.mission_running = True
+        if self.mode is not Mode.AUTO:
+            self.mode = Mode.AUTO
+        self.statustext(
+            mavlink2.MAV_SEVERITY_INFO, f"mission started at item {self.plan[indices[0]].seq}"
+        )
+        return Decision(True, "mission started")
+
+    def change_depth(self, depth_m: float) -> Decision:
+        if not (math.isfinite(depth_m) and 0.0 <= depth_m <= self.config.service.max_depth_m):
+            return Decision(
+                False, f"depth {depth_m} m outside 0..{self.config.service.max_depth_m} m"
+            )
+        self.hold_depth_m = depth_m
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"hold depth {depth_m:.2f} m")
+        return Decision(True, "hold depth set")
+
+    def _current_depth(self) -> float:
+        depth = self.sensors.depth_m
+        return (
+            min(max(depth, 0.0), self.config.service.max_depth_m) if math.isfinite(depth) else 0.0
+        )
+
+    def replace_mission(self, items: tuple[MissionItem, ...]) -> None:
+        """Install a newly accepted mission (not while AUTO flies one: the server denies that)."""
+        self.mission = items
+        self.plan = setpoints(items)
+        self.progress = Progress()
+        self.mission_running = False
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"mission of {len(items)} items stored")

@@ -1,0 +1,123 @@
+"""Builders of the MAVLink messages the service sends ground stations: pure functions of a snapshot.
+
+Depth is reported the way ArduSub does, so existing ground stations show it: altitude is
+negative depth (GLOBAL_POSITION_INT.relative_alt = −depth in mm, VFR_HUD.alt = −depth in m,
+climb = −heave rate).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.core.modes import Mode
+
+STATUSTEXT_LEN = 50
+UINT16_MAX = 65535
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """What the vehicle knows about itself at one moment, for telemetry."""
+
+    time_boot_ms: int
+    armed: bool
+    mode: Mode
+    system_status: int
+    depth_m: float
+    heave_m_s: float
+    pitch_rad: float
+    pitch_rate_rad_s: float
+    thrust_n: tuple[float, float]
+    max_thrust_n: float
+    sensors_healthy: bool
+
+
+def heartbeat(s: Snapshot) -> mavlink2.MAVLink_heartbeat_message:
+    base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if s.armed:
+        base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+    if s.mode in (Mode.DEPTH_HOLD, Mode.AUTO, Mode.SURFACE):
+        base |= mavlink2.MAV_MODE_FLAG_STABILIZE_ENABLED
+    if s.mode is Mode.AUTO:
+        base |= mavlink2.MAV_MODE_FLAG_AUTO_ENABLED
+    return mavlink2.MAVLink_heartbeat_message(
+        mavlink2.MAV_TYPE_SUBMARINE,
+        mavlink2.MAV_AUTOPILOT_GENERIC,
+        base,
+        int(s.mode),
+        s.system_status,
+        3,
+    )
+
+
+def attitude(s: Snapshot) -> mavlink2.MAVLink_attitude_message:
+    return mavlink2.MAVLink_attitude_message(
+        s.time_boot_ms, 0.0, s.pitch_rad, 0.0, 0.0, s.pitch_rate_rad_s, 0.0
+    )
+
+
+def global_position(s: Snapshot) -> mavlink2.MAVLink_global_position_int_message:
+    alt_mm = round(-s.depth_m * 1000.0)
+    vz_cm_s = round(max(-32767.0, min(32767.0, s.heave_m_s * 100.0)))
+    return mavlink2.MAVLink_global_position_int_message(
+        s.time_boot_ms, 0, 0, alt_mm, alt_mm, 0, 0, vz_cm_s, UINT16_MAX
+    )
+
+
+def vfr_hud(s: Snapshot) -> mavlink2.MAVLink_vfr_hud_message:
+    throttle = round(100.0 * max(s.thrust_n) / s.max_thrust_n) if s.max_thrust_n > 0 else 0
+    return mavlink2.MAVLink_vfr_hud_message(
+        0.0, 0.0, 0, max(0, min(100, throttle)), -s.depth_m, -s.heave_m_s
+    )
+
+
+def sys_status(s: Snapshot, load_permille: int) -> mavlink2.MAVLink_sys_status_message:
+    sensors = (
+        mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+        | mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+        | mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    )
+    health = sensors if s.sensors_healthy else mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    return mavlink2.MAVLink_sys_status_message(
+        sensors, sensors, health, max(0, min(1000, load_permille)), 0, -1, -1, 0, 0, 0, 0, 0, 0
+    )
+
+
+def statustext_chunks(
+    severity: int, text: str, chunk_id: int
+) -> list[mavlink2.MAVLink_statustext_message]:
+    """STATUSTEXT split into 50-byte chunks (MAVLink 2's id/chunk_seq), ASCII only."""
+    data = text.encode("ascii", "replace")
+    if len(data) <= STATUSTEXT_LEN:
+        return [mavlink2.MAVLink_statustext_message(severity, data, 0, 0)]
+    chunks = [data[i : i + STATUSTEXT_LEN] for i in range(0, len(data), STATUSTEXT_LEN)]
+    messages = [
+        mavlink2.MAVLink_statustext_message(severity, chunk, chunk_id, seq)
+        for seq, chunk in enumerate(chunks)
+    ]
+    if len(chunks[-1]) == STATUSTEXT_LEN:  # the spec ends a chunked text with a NUL
+        messages.append(mavlink2.MAVLink_statustext_message(severity, b"", chunk_id, len(chunks)))
+    return messages
+
+
+def autopilot_version(
+    system_id: int, software_version: tuple[int, int, int]
+) -> mavlink2.MAVLink_autopilot_version_message:
+    capabilities = (
+        mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
+        | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    )
+    major, minor, patch = software_version
+    flight_sw = (major << 24) | (minor << 16) | (patch << 8) | 255  # FIRMWARE_VERSION_TYPE_OFFICIAL
+    return mavlink2.MAVLink_autopilot_version_message(
+        capabilities, flight_sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, system_id, [0] * 18
+    )
+
+
+def finite_or(value: float, default: float) -> float:
+    return value if math.isfinite(value) else default

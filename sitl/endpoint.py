@@ -1,0 +1,251 @@
+"""The SITL vehicle process: the nonlinear Delphin2 behind the MAVLink a real board speaks.
+
+Out (MAVLink 2, to every peer that has sent it anything):
+  HEARTBEAT at 1 Hz (wall clock); ATTITUDE, SCALED_PRESSURE2 (press_abs, hPa) and ESC_STATUS
+  (rpm) at ``simulator.sensors.rate_hz`` of simulated time, stamped with the simulated
+  ``time_boot_ms``; SIM_STATE with the simulator's truth (as ArduPilot's SITL sends SIMSTATE),
+  which an autopilot may log but must not control on.
+In: SET_ACTUATOR_CONTROL_TARGET, controls[0] = front, controls[1] = rear, each the signed rpm
+  set-point divided by ``thrusters.max_rpm``; ``time_usec`` names the sample it answers.
+
+Clock modes:
+  real time  one sensor sample every 1/(rate·speed) wall seconds;
+  lockstep   simulated time advances one sample only when the command for the current sample
+             has arrived (time_usec ≥ the sample's stamp, or 0) or after ``--lockstep-timeout``
+             of wall time, so a run is deterministic and as fast as the controller allows.
+             Time does not start until a peer has been heard.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import contextlib
+import dataclasses
+import logging
+import math
+import signal
+import sys
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.aio import serve_until
+from autopilot.config import DEFAULT_CONFIG, BuoyancyStep, VehicleConfig, load_config
+from autopilot.errors import AutopilotError, ConfigError
+from autopilot.mavlink.dialect import MAVLink_esc_status_message
+from autopilot.mavlink.links import Link, Message, Peer
+from sitl.sensors import Sensors
+from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState
+
+log = logging.getLogger(__name__)
+
+DEFAULT_LINK = "udpin:127.0.0.1:14560"
+"""Paired with the autopilot's default vehicle link, udpout:127.0.0.1:14560."""
+BOARD_COMPONENT_ID = mavlink2.MAV_COMP_ID_PERIPHERAL
+
+
+def parse_buoyancy_step(text: str) -> BuoyancyStep:
+    """``T:DN`` — at T seconds the buoyancy surplus changes by DN newtons."""
+    try:
+        time_text, change_text = text.split(":")
+        step = BuoyancyStep(float(time_text), float(change_text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected TIME_S:CHANGE_N, got {text!r}") from None
+    if not (math.isfinite(step.time_s) and math.isfinite(step.change_n) and step.time_s >= 0):
+        raise argparse.ArgumentTypeError(f"bad buoyancy step {text!r}")
+    return step
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
+    parser.add_argument(
+        "--link", default=DEFAULT_LINK, help=f"MAVLink URL (default {DEFAULT_LINK})"
+    )
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", action="store_true", help="advance only on each command")
+    mode.add_argument("--realtime", action="store_true", help="real time (the default)")
+    parser.add_argument("--speed", type=float, default=1.0, help="real-time speed factor")
+    parser.add_argument(
+        "--lockstep-timeout", type=float, default=1.0, help="wall seconds to wait for a command"
+    )
+    parser.add_argument("--seed", type=int, help="sensor noise seed (default: from the config)")
+    parser.add_argument(
+        "--buoyancy-step",
+        type=parse_buoyancy_step,
+        action="append",
+        default=[],
+        metavar="T:DN",
+        help="at T s of simulated time change B − W by DN N (repeatable)",
+    )
+    parser.add_argument("--system-id", type=int, default=1)
+    parser.add_argument("--component-id", type=int, default=BOARD_COMPONENT_ID)
+    parser.add_argument("-v", "--verbose", action="store_true")
+
+
+class SitlBoard:
+    """The simulated board: vehicle state, sensors, and the MAVLink link that carries them."""
+
+    def __init__(
+        self,
+        config: VehicleConfig,
+        link_url: str,
+        lockstep: bool,
+        speed: float = 1.0,
+        lockstep_timeout_s: float = 1.0,
+        seed: int | None = None,
+        system_id: int = 1,
+        component_id: int = BOARD_COMPONENT_ID,
+    ) -> None:
+        self.config = config
+        self.vehicle = Delphin2(config.vehicle, config.thrusters, config.simulator)
+        self.sensors = Sensors(config.simulator.sensors, config.vehicle.rho_kg_m3, seed)
+        self.state: VehicleState = self.vehicle.initial_state()
+        self.command: Command = NO_COMMAND
+        self.lockstep = lockstep
+        self.speed = speed
+        self.lockstep_timeout_s = lockstep_timeout_s
+        self.sample_s = 1.0 / config.simulator.sensors.rate_hz
+        self.samples = 0
+        self.link = Link("board", link_url, system_id, component_id, self._on_message)
+        self._commanded = asyncio.Event()
+        self._peer_seen = asyncio.Event()
+        self.commands_received = 0
+
+    @property
+    def stamp_ms(self) -> int:
+        return round(self.samples * self.sample_s * 1000.0)
+
+    def _on_message(self, link: Link, peer: Peer, msg: Message) -> None:
+        self._peer_seen.set()
+        if msg.get_type() != "SET_ACTUATOR_CONTROL_TARGET":
+            return
+        controls = msg.controls
+        scale = self.config.thrusters.max_rpm
+        front, rear = float(controls[0]), float(controls[1])
+        if not (math.isfinite(front) and math.isfinite(rear)):
+            return  # a board ignores a malformed set-point and keeps the last good one
+        front, rear = max(-1.0, min(1.0, front)), max(-1.0, min(1.0, rear))
+        self.command = Command((front * scale, rear * scale), self.state.t_s)
+        self.commands_received += 1
+        if msg.time_usec == 0 or msg.time_usec >= self.stamp_ms * 1000:
+            self._commanded.set()
+
+    def publish(self) -> None:
+        reading = self.sensors.read(self.state)
+        t_ms = reading.time_boot_ms
+        link = self.link
+        link.send(
+            mavlink2.MAVLink_attitude_message(
+                t_ms, 0.0, reading.pitch_rad, 0.0, 0.0, reading.pitch_rate_rad_s, 0.0
+            )
+        )
+        link.send(mavlink2.MAVLink_scaled_pressure2_message(t_ms, reading.press_abs_hpa, 0.0, 1500))
+        rpm = [round(reading.rpm[0]), round(reading.rpm[1]), 0, 0]
+        link.send(MAVLink_esc_status_message(0, t_ms * 1000, rpm, [0.0] * 4, [0.0] * 4))
+        body = self.state.body
+        link.send(
+            mavlink2.MAVLink_sim_state_message(
+                1.0, 0.0, 0.0, 0.0, 0.0, body.pitch_rad, 0.0,
+                0.0, 0.0, 0.0, 0.0, body.pitch_rate_rad_s, 0.0,
+                0.0, 0.0, -body.depth_m, 0.0, 0.0, 0.0, 0.0, body.heave_m_s,
+            )
+        )  # fmt: skip
+
+    def advance(self) -> None:
+        self.state = self.vehicle.step(self.state, self.command, self.sample_s)
+        self.samples += 1
+
+    async def heartbeats(self) -> None:
+        while True:
+            self.link.send(
+                mavlink2.MAVLink_heartbeat_message(
+                    mavlink2.MAV_TYPE_ONBOARD_CONTROLLER,
+                    mavlink2.MAV_AUTOPILOT_INVALID,
+                    0,
+                    0,
+                    mavlink2.MAV_STATE_ACTIVE,
+                    3,
+                )
+            )
+            await asyncio.sleep(1.0)
+
+    async def run_lockstep(self) -> None:
+        await self._peer_seen.wait()
+        while True:
+            self._commanded.clear()
+            self.publish()
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._commanded.wait(), self.lockstep_timeout_s)
+            self.advance()
+
+    async def run_realtime(self) -> None:
+        loop = asyncio.get_running_loop()
+        period = self.sample_s / self.speed
+        deadline = loop.time()
+        while True:
+            self.publish()
+            deadline += period
+            await asyncio.sleep(max(0.0, deadline - loop.time()))
+            self.advance()
+
+    async def run(self, stop: asyncio.Event) -> None:
+        await self.link.open()
+        host, port = self.link.local_address or (self.link.url.host, self.link.url.port)
+        mode = "lockstep" if self.lockstep else f"realtime x{self.speed:g}"
+        print(f"SITL ready: {self.link.url.kind}:{host}:{port} {mode}", flush=True)
+        try:
+            await serve_until(
+                stop,
+                self.heartbeats(),
+                self.run_lockstep() if self.lockstep else self.run_realtime(),
+            )
+        finally:
+            await self.link.aclose()
+
+
+def run(args: argparse.Namespace) -> int:
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.INFO,
+        format="%(asctime)s autopilot-sitl %(levelname)s %(name)s: %(message)s",
+        stream=sys.stderr,
+    )
+    try:
+        config = load_config(args.config)
+    except ConfigError as exc:
+        print(f"autopilot-sitl: {exc}", file=sys.stderr)
+        return 2
+    if args.buoyancy_step:
+        steps = tuple(
+            sorted((*config.simulator.buoyancy_steps, *args.buoyancy_step), key=lambda s: s.time_s)
+        )
+        config = dataclasses.replace(
+            config, simulator=dataclasses.replace(config.simulator, buoyancy_steps=steps)
+        )
+    if not (args.speed > 0 and math.isfinite(args.speed)):
+        print("autopilot-sitl: --speed must be positive", file=sys.stderr)
+        return 2
+    try:
+        board = SitlBoard(
+            config,
+            args.link,
+            lockstep=args.lockstep,
+            speed=args.speed,
+            lockstep_timeout_s=args.lockstep_timeout,
+            seed=args.seed,
+            system_id=args.system_id,
+            component_id=args.component_id,
+        )
+        asyncio.run(_main(board))
+    except AutopilotError as exc:
+        print(f"autopilot-sitl: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+async def _main(board: SitlBoard) -> None:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+    await board.run(stop)
+    log.info("stopped after %d samples (%.1f s simulated)", board.samples, board.state.t_s)
