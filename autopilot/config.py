@@ -224,8 +224,6 @@ class ServiceParams:
     """Pressure at the surface; null: calibrate from the first samples at start (at the surface)."""
     calibration_samples: int = field(metadata={"ge": 1, "le": 1000})
     gravity_m_s2: float = field(metadata=POSITIVE)
-    max_depth_m: float = field(metadata=POSITIVE)
-    """The deepest set-point a mission may have (and the over-depth failsafe)."""
     attitude_hz: float = field(metadata={"gt": 0.0, "le": 50.0})
     """ATTITUDE to ground stations (wall clock)."""
     position_hz: float = field(metadata={"gt": 0.0, "le": 50.0})
@@ -244,6 +242,27 @@ class ServiceParams:
                 raise Invalid(key, str(exc)) from None
 
 
+GCS_ACTIONS = ("disabled", "continue", "hold", "surface")
+"""What the ground-station-heartbeat failsafe does; the index is the FS_GCS_ACTION parameter."""
+
+
+@dataclass(frozen=True)
+class FailsafeParams:
+    """Failsafe thresholds; each is also a MAVLink parameter (FS_*), so it can be tuned live."""
+
+    sensor_timeout_s: float = field(metadata={"gt": 0.0, "le": 10.0})
+    """Depth or attitude older than this (board time) is stale: no MPC, safe command, surface."""
+    gcs_action: str = field(metadata={"choices": GCS_ACTIONS})
+    """On losing the ground station (once seen, while armed)."""
+    gcs_timeout_s: float = field(metadata={"gt": 0.0, "le": 600.0})
+    max_depth_m: float = field(metadata=POSITIVE)
+    """Deeper than this: surface. Missions deeper than this are refused."""
+    solver_fallback_samples: int = field(metadata={"ge": 0, "le": 100})
+    """Samples flown on the last good plan after failed solves, before the safe command."""
+    saturation_timeout_s: float = field(metadata={"gt": 0.0, "le": 600.0})
+    """A thrust limit held this long while the depth error grows: a disturbance it cannot hold."""
+
+
 @dataclass(frozen=True)
 class VehicleConfig:
     """The whole of ``configs/delphin2.yaml``."""
@@ -254,6 +273,7 @@ class VehicleConfig:
     controller: ControllerParams
     simulator: SimulatorParams
     service: ServiceParams
+    failsafe: FailsafeParams
 
     def validate(self) -> None:
         # The thrust limits must be reachable by the thrusters at their rated speed.
@@ -268,10 +288,10 @@ class VehicleConfig:
             )
         if not math.isfinite(max_thrust):
             raise Invalid("thrusters", "eq. (3) constants give a non-finite thrust")
-        if self.service.max_depth_m > self.simulator.tank_depth_m:
+        if self.failsafe.max_depth_m > self.simulator.tank_depth_m:
             raise Invalid(
-                "service.max_depth_m",
-                f"{self.service.max_depth_m} m is below the {self.simulator.tank_depth_m} m floor",
+                "failsafe.max_depth_m",
+                f"{self.failsafe.max_depth_m} m is below the {self.simulator.tank_depth_m} m floor",
             )
 
     def active_tuning(self) -> Tuning:

@@ -89,8 +89,15 @@ service:                     # the onboard daemon, `autopilot`
   surface_pressure_hpa: null # null: calibrate at start from the first samples (at the surface)
   calibration_samples: 10    # one second of pressure samples
   gravity_m_s2: 9.80665      # standard gravity, for depth from pressure
-  max_depth_m: 3.8           # text section 4: a 4 m tank; keep 0.2 m off the floor
   attitude_hz: 10.0          # ATTITUDE to ground stations
   position_hz: 4.0           # GLOBAL_POSITION_INT and VFR_HUD to ground stations
   gcs_max_datagrams_per_s: 500.0   # per ground-station peer; a flood beyond is dropped
   gcs_max_bytes_per_s: 100000.0
+
+failsafe:                    # each is also a MAVLink parameter (FS_*); see docs/safety.md
+  sensor_timeout_s: 0.5      # depth or attitude older than this: safe command and surface
+  gcs_action: surface        # ground station lost while armed: disabled, continue, hold, surface
+  gcs_timeout_s: 5.0         # no ground-station heartbeat for this long (once one was seen)
+  max_depth_m: 3.8           # text section 4: a 4 m tank; keep 0.2 m off the floor
+  solver_fallback_samples: 5 # fly the last good plan this many samples after a failed solve
+  saturation_timeout_s: 10.0 # a thrust limit held this long while the error grows: report it

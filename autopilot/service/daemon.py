@@ -27,10 +27,30 @@ from autopilot import __version__
 from autopilot.aio import serve_until
 from autopilot.config import VehicleConfig
 from autopilot.core.controller import Controller, ControllerState, StepResult
-from autopilot.core.mission import MissionItem, Progress, Setpoint, advance, setpoints, target
+from autopilot.core.failsafe import (
+    SEVERE,
+    Action,
+    FailsafeState,
+    Fault,
+    SaturationWatch,
+    action_for,
+    sensor_problem,
+)
+from autopilot.core.mission import (
+    DEFAULT_BAND_M,
+    MissionItem,
+    Progress,
+    Setpoint,
+    advance,
+    setpoints,
+    target,
+)
 from autopilot.core.modes import Decision, Mode, can_arm, can_enter
+from autopilot.core.params import ParamTable, Resolved
 from autopilot.core.sensing import depth_from_pressure
+from autopilot.errors import AutopilotError
 from autopilot.mavlink.links import Link, Message, Peer, RateLimit
+from autopilot.mavlink.param_server import Change, ParamServer, ParamStore, Refusal
 from autopilot.mavlink.tlog import TlogWriter
 from autopilot.runlog import RunLogWriter, Sample
 from autopilot.service import telemetry
@@ -42,6 +62,8 @@ FORCE_ARM_MAGIC = 21196
 _MAJOR, _MINOR, _PATCH = (int(x) for x in __version__.split(".")[:3])
 SOFTWARE_VERSION = (_MAJOR, _MINOR, _PATCH)
 LOG_FLUSH_S = 1.0
+WATCH_PERIOD_S = 0.1
+SATURATION_TOL_N = 1e-6
 SAFE_STOP_REPEATS = 3
 
 
@@ -92,7 +114,24 @@ class Autopilot:
         ]
         self.log_dir = log_dir
         self.state_dir = state_dir
-        self.controller = Controller(config)
+        self.param_table = ParamTable(config)
+        self.param_store = (
+            ParamStore((state_dir or Path(".")) / "params.json") if state_dir else None
+        )
+        values, self._param_note = (
+            self.param_store.load(self.param_table)
+            if self.param_store is not None
+            else (self.param_table.defaults(), None)
+        )
+        resolved, reason = self.param_table.build(values)
+        if resolved is None:  # the defaults come from a validated config
+            raise AutopilotError(f"parameters from the config are invalid: {reason}")
+        self.params = ParamServer(self.param_table, values)
+        self.resolved = resolved
+        self.controller = self._build_controller(resolved)
+        self._param_changes: asyncio.Queue[Change] = asyncio.Queue()
+        self._pending: tuple[Controller, Resolved] | None = None
+        self._swapped = asyncio.Event()
         self.ctrl_state: ControllerState | None = None
         self.sensors = SensorState()
         self.surface_hpa = svc.surface_pressure_hpa
@@ -109,7 +148,6 @@ class Autopilot:
         self.mission_running = False
         self.last_result: StepResult | None = None
         self.u_applied = np.zeros(2)
-        self.failsafe: str | None = None
         self.board: Peer | None = None
         self.boot = time.monotonic()
         self._statustext_id = 0
@@ -117,6 +155,11 @@ class Autopilot:
         self._runlog_file: Any = None
         self.tlog: TlogWriter | None = None
         self.ready = asyncio.Event()
+        self._last_sample_wall = -math.inf
+        self.failsafes = FailsafeState()
+        self._saturation = SaturationWatch()
+        self._estimate_stale = False
+        self.gcs_heartbeat_at: float | None = None
         self.on_sample: Callable[[Sample], None] | None = None
 
     # ---- lifecycle ---------------------------------------------------------------------
@@ -164,6 +207,8 @@ class Autopilot:
     async def run(self, stop: asyncio.Event) -> None:
         """Open links and logs, serve until ``stop`` is set, then stop the thrusters and close."""
         self._open_logs()
+        if self._param_note is not None:
+            log.warning("%s", self._param_note)
         try:
             await self.vehicle_link.open()
             for link in self.gcs_links:
@@ -176,6 +221,8 @@ class Autopilot:
                 self._every(1.0 / svc.position_hz, self._send_position),
                 self._every(1.0, self._send_status),
                 self._every(LOG_FLUSH_S, self._flush_logs),
+                self._apply_param_changes(),
+                self._watch_links(),
             )
         finally:
             self._safe_stop()
@@ -214,6 +261,7 @@ class Autopilot:
             self.sensors.attitude_ms = int(msg.time_boot_ms)
             self.sensors.pitch_rad = float(msg.pitch)
             self.sensors.pitch_rate_rad_s = float(msg.pitchspeed)
+            self._check_depth_stream(self.sensors.attitude_ms)
         elif kind == "ESC_STATUS":
             self.sensors.rpm = (float(msg.rpm[0]), float(msg.rpm[1]))
         elif kind == "SIM_STATE":  # simulator truth: logged, never used for control
@@ -251,11 +299,55 @@ class Autopilot:
                 mavlink2.MAV_SEVERITY_INFO, f"surface pressure {self.surface_hpa:.2f} hPa"
             )
 
+    def _check_depth_stream(self, attitude_ms: int) -> None:
+        """Attitude flowing but depth stopped: no control sample will run, so act here."""
+        if self.sensors.pressure_ms is None or self.ctrl_state is None:
+            return
+        age_s = (attitude_ms - self.sensors.pressure_ms) / 1000.0
+        if age_s > self.resolved.failsafe.sensor_timeout_s:
+            self._fault(Fault.SENSOR, f"depth data {age_s:.2f} s old")
+            self.u_applied = self._uncontrolled_thrust()
+            self._send_command(attitude_ms, self.u_applied)
+
     def _control_sample(self, t_ms: int) -> None:
+        if self._pending is not None:
+            self._install_pending()  # a parameter change takes effect at this sample boundary
+        self._last_sample_wall = time.monotonic()
+        fs = self.resolved.failsafe
         y = np.array([self.sensors.depth_m, self.sensors.pitch_rad])
+        attitude_age_s = (
+            (t_ms - self.sensors.attitude_ms) / 1000.0
+            if self.sensors.attitude_ms is not None
+            else math.inf
+        )
+        problem = sensor_problem(
+            float(y[0]), float(y[1]), abs(attitude_age_s), fs.sensor_timeout_s,
+            self.config.simulator.tank_depth_m,
+        )  # fmt: skip
         if self.ctrl_state is None:
+            if problem is not None:
+                self._send_command(t_ms, np.zeros(2))
+                return
             self.ctrl_state = self.controller.start(y)
             self.ready.set()
+        self._fault(Fault.SENSOR, problem)
+        if problem is not None:
+            # No MPC and no observer update on bad data; restart the observer when it is back.
+            self.u_applied = self._uncontrolled_thrust()
+            self._send_command(t_ms, self.u_applied)
+            self._estimate_stale = True
+            self.samples += 1
+            self._log_sample(t_ms, y, None, self.u_applied, None, math.nan, "sensor_fault")
+            return
+        if self._estimate_stale:
+            self.ctrl_state = self.controller.start(y, self.u_applied)
+            self._estimate_stale = False
+        self._fault(
+            Fault.DEPTH,
+            f"depth {y[0]:.2f} m below the {fs.max_depth_m:.2f} m limit"
+            if y[0] > fs.max_depth_m
+            else None,
+        )
         reference: Setpoint | None = None
         if self.armed and self.mode is Mode.AUTO and self.mission_running:
             reference = self._advance_mission(y[0], t_ms / 1000.0)
@@ -269,6 +361,15 @@ class Autopilot:
             step_us = (time.perf_counter() - started) * 1e6
             u = result.u_n
             self.last_result = result
+            self._fault(
+                Fault.SOLVER, f"QP {result.plan.status}, no plan left" if result.degraded else None
+            )
+            self._watch_saturation(
+                t_ms / 1000.0, u, float(y[0]) - reference.depth_m, reference.band_m
+            )
+            if result.degraded:  # the controller already slews toward (17); make it the safe one
+                u = self._uncontrolled_thrust()
+                self.ctrl_state = self.controller.applied(self.ctrl_state, u, y)
         else:
             u = self._uncontrolled_thrust()
             self.ctrl_state = self.controller.applied(self.ctrl_state, u, y)
@@ -277,6 +378,57 @@ class Autopilot:
         self._send_command(t_ms, u)
         self.samples += 1
         self._log_sample(t_ms, y, reference, u, result, step_us)
+
+    def _watch_saturation(self, t_s: float, u: np.ndarray, error_m: float, band_m: float) -> None:
+        lim = self.resolved.limits
+        at_floor = all(abs(u[i] - lim.u_min_n[i]) < SATURATION_TOL_N for i in range(2))
+        at_ceiling = all(abs(u[i] - lim.u_max_n[i]) < SATURATION_TOL_N for i in range(2))
+        # Losing ground: too deep at the least downward thrust, or too shallow at the most.
+        saturated = (at_floor and error_m > 0.0) or (at_ceiling and error_m < 0.0)
+        held_s = self._saturation.update(t_s, saturated, error_m, max(band_m, DEFAULT_BAND_M))
+        limit_s = self.resolved.failsafe.saturation_timeout_s
+        side = "floor" if at_floor else "ceiling"
+        reason = f"thrust on its {side} {held_s:.0f} s, depth off {error_m:+.2f} m"
+        self._fault(Fault.DISTURBANCE, reason if held_s >= limit_s else None)
+
+    def _fault(self, fault: Fault, reason: str | None) -> None:
+        """Record a fault's presence; on first latching announce it and take its action."""
+        newly = self.failsafes.observe(fault, reason)
+        if newly is None:
+            return
+        action = action_for(fault, self.resolved.failsafe)
+        severity = (
+            mavlink2.MAV_SEVERITY_EMERGENCY if fault in SEVERE else mavlink2.MAV_SEVERITY_CRITICAL
+        )
+        self.statustext(severity, f"FAILSAFE {fault.value}: {newly}; {action.value}")
+        if not self.armed:
+            return
+        if action is Action.SURFACE:
+            self.mode = Mode.SURFACE
+            self.mission_running = False
+        elif action is Action.HOLD and self.mode is not Mode.SURFACE:
+            self.hold_depth_m = self._current_depth()
+            self.mode = Mode.DEPTH_HOLD
+            self.mission_running = False
+
+    async def _watch_links(self) -> None:
+        """Wall-clock checks: a silent board, a lost ground station."""
+        while True:
+            await asyncio.sleep(WATCH_PERIOD_S)
+            fs = self.resolved.failsafe
+            now = time.monotonic()
+            if self.ctrl_state is not None:
+                silent_s = now - self._last_sample_wall
+                if silent_s > fs.sensor_timeout_s:
+                    self._fault(Fault.SENSOR, f"no board data for {silent_s:.1f} s")
+            if self.armed and self.gcs_heartbeat_at is not None:
+                quiet_s = now - self.gcs_heartbeat_at
+                lost = quiet_s > fs.gcs_timeout_s and fs.gcs_action != "disabled"
+                self._fault(
+                    Fault.GCS, f"no ground-station heartbeat for {quiet_s:.1f} s" if lost else None
+                )
+            elif not self.armed:
+                self.failsafes.observe(Fault.GCS, None)
 
     def _uncontrolled_thrust(self) -> np.ndarray:
         """SURFACE: slew to the minimum thrust at the rate limit; otherwise thrusters stopped."""
@@ -325,6 +477,7 @@ class Autopilot:
         u: np.ndarray,
         result: StepResult | None,
         step_us: float,
+        status: str = "idle",
     ) -> None:
         du = result.du_n if result is not None else np.zeros(2)
         rpm = self.controller.thrust_map.rpm_pair(u)
@@ -341,7 +494,7 @@ class Autopilot:
             rpm_front=float(rpm[0]),
             rpm_rear=float(rpm[1]),
             solve_us=result.plan.solve_time_s * 1e6 if result is not None else math.nan,
-            solver_status=result.plan.status if result is not None else "idle",
+            solver_status=result.plan.status if result is not None else status,
             mission_seq=reference.seq if reference is not None else -1,
             iterations=result.plan.iterations if result is not None else 0,
             step_us=step_us,
@@ -371,7 +524,9 @@ class Autopilot:
             self._broadcast(msg)
 
     def snapshot(self) -> Snapshot:
-        if self.failsafe is not None:
+        if self.failsafes.severe:
+            status = mavlink2.MAV_STATE_EMERGENCY
+        elif self.failsafes.active is not None:
             status = mavlink2.MAV_STATE_CRITICAL
         elif self.armed:
             status = mavlink2.MAV_STATE_ACTIVE
@@ -433,9 +588,83 @@ class Autopilot:
         kind = msg.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self._on_command(link, peer, msg)
+        elif kind.startswith("PARAM_"):
+            self._on_param(link, peer, msg)
+        elif kind == "HEARTBEAT" and msg.type == mavlink2.MAV_TYPE_GCS:
+            self.gcs_heartbeat_at = time.monotonic()
         elif kind == "SET_MODE" and msg.target_system in (0, self.system_id):
             decision = self.set_mode(int(msg.custom_mode))
             self._ack(link, peer, mavlink2.MAV_CMD_DO_SET_MODE, decision)
+
+    # ---- parameters ----------------------------------------------------------------------
+    def _build_controller(self, resolved: Resolved) -> Controller:
+        return Controller(
+            self.config,
+            tuning=resolved.tuning,
+            limits=resolved.limits,
+            max_fallback=resolved.failsafe.solver_fallback_samples,
+        )
+
+    def _on_param(self, link: Link, peer: Peer, msg: Message) -> None:
+        kind = msg.get_type()
+        if not self._targets_us(msg):
+            return
+        if kind == "PARAM_REQUEST_LIST":
+            for reply in self.params.all_values():
+                link.send(reply, peer)
+        elif kind == "PARAM_REQUEST_READ":
+            reply = self.params.read(str(msg.param_id), int(msg.param_index))
+            if reply is not None:
+                link.send(reply, peer)
+        elif kind == "PARAM_SET":
+            outcome = self.params.propose(str(msg.param_id), float(msg.param_value))
+            if outcome is None:
+                return  # the spec: an unknown parameter is not answered
+            if isinstance(outcome, Refusal):
+                link.send(outcome.reply, peer)
+                self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"refused {outcome.reason}")
+                return
+            self._param_changes.put_nowait(outcome)
+
+    async def _apply_param_changes(self) -> None:
+        """Build each new controller off the control path; swap it in at a sample boundary."""
+        while True:
+            change = await self._param_changes.get()
+            if change.resolved != self.resolved:
+                controller = await asyncio.to_thread(self._build_controller, change.resolved)
+                self._swapped.clear()
+                self._pending = (controller, change.resolved)
+                if not self._samples_flowing():
+                    self._install_pending()
+                await self._swapped.wait()
+            if self.param_store is not None:
+                try:
+                    await asyncio.to_thread(self.param_store.save, change.values)
+                except OSError as exc:
+                    self.statustext(
+                        mavlink2.MAV_SEVERITY_ERROR, f"params not saved: {exc.strerror}"
+                    )
+            for reply in self.params.commit(change):
+                self._broadcast(reply)
+            names = ", ".join(f"{n}={change.values[n]:g}" for n in change.changed)
+            self.statustext(mavlink2.MAV_SEVERITY_INFO, f"set {names}")
+
+    def _samples_flowing(self) -> bool:
+        return self.ctrl_state is not None and time.monotonic() - self._last_sample_wall < 0.5
+
+    def _install_pending(self) -> None:
+        if self._pending is None:
+            return
+        controller, resolved = self._pending
+        self._pending = None
+        self.controller = controller
+        self.resolved = resolved
+        if self.ctrl_state is not None:
+            self.ctrl_state = controller.handover(self.ctrl_state)
+        log.info(
+            "controller now %s: %s, %s", resolved.tuning_name, resolved.tuning, resolved.limits
+        )
+        self._swapped.set()
 
     def _targets_us(self, msg: Message) -> bool:
         return msg.target_system in (0, self.system_id) and msg.target_component in (
@@ -547,7 +776,7 @@ class Autopilot:
         if self.armed:
             return Decision(True, "already armed")
         reason = self._ready_reason()
-        decision = can_arm(reason is None, reason or "", None if force else self.failsafe)
+        decision = can_arm(reason is None, reason or "", None if force else self.failsafes.active)
         if decision.accepted:
             self.armed = True
             self.statustext(mavlink2.MAV_SEVERITY_NOTICE, "armed")
@@ -558,7 +787,12 @@ class Autopilot:
             mode = Mode(custom_mode)
         except ValueError:
             return Decision(False, f"unknown mode {custom_mode}")
-        decision = can_enter(mode, bool(self.plan), self.failsafe)
+        if mode is Mode.STANDBY and not self.armed and self.failsafes.active is not None:
+            cleared, words = self.failsafes.clear()
+            self.statustext(mavlink2.MAV_SEVERITY_NOTICE, words)
+            if not cleared:
+                return Decision(False, words)
+        decision = can_enter(mode, bool(self.plan), self.failsafes.active)
         if not decision.accepted:
             return decision
         if mode is self.mode:
@@ -577,7 +811,7 @@ class Autopilot:
         indices = [i for i, sp in enumerate(self.plan) if sp.seq >= first]
         if not indices:
             return Decision(False, f"mission start refused: no item at or after {first}")
-        decision = can_enter(Mode.AUTO, True, self.failsafe)
+        decision = can_enter(Mode.AUTO, True, self.failsafes.active)
         if not decision.accepted:
             return decision
         self.progress = Progress(indices[0])
@@ -590,9 +824,9 @@ class Autopilot:
         return Decision(True, "mission started")
 
     def change_depth(self, depth_m: float) -> Decision:
-        if not (math.isfinite(depth_m) and 0.0 <= depth_m <= self.config.service.max_depth_m):
+        if not (math.isfinite(depth_m) and 0.0 <= depth_m <= self.resolved.failsafe.max_depth_m):
             return Decision(
-                False, f"depth {depth_m} m outside 0..{self.config.service.max_depth_m} m"
+                False, f"depth {depth_m} m outside 0..{self.resolved.failsafe.max_depth_m} m"
             )
         self.hold_depth_m = depth_m
         self.statustext(mavlink2.MAV_SEVERITY_INFO, f"hold depth {depth_m:.2f} m")
@@ -601,7 +835,9 @@ class Autopilot:
     def _current_depth(self) -> float:
         depth = self.sensors.depth_m
         return (
-            min(max(depth, 0.0), self.config.service.max_depth_m) if math.isfinite(depth) else 0.0
+            min(max(depth, 0.0), self.resolved.failsafe.max_depth_m)
+            if math.isfinite(depth)
+            else 0.0
         )
 
     def replace_mission(self, items: tuple[MissionItem, ...]) -> None:
