@@ -52,8 +52,9 @@ _TYPES = {f.name: f.type for f in fields(Sample)}
 
 
 def _cell(value: object) -> str:
+    # float() first: a numpy float64 is a float too, and its repr is "np.float64(…)" (numpy ≥ 2).
     if isinstance(value, float):
-        return "" if math.isnan(value) else repr(value)
+        return "" if math.isnan(value) else repr(float(value))
     return str(value)
 
 

@@ -83,7 +83,7 @@ def closed_loop(
         step_us = (clock() - started) * 1e6 if clock is not None else float("nan")
         yield Sample(
             t_s=t_s,
-            depth_m=depth,
+            depth_m=float(depth),
             pitch_rad=float(reading.pitch_rad),
             depth_ref_m=current.depth_m,
             pitch_ref_rad=current.pitch_rad,
