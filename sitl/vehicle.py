@@ -55,6 +55,10 @@ class Command:
 
 NO_COMMAND = Command((0.0, 0.0), -math.inf)
 
+EVENT_TIME_TOL_S = 1e-6
+"""The clock is a running sum of samples and drifts by rounding (a hundred 0.1 s samples sum to
+9.99999999999998 s); a buoyancy step due at T acts from the sample that starts at T, to this."""
+
 
 class Delphin2:
     """Eqs. (1)–(2) with the thrusters of Fig. 2; ``step`` is pure."""
@@ -138,7 +142,7 @@ class Delphin2:
         """Advance by dt_s (one control sample) with ``command`` held, in ``substeps`` steps."""
         surplus, applied = state.buoyancy_surplus_n, state.applied_steps
         steps = self.sim.buoyancy_steps
-        while applied < len(steps) and steps[applied].time_s <= state.t_s:
+        while applied < len(steps) and steps[applied].time_s <= state.t_s + EVENT_TIME_TOL_S:
             surplus += steps[applied].change_n
             applied += 1
         n = self.sim.substeps
