@@ -1,0 +1,217 @@
+"""``autopilot-sitl simulate`` and ``autopilot-sitl plot``: the offline closed loop and its figure.
+
+``simulate`` loads the vehicle config and a YAML mission, flies the mission in-process with
+:func:`sitl.simulate.closed_loop` (core controller against the nonlinear eqs. (1)–(2), no
+network), writes the run log and prints the per-set-point summary beside the paper's figures.
+Exit status: 0 when the mission completed, 1 when it did not within ``--max-duration-s``,
+2 when a config or mission file (or an option) is bad — the message names file, line, key
+and reason, and no run starts.
+
+``plot`` draws Figs. 4–6 from a run log (:mod:`autopilot.plot`), with the limits of the
+config dashed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from autopilot.config import DEFAULT_CONFIG, BuoyancyStep, VehicleConfig, load_config
+from autopilot.core.mission import (
+    MAV_MISSION_ACCEPTED,
+    MissionItem,
+    check_mission,
+    setpoints,
+)
+from autopilot.errors import ConfigError
+from autopilot.missionfile import load_yaml_mission
+from autopilot.plot import write_png
+from autopilot.runlog import RunLogWriter, Sample, read_run_log
+from autopilot.summary import format_summary, summarise
+from sitl.simulate import DEFAULT_MAX_DURATION_S, RunOutcome, closed_loop
+
+EXIT_COMPLETE = 0
+EXIT_INCOMPLETE = 1
+EXIT_BAD_INPUT = 2
+
+
+def buoyancy_step(text: str) -> BuoyancyStep:
+    """``T:DN`` on the command line: at T seconds, B − W changes by DN newtons."""
+    time_text, sep, change_text = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        time_s, change_n = float(time_text), float(change_text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected TIME_S:CHANGE_N such as 200:-10, got {text!r}"
+        ) from None
+    if not (math.isfinite(time_s) and math.isfinite(change_n)) or time_s < 0.0:
+        raise argparse.ArgumentTypeError(f"need a time ≥ 0 and a finite change, got {text!r}")
+    return BuoyancyStep(time_s, change_n)
+
+
+def non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--mission", required=True, help="mission file (YAML set-points)")
+    parser.add_argument("--out", required=True, help="run log to write (CSV)")
+    parser.add_argument("--tuning", help="tuning of the config to fly (default: its active one)")
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
+    parser.add_argument(
+        "--seed", type=non_negative_int, help="sensor noise seed (default: the config's)"
+    )
+    parser.add_argument(
+        "--buoyancy-step",
+        type=buoyancy_step,
+        action="append",
+        default=[],
+        metavar="T:DN",
+        help="at T s change B − W by DN N (negative: heavier); repeatable, added to the config's",
+    )
+    parser.add_argument(
+        "--max-duration-s",
+        type=positive_float,
+        default=DEFAULT_MAX_DURATION_S,
+        help=f"give up after this much simulated time (default {DEFAULT_MAX_DURATION_S:g} s)",
+    )
+    parser.add_argument("--plot", metavar="PNG", help="also draw Figs. 4–6 of the run here")
+
+
+def add_plot_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_log", metavar="RUN.csv", help="run log written by simulate")
+    parser.add_argument("--out", required=True, help="PNG to write")
+    parser.add_argument("--title", help="figure title (for example the tuning)")
+    parser.add_argument(
+        "--config", default=str(DEFAULT_CONFIG), help="vehicle config whose limits are dashed"
+    )
+
+
+def with_overrides(
+    config: VehicleConfig, seed: int | None, steps: list[BuoyancyStep]
+) -> VehicleConfig:
+    """The config with the command line's noise seed and extra buoyancy steps."""
+    sim = config.simulator
+    if seed is not None:
+        sim = replace(sim, sensors=replace(sim.sensors, seed=seed))
+    if steps:
+        merged = sorted((*sim.buoyancy_steps, *steps), key=lambda s: s.time_s)
+        sim = replace(sim, buoyancy_steps=tuple(merged))
+    return replace(config, simulator=sim)
+
+
+def figure_title(name: str, config: VehicleConfig) -> str:
+    """The caption of Figs. 4–6: the tuning and its parameters."""
+    t = config.controller.tunings[name]
+    return f"{name}: Np = {t.np}, Nc = {t.nc}, r_w = {t.r_w:g}, r_o = {t.r_o:g}"
+
+
+def _fail(command: str, message: object) -> int:
+    print(f"autopilot-sitl {command}: {message}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def _load(args: argparse.Namespace) -> tuple[VehicleConfig, tuple[MissionItem, ...]] | str:
+    """Config and mission, checked; or the message saying why they cannot be flown."""
+    try:
+        config = load_config(args.config)
+        mission = load_yaml_mission(args.mission)
+    except ConfigError as exc:
+        return str(exc)
+    tank_m = config.simulator.tank_depth_m
+    result, index = check_mission(mission, tank_m)
+    if result != MAV_MISSION_ACCEPTED:
+        return (
+            f"{args.mission}: setpoints.{index}: rejected (MAV_MISSION_RESULT {result}); "
+            f"set-points must lie between the surface and the tank floor at {tank_m} m"
+        )
+    if args.tuning is not None and args.tuning not in config.controller.tunings:
+        defined = ", ".join(config.controller.tunings)
+        return f"--tuning: unknown tuning {args.tuning!r} in {args.config} (defined: {defined})"
+    return with_overrides(config, args.seed, args.buoyancy_step), mission
+
+
+def simulate(args: argparse.Namespace) -> int:
+    loaded = _load(args)
+    if isinstance(loaded, str):
+        return _fail("simulate", loaded)
+    config, mission = loaded
+    name = args.tuning if args.tuning is not None else config.controller.tuning
+    tuning = config.controller.tunings[name]
+    out = Path(args.out)
+    outcome: list[RunOutcome] = []
+    samples: list[Sample] = []
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "w", encoding="utf-8", newline="") as stream:
+            writer = RunLogWriter(stream)
+            run = closed_loop(
+                config,
+                mission,
+                tuning,
+                max_duration_s=args.max_duration_s,
+                clock=time.perf_counter,
+                outcome=outcome,
+            )
+            for sample in run:
+                writer.write(sample)
+                samples.append(sample)
+    except OSError as exc:
+        return _fail("simulate", f"{out}: cannot write the run log: {exc}")
+    bands = {sp.seq: sp.band_m for sp in setpoints(mission)}
+    print(format_summary(summarise(samples, config.limits, bands), name, tuning))
+    if args.plot:
+        try:
+            write_png(samples, args.plot, config.limits, figure_title(name, config))
+        except OSError as exc:
+            return _fail("simulate", f"{args.plot}: cannot write the plot: {exc}")
+    result = outcome[0]
+    status = "complete" if result.complete else "NOT complete"
+    print(
+        f"mission {status} after {result.duration_s:.1f} s ({result.samples} samples); "
+        f"run log {out}"
+    )
+    return EXIT_COMPLETE if result.complete else EXIT_INCOMPLETE
+
+
+def plot(args: argparse.Namespace) -> int:
+    try:
+        limits = load_config(args.config).limits
+    except ConfigError as exc:
+        return _fail("plot", exc)
+    try:
+        samples = list(read_run_log(args.run_log))
+    except OSError as exc:
+        return _fail("plot", f"{args.run_log}: cannot read: {exc}")
+    except (ValueError, TypeError, KeyError) as exc:
+        return _fail("plot", f"{args.run_log}: not a run log: {exc}")
+    if not samples:
+        return _fail("plot", f"{args.run_log}: the run log has no samples")
+    try:
+        write_png(samples, args.out, limits, args.title)
+    except OSError as exc:
+        return _fail("plot", f"{args.out}: cannot write: {exc}")
+    print(f"wrote {args.out}")
+    return 0
