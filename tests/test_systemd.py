@@ -10,6 +10,9 @@ from __future__ import annotations
 import logging
 import os
 import random
+import re
+import shlex
+import shutil
 import socket
 import struct
 import subprocess
@@ -23,6 +26,7 @@ from pathlib import Path
 
 import pytest
 
+from autopilot.config import VehicleConfig
 from autopilot.sdnotify import (
     MAX_MESSAGE_BYTES,
     MAX_STATUS_CHARS,
@@ -437,3 +441,148 @@ def test_a_child_process_notifies_and_its_pings_stop_when_its_loop_does(
             assert 1 <= count <= most, (name, count)
         else:
             assert count == 0, (name, count)
+
+
+# --- the unit files ----------------------------------------------------------------------
+
+UNIT_DIR = ROOT / "systemd"
+INSTALL_BIN = "/opt/delphin-autopilot/.venv/bin"
+UNITS = {
+    "autopilot.service": f"{INSTALL_BIN}/autopilot",
+    "autopilot-sitl.service": f"{INSTALL_BIN}/autopilot-sitl",
+}
+# The issue's bound on `systemd-analyze security` (0 = fully locked down, 10 = exposed).
+MAX_EXPOSURE = 2.0
+# A ping interval (half of WatchdogSec) must span this many control samples, so that one
+# late sample cannot make the service miss its watchdog.
+MIN_SAMPLES_PER_PING = 5
+EXPOSURE = re.compile(r"Overall exposure level for (\S+): (\d+(?:\.\d+)?)")
+ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+SYSTEMD_ANALYZE = shutil.which("systemd-analyze") or next(
+    (p for p in ("/usr/bin/systemd-analyze", "/bin/systemd-analyze") if os.access(p, os.X_OK)),
+    None,
+)
+needs_systemd_analyze = pytest.mark.skipif(
+    SYSTEMD_ANALYZE is None,
+    reason="systemd-analyze is not installed (Debian package systemd): unit files not checked",
+)
+
+
+def _analyze(*args: str) -> str:
+    """systemd-analyze's stdout and stderr together, without colours."""
+    assert SYSTEMD_ANALYZE is not None
+    env = {**os.environ, "SYSTEMD_COLORS": "0", "SYSTEMD_LOG_COLOR": "0", "SYSTEMD_PAGER": ""}
+    done = subprocess.run(
+        [SYSTEMD_ANALYZE, "--no-pager", *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+        check=False,
+    )
+    return ANSI.sub("", done.stdout + done.stderr)
+
+
+def _complaints(output: str) -> list[str]:
+    """What `systemd-analyze verify` said, less the one thing a bench machine must lack.
+
+    It exits 0 on warnings and 1 on a missing executable alike, so only its words count.
+    """
+    allowed = {
+        f"{unit}: Command {exe} is not executable: No such file or directory"
+        for unit, exe in UNITS.items()
+        if not os.access(exe, os.X_OK)
+    }
+    lines = [line.strip() for line in output.splitlines() if line.strip()]
+    return [line for line in lines if line not in allowed]
+
+
+def _unit_copy(tmp_path: Path, unit: str, executable: str, extra: str = "") -> Path:
+    """The unit with its program replaced by ``executable``, and ``extra`` appended."""
+    text = (UNIT_DIR / unit).read_text()
+    copy = re.sub(r"(?m)^ExecStart=\S+", f"ExecStart={executable}", text) + extra
+    path = tmp_path / unit
+    path.write_text(copy)
+    return path
+
+
+@needs_systemd_analyze
+@pytest.mark.parametrize("unit", sorted(UNITS))
+def test_verify_finds_nothing_but_the_missing_executable(unit: str) -> None:
+    output = _analyze("verify", str(UNIT_DIR / unit))
+    assert _complaints(output) == [], output
+
+
+@needs_systemd_analyze
+@pytest.mark.parametrize("unit", sorted(UNITS))
+def test_verify_finds_nothing_at_all_once_the_executable_exists(unit: str, tmp_path: Path) -> None:
+    output = _analyze("verify", str(_unit_copy(tmp_path, unit, sys.executable)))
+    assert output.strip() == ""
+
+
+@needs_systemd_analyze
+def test_verify_output_is_read_not_its_exit_status(tmp_path: Path) -> None:
+    # The oracle for the two tests above: a misspelt directive is a warning, exit status 0,
+    # and it must still fail the check.
+    broken = _unit_copy(tmp_path, "autopilot.service", sys.executable, "WatchdogSecs=2s\n")
+    output = _analyze("verify", str(broken))
+    assert any("WatchdogSecs" in line for line in _complaints(output)), output
+
+
+@needs_systemd_analyze
+@pytest.mark.parametrize("unit", sorted(UNITS))
+def test_security_exposure_is_low(unit: str) -> None:
+    output = _analyze("security", "--offline=yes", str(UNIT_DIR / unit))
+    found = EXPOSURE.search(output)
+    assert found is not None, output
+    assert found.group(1) == unit
+    assert float(found.group(2)) <= MAX_EXPOSURE, output
+
+
+def _directives(unit: str) -> dict[tuple[str, str], list[str]]:
+    """(section, key) → values in file order; systemd allows a key more than once."""
+    found: dict[tuple[str, str], list[str]] = {}
+    section = ""
+    for raw in (UNIT_DIR / unit).read_text().splitlines():
+        line = raw.strip()
+        if not line or line.startswith(("#", ";")):
+            continue
+        if line.startswith("["):
+            section = line.strip("[]")
+            continue
+        key, _, value = line.partition("=")
+        found.setdefault((section, key.strip()), []).append(value.strip())
+    return found
+
+
+def _seconds(span: str) -> float:
+    """A systemd time span of one number and unit, as the units here write them."""
+    found = re.fullmatch(r"(\d+(?:\.\d+)?)(ms|s|min)?", span)
+    if found is None:
+        pytest.fail(f"time span {span!r} is not of the form these tests read")
+    scale = {"ms": 1e-3, "s": 1.0, None: 1.0, "min": 60.0}[found.group(2)]
+    return float(found.group(1)) * scale
+
+
+def test_the_autopilot_unit_runs_the_daemon_as_the_issue_says(config: VehicleConfig) -> None:
+    d = _directives("autopilot.service")
+    assert d[("Service", "Type")] == ["notify"]
+    assert d[("Service", "NotifyAccess")] == ["main"]
+    assert d[("Service", "Restart")] == ["on-failure"]
+    assert (
+        d[("Service", "StateDirectory")] == d[("Service", "LogsDirectory")] == ["delphin-autopilot"]
+    )
+    (exec_start,) = d[("Service", "ExecStart")]
+    assert shlex.split(exec_start) == [
+        UNITS["autopilot.service"],
+        "--config",
+        "/etc/delphin-autopilot/delphin2.yaml",
+        "--state-dir",
+        "${STATE_DIRECTORY}",
+        "--log-dir",
+        "${LOGS_DIRECTORY}",
+    ]
+    (watchdog,) = d[("Service", "WatchdogSec")]
+    ping_interval_s = _seconds(watchdog) / 2
+    assert ping_interval_s >= MIN_SAMPLES_PER_PING * config.controller.sample_time_s
