@@ -8,6 +8,7 @@ systemd sees them. The unit tests run systemd-analyze on the files in systemd/.
 from __future__ import annotations
 
 import logging
+import math
 import os
 import random
 import re
@@ -31,6 +32,7 @@ from autopilot.sdnotify import (
     MAX_MESSAGE_BYTES,
     MAX_STATUS_CHARS,
     NOTIFY_SOCKET_ENV,
+    US_PER_S,
     WATCHDOG_PID_ENV,
     WATCHDOG_USEC_ENV,
     Notifier,
@@ -421,7 +423,7 @@ def test_a_child_process_notifies_and_its_pings_stop_when_its_loop_does(
     ) as child:
         ready = receiver.receive()
         assert ready.pid == child.pid
-        assert ready.assignments == ["READY=1", f"STATUS=timeout={watchdog_usec / 1e6}"]
+        assert ready.assignments == ["READY=1", f"STATUS=timeout={watchdog_usec / US_PER_S}"]
         datagrams = receiver.receive_until("STOPPING=1")
         assert child.wait(timeout=RECEIVE_TIMEOUT_S) == 0
 
@@ -433,14 +435,34 @@ def test_a_child_process_notifies_and_its_pings_stop_when_its_loop_does(
             name, count = phases[-1]
             phases[-1] = (name, count + 1)
     assert [name for name, _ in phases] == ["healthy", "unhealthy", "healthy", "stalled", "healthy"]
-    # Each healthy phase lasts phase_s: pings at least at its start, and at most one per
-    # half timeout. Unhealthy and stalled phases send none at all.
-    most = int(phase_s / (watchdog_usec / 2e6)) + 1
+    # Each healthy phase lasts phase_s: a ping at its start at least, and pings at least half
+    # a timeout apart, so no more than ceil(phase_s / interval) of them. Unhealthy and
+    # stalled phases send none at all.
+    most = math.ceil(phase_s / (watchdog_usec / US_PER_S / 2))
     for name, count in phases:
         if name == "healthy":
             assert 1 <= count <= most, (name, count)
         else:
             assert count == 0, (name, count)
+
+
+def test_a_child_ignores_a_watchdog_meant_for_its_parent(receiver: NotifyReceiver) -> None:
+    # What a process started by the daemon would see: the daemon's variables, inherited.
+    env = {
+        **os.environ,
+        NOTIFY_SOCKET_ENV: receiver.name,
+        WATCHDOG_USEC_ENV: "2000000",
+        WATCHDOG_PID_ENV: str(os.getpid()),
+        "PYTHONPATH": str(ROOT),
+    }
+    child_code = (
+        "from autopilot.sdnotify import Notifier\n"
+        "n = Notifier()\n"
+        "n.status(f'timeout={n.watchdog_timeout_s}')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", child_code], env=env, timeout=60, check=True)
+    assert done.returncode == 0
+    assert receiver.receive().assignments == ["STATUS=timeout=None"]
 
 
 # --- the unit files ----------------------------------------------------------------------
