@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import contextlib
-import dataclasses
 import logging
 import math
 import signal
@@ -30,10 +29,11 @@ import sys
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.aio import serve_until
-from autopilot.config import DEFAULT_CONFIG, BuoyancyStep, VehicleConfig, load_config
+from autopilot.config import DEFAULT_CONFIG, VehicleConfig, load_config
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.mavlink.dialect import MAVLink_esc_status_message
 from autopilot.mavlink.links import Link, Message, Peer
+from sitl.args import buoyancy_step, with_overrides
 from sitl.sensors import Sensors
 from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState
 
@@ -42,18 +42,6 @@ log = logging.getLogger(__name__)
 DEFAULT_LINK = "udpin:127.0.0.1:14560"
 """Paired with the autopilot's default vehicle link, udpout:127.0.0.1:14560."""
 BOARD_COMPONENT_ID = mavlink2.MAV_COMP_ID_PERIPHERAL
-
-
-def parse_buoyancy_step(text: str) -> BuoyancyStep:
-    """``T:DN`` — at T seconds the buoyancy surplus changes by DN newtons."""
-    try:
-        time_text, change_text = text.split(":")
-        step = BuoyancyStep(float(time_text), float(change_text))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected TIME_S:CHANGE_N, got {text!r}") from None
-    if not (math.isfinite(step.time_s) and math.isfinite(step.change_n) and step.time_s >= 0):
-        raise argparse.ArgumentTypeError(f"bad buoyancy step {text!r}")
-    return step
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,7 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, help="sensor noise seed (default: from the config)")
     parser.add_argument(
         "--buoyancy-step",
-        type=parse_buoyancy_step,
+        type=buoyancy_step,
         action="append",
         default=[],
         metavar="T:DN",
@@ -214,13 +202,7 @@ def run(args: argparse.Namespace) -> int:
     except ConfigError as exc:
         print(f"autopilot-sitl: {exc}", file=sys.stderr)
         return 2
-    if args.buoyancy_step:
-        steps = tuple(
-            sorted((*config.simulator.buoyancy_steps, *args.buoyancy_step), key=lambda s: s.time_s)
-        )
-        config = dataclasses.replace(
-            config, simulator=dataclasses.replace(config.simulator, buoyancy_steps=steps)
-        )
+    config = with_overrides(config, None, args.buoyancy_step)
     if not (args.speed > 0 and math.isfinite(args.speed)):
         print("autopilot-sitl: --speed must be positive", file=sys.stderr)
         return 2

@@ -14,13 +14,11 @@ config dashed.
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
-from autopilot.config import DEFAULT_CONFIG, BuoyancyStep, VehicleConfig, load_config
+from autopilot.config import DEFAULT_CONFIG, VehicleConfig, load_config
 from autopilot.core.mission import (
     MAV_MISSION_ACCEPTED,
     MissionItem,
@@ -29,50 +27,14 @@ from autopilot.core.mission import (
 )
 from autopilot.errors import ConfigError
 from autopilot.missionfile import load_yaml_mission
-from autopilot.plot import write_png
 from autopilot.runlog import RunLogWriter, Sample, read_run_log
 from autopilot.summary import format_summary, summarise
+from sitl.args import buoyancy_step, non_negative_int, positive_float, with_overrides
 from sitl.simulate import DEFAULT_MAX_DURATION_S, RunOutcome, closed_loop
 
 EXIT_COMPLETE = 0
 EXIT_INCOMPLETE = 1
 EXIT_BAD_INPUT = 2
-
-
-def buoyancy_step(text: str) -> BuoyancyStep:
-    """``T:DN`` on the command line: at T seconds, B − W changes by DN newtons."""
-    time_text, sep, change_text = text.partition(":")
-    try:
-        if not sep:
-            raise ValueError
-        time_s, change_n = float(time_text), float(change_text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected TIME_S:CHANGE_N such as 200:-10, got {text!r}"
-        ) from None
-    if not (math.isfinite(time_s) and math.isfinite(change_n)) or time_s < 0.0:
-        raise argparse.ArgumentTypeError(f"need a time ≥ 0 and a finite change, got {text!r}")
-    return BuoyancyStep(time_s, change_n)
-
-
-def non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
 
 
 def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
@@ -107,19 +69,6 @@ def add_plot_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config", default=str(DEFAULT_CONFIG), help="vehicle config whose limits are dashed"
     )
-
-
-def with_overrides(
-    config: VehicleConfig, seed: int | None, steps: list[BuoyancyStep]
-) -> VehicleConfig:
-    """The config with the command line's noise seed and extra buoyancy steps."""
-    sim = config.simulator
-    if seed is not None:
-        sim = replace(sim, sensors=replace(sim.sensors, seed=seed))
-    if steps:
-        merged = sorted((*sim.buoyancy_steps, *steps), key=lambda s: s.time_s)
-        sim = replace(sim, buoyancy_steps=tuple(merged))
-    return replace(config, simulator=sim)
 
 
 def figure_title(name: str, config: VehicleConfig) -> str:
@@ -184,6 +133,8 @@ def simulate(args: argparse.Namespace) -> int:
     print(format_summary(summarise(samples, config.limits, bands), name, tuning))
     if args.plot:
         try:
+            from autopilot.plot import write_png  # noqa: PLC0415 - matplotlib is the plot extra
+
             write_png(samples, args.plot, config.limits, figure_title(name, config))
         except OSError as exc:
             return _fail("simulate", f"{args.plot}: cannot write the plot: {exc}")
@@ -210,6 +161,8 @@ def plot(args: argparse.Namespace) -> int:
     if not samples:
         return _fail("plot", f"{args.run_log}: the run log has no samples")
     try:
+        from autopilot.plot import write_png  # noqa: PLC0415 - matplotlib is the plot extra
+
         write_png(samples, args.out, limits, args.title)
     except OSError as exc:
         return _fail("plot", f"{args.out}: cannot write: {exc}")

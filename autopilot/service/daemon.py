@@ -18,15 +18,13 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot import __version__
 from autopilot.aio import serve_until
 from autopilot.config import VehicleConfig
-from autopilot.core.controller import Controller, ControllerState, StepResult
+from autopilot.core.controller import ControllerState, StepResult
 from autopilot.core.failsafe import (
     SEVERE,
     Action,
@@ -46,21 +44,19 @@ from autopilot.core.mission import (
     target,
 )
 from autopilot.core.modes import Decision, Mode, can_arm, can_enter
-from autopilot.core.params import ParamTable, Resolved
+from autopilot.core.params import Resolved
 from autopilot.core.sensing import depth_from_pressure
-from autopilot.errors import AutopilotError
 from autopilot.mavlink.links import Link, Message, Peer, RateLimit
-from autopilot.mavlink.param_server import Change, ParamServer, ParamStore, Refusal
-from autopilot.mavlink.tlog import TlogWriter
-from autopilot.runlog import RunLogWriter, Sample
+from autopilot.runlog import Sample
+from autopilot.sdnotify import Notifier, WatchdogPolicy
 from autopilot.service import telemetry
+from autopilot.service.commands import CommandHandler
+from autopilot.service.logs import FlightLogs
+from autopilot.service.params import LiveParams, build_controller
 from autopilot.service.telemetry import Snapshot
 
 log = logging.getLogger(__name__)
 
-FORCE_ARM_MAGIC = 21196
-_MAJOR, _MINOR, _PATCH = (int(x) for x in __version__.split(".")[:3])
-SOFTWARE_VERSION = (_MAJOR, _MINOR, _PATCH)
 LOG_FLUSH_S = 1.0
 WATCH_PERIOD_S = 0.1
 SATURATION_TOL_N = 1e-6
@@ -112,26 +108,11 @@ class Autopilot:
             )
             for i, url in enumerate(gcs_urls if gcs_urls is not None else svc.gcs_links)
         ]
-        self.log_dir = log_dir
+        self.logs = FlightLogs(log_dir)
         self.state_dir = state_dir
-        self.param_table = ParamTable(config)
-        self.param_store = (
-            ParamStore((state_dir or Path(".")) / "params.json") if state_dir else None
-        )
-        values, self._param_note = (
-            self.param_store.load(self.param_table)
-            if self.param_store is not None
-            else (self.param_table.defaults(), None)
-        )
-        resolved, reason = self.param_table.build(values)
-        if resolved is None:  # the defaults come from a validated config
-            raise AutopilotError(f"parameters from the config are invalid: {reason}")
-        self.params = ParamServer(self.param_table, values)
-        self.resolved = resolved
-        self.controller = self._build_controller(resolved)
-        self._param_changes: asyncio.Queue[Change] = asyncio.Queue()
-        self._pending: tuple[Controller, Resolved] | None = None
-        self._swapped = asyncio.Event()
+        self.live = LiveParams(config, state_dir, self.statustext)
+        self.controller = build_controller(config, self.live.resolved)
+        self.commands = CommandHandler(self)
         self.ctrl_state: ControllerState | None = None
         self.sensors = SensorState()
         self.surface_hpa = svc.surface_pressure_hpa
@@ -151,11 +132,10 @@ class Autopilot:
         self.board: Peer | None = None
         self.boot = time.monotonic()
         self._statustext_id = 0
-        self.runlog: RunLogWriter | None = None
-        self._runlog_file: Any = None
-        self.tlog: TlogWriter | None = None
         self.ready = asyncio.Event()
         self._last_sample_wall = -math.inf
+        self.notifier = Notifier()
+        self.watchdog = WatchdogPolicy(self.notifier.watchdog_timeout_s)
         self.failsafes = FailsafeState()
         self._saturation = SaturationWatch()
         self._estimate_stale = False
@@ -166,49 +146,18 @@ class Autopilot:
     def time_boot_ms(self) -> int:
         return int((time.monotonic() - self.boot) * 1000.0) & 0xFFFFFFFF
 
-    def _open_logs(self) -> None:
-        if self.log_dir is None:
-            return
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        try:
-            self.log_dir.mkdir(parents=True, exist_ok=True)
-            path = self.log_dir / f"run-{stamp}.csv"
-            self._runlog_file = open(path, "w", encoding="utf-8", newline="")  # noqa: SIM115
-            self.runlog = RunLogWriter(self._runlog_file)
-        except OSError as exc:
-            log.error("run log disabled: %s: %s", self.log_dir, exc.strerror or exc)
-            self.runlog = None
-        self.tlog = TlogWriter(self.log_dir / f"flight-{stamp}.tlog")
-        if self.tlog.failed is None:
-            for link in (self.vehicle_link, *self.gcs_links):
-                link.tlog = self.tlog
-        log.info("logs in %s", self.log_dir)
-
-    def _close_logs(self) -> None:
-        if self._runlog_file is not None:
-            try:
-                self._runlog_file.close()
-            except OSError as exc:
-                log.error("run log close failed: %s", exc)
-        if self.tlog is not None:
-            self.tlog.close()
-
-    def _flush_logs(self) -> None:
-        if self._runlog_file is not None:
-            try:
-                self._runlog_file.flush()
-            except OSError as exc:
-                log.error("run log disabled: %s", exc.strerror or exc)
-                self._runlog_file = None
-                self.runlog = None
-        if self.tlog is not None:
-            self.tlog.flush()
+    @property
+    def resolved(self) -> Resolved:
+        return self.live.resolved
 
     async def run(self, stop: asyncio.Event) -> None:
         """Open links and logs, serve until ``stop`` is set, then stop the thrusters and close."""
-        self._open_logs()
-        if self._param_note is not None:
-            log.warning("%s", self._param_note)
+        self.logs.open()
+        if self.logs.tlog is not None:
+            for link in (self.vehicle_link, *self.gcs_links):
+                link.tlog = self.logs.tlog
+        if self.live.note is not None:
+            log.warning("%s", self.live.note)
         try:
             await self.vehicle_link.open()
             for link in self.gcs_links:
@@ -221,15 +170,19 @@ class Autopilot:
                 self._every(1.0 / svc.position_hz, self._send_position),
                 self._every(1.0, self._send_status),
                 self._every(LOG_FLUSH_S, self._flush_logs),
-                self._apply_param_changes(),
+                self.live.apply_changes(
+                    self._samples_flowing, self._install_pending, self._broadcast
+                ),
                 self._watch_links(),
             )
         finally:
+            self.notifier.stopping("stopping: thrusters off, logs flushed")
             self._safe_stop()
-            self._close_logs()
+            self.logs.close()
             for link in (self.vehicle_link, *self.gcs_links):
                 await link.aclose()
             log.info("stopped after %d control samples", self.samples)
+            self.notifier.close()
 
     async def _every(self, period_s: float, action: Callable[[], None]) -> None:
         loop = asyncio.get_running_loop()
@@ -243,6 +196,12 @@ class Autopilot:
             now = loop.time()
             deadline = max(deadline, now)
             await asyncio.sleep(deadline - now)
+
+    def _flush_logs(self) -> None:
+        before = self.logs.problem
+        self.logs.flush()
+        if self.logs.problem is not None and before is None:
+            self.statustext(mavlink2.MAV_SEVERITY_ERROR, f"logging stopped: {self.logs.problem}")
 
     def _safe_stop(self) -> None:
         """Thrusters off on the way out: the vehicle is positively buoyant and rises."""
@@ -310,7 +269,7 @@ class Autopilot:
             self._send_command(attitude_ms, self.u_applied)
 
     def _control_sample(self, t_ms: int) -> None:
-        if self._pending is not None:
+        if self.live.pending is not None:
             self._install_pending()  # a parameter change takes effect at this sample boundary
         self._last_sample_wall = time.monotonic()
         fs = self.resolved.failsafe
@@ -330,6 +289,7 @@ class Autopilot:
                 return
             self.ctrl_state = self.controller.start(y)
             self.ready.set()
+            self.notifier.ready("links up, first state estimate: ready")
         self._fault(Fault.SENSOR, problem)
         if problem is not None:
             # No MPC and no observer update on bad data; restart the observer when it is back.
@@ -378,6 +338,12 @@ class Autopilot:
         self._send_command(t_ms, u)
         self.samples += 1
         self._log_sample(t_ms, y, reference, u, result, step_us)
+        self._kick_watchdog()
+
+    def _kick_watchdog(self) -> None:
+        """WATCHDOG=1, only from the control path once its checks have run (see sdnotify)."""
+        if self.watchdog.should_ping(time.monotonic(), healthy=True):
+            self.notifier.watchdog()
 
     def _watch_saturation(self, t_s: float, u: np.ndarray, error_m: float, band_m: float) -> None:
         lim = self.resolved.limits
@@ -420,7 +386,13 @@ class Autopilot:
             if self.ctrl_state is not None:
                 silent_s = now - self._last_sample_wall
                 if silent_s > fs.sensor_timeout_s:
+                    # The board is silent, not the autopilot: having latched the failsafe and
+                    # sent the safe command, this supervision tick is the control path.
                     self._fault(Fault.SENSOR, f"no board data for {silent_s:.1f} s")
+                    if self.board is not None:
+                        self.u_applied = np.zeros(2)
+                        self._send_command(self.sensors.pressure_ms or 0, self.u_applied)
+                    self._kick_watchdog()
             if self.armed and self.gcs_heartbeat_at is not None:
                 quiet_s = now - self.gcs_heartbeat_at
                 lost = quiet_s > fs.gcs_timeout_s and fs.gcs_action != "disabled"
@@ -502,12 +474,7 @@ class Autopilot:
             true_depth_m=self.sensors.true_depth_m,
             true_pitch_rad=self.sensors.true_pitch_rad,
         )
-        if self.runlog is not None:
-            try:
-                self.runlog.write(sample)
-            except OSError as exc:
-                log.error("run log disabled: %s", exc.strerror or exc)
-                self.runlog = None
+        self.logs.write(sample)
         if self.on_sample is not None:
             self.on_sample(sample)
 
@@ -549,11 +516,16 @@ class Autopilot:
             pitch_rate_rad_s=self.sensors.pitch_rate_rad_s,
             thrust_n=(float(self.u_applied[0]), float(self.u_applied[1])),
             max_thrust_n=max(self.config.limits.u_max_n),
-            sensors_healthy=self.sensors.pressure_ms is not None,
+            sensors_healthy=self.sensors.pressure_ms is not None
+            and Fault.SENSOR not in self.failsafes.present,
         )
 
     def _send_heartbeats(self) -> None:
         snap = self.snapshot()
+        if self.ctrl_state is not None:
+            state = "armed" if self.armed else "disarmed"
+            failsafe = f", FAILSAFE {self.failsafes.active}" if self.failsafes.active else ""
+            self.notifier.status(f"{self.mode.name} {state}{failsafe}, {self.samples} samples")
         self._broadcast(telemetry.heartbeat(snap))
         # The board learns where the autopilot is from this (a udpout link to a udpin board).
         self.vehicle_link.send(telemetry.heartbeat(snap), self.board)
@@ -567,7 +539,7 @@ class Autopilot:
         self._broadcast(telemetry.vfr_hud(snap))
 
     def _send_status(self) -> None:
-        self._broadcast(telemetry.sys_status(self.snapshot(), 0))
+        self._broadcast(telemetry.sys_status(self.snapshot()))
         self._broadcast(self.mission_current())
 
     def mission_current(self) -> Message:
@@ -586,175 +558,39 @@ class Autopilot:
 
     def _on_gcs_message(self, link: Link, peer: Peer, msg: Message) -> None:
         kind = msg.get_type()
-        if kind in ("COMMAND_LONG", "COMMAND_INT"):
-            self._on_command(link, peer, msg)
-        elif kind.startswith("PARAM_"):
-            self._on_param(link, peer, msg)
-        elif kind == "HEARTBEAT" and msg.type == mavlink2.MAV_TYPE_GCS:
-            self.gcs_heartbeat_at = time.monotonic()
-        elif kind == "SET_MODE" and msg.target_system in (0, self.system_id):
-            decision = self.set_mode(int(msg.custom_mode))
-            self._ack(link, peer, mavlink2.MAV_CMD_DO_SET_MODE, decision)
-
-    # ---- parameters ----------------------------------------------------------------------
-    def _build_controller(self, resolved: Resolved) -> Controller:
-        return Controller(
-            self.config,
-            tuning=resolved.tuning,
-            limits=resolved.limits,
-            max_fallback=resolved.failsafe.solver_fallback_samples,
-        )
-
-    def _on_param(self, link: Link, peer: Peer, msg: Message) -> None:
-        kind = msg.get_type()
+        if kind == "HEARTBEAT":
+            if msg.type == mavlink2.MAV_TYPE_GCS:
+                self.gcs_heartbeat_at = time.monotonic()
+            return
+        if kind == "SET_MODE":
+            self.commands.on_set_mode(link, peer, msg)
+            return
         if not self._targets_us(msg):
             return
-        if kind == "PARAM_REQUEST_LIST":
-            for reply in self.params.all_values():
-                link.send(reply, peer)
-        elif kind == "PARAM_REQUEST_READ":
-            reply = self.params.read(str(msg.param_id), int(msg.param_index))
-            if reply is not None:
-                link.send(reply, peer)
-        elif kind == "PARAM_SET":
-            outcome = self.params.propose(str(msg.param_id), float(msg.param_value))
-            if outcome is None:
-                return  # the spec: an unknown parameter is not answered
-            if isinstance(outcome, Refusal):
-                link.send(outcome.reply, peer)
-                self.statustext(mavlink2.MAV_SEVERITY_WARNING, f"refused {outcome.reason}")
-                return
-            self._param_changes.put_nowait(outcome)
-
-    async def _apply_param_changes(self) -> None:
-        """Build each new controller off the control path; swap it in at a sample boundary."""
-        while True:
-            change = await self._param_changes.get()
-            if change.resolved != self.resolved:
-                controller = await asyncio.to_thread(self._build_controller, change.resolved)
-                self._swapped.clear()
-                self._pending = (controller, change.resolved)
-                if not self._samples_flowing():
-                    self._install_pending()
-                await self._swapped.wait()
-            if self.param_store is not None:
-                try:
-                    await asyncio.to_thread(self.param_store.save, change.values)
-                except OSError as exc:
-                    self.statustext(
-                        mavlink2.MAV_SEVERITY_ERROR, f"params not saved: {exc.strerror}"
-                    )
-            for reply in self.params.commit(change):
-                self._broadcast(reply)
-            names = ", ".join(f"{n}={change.values[n]:g}" for n in change.changed)
-            self.statustext(mavlink2.MAV_SEVERITY_INFO, f"set {names}")
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            self.commands.on_command(link, peer, msg)
+        elif kind.startswith("PARAM_"):
+            self.live.handle(link, peer, msg)
 
     def _samples_flowing(self) -> bool:
         return self.ctrl_state is not None and time.monotonic() - self._last_sample_wall < 0.5
 
     def _install_pending(self) -> None:
-        if self._pending is None:
+        pending = self.live.take_pending()
+        if pending is None:
             return
-        controller, resolved = self._pending
-        self._pending = None
+        controller, resolved = pending
         self.controller = controller
-        self.resolved = resolved
         if self.ctrl_state is not None:
             self.ctrl_state = controller.handover(self.ctrl_state)
         log.info(
             "controller now %s: %s, %s", resolved.tuning_name, resolved.tuning, resolved.limits
         )
-        self._swapped.set()
 
     def _targets_us(self, msg: Message) -> bool:
-        return msg.target_system in (0, self.system_id) and msg.target_component in (
-            0,
-            self.component_id,
-        )
-
-    def _on_command(self, link: Link, peer: Peer, msg: Message) -> None:
-        if not self._targets_us(msg):
-            return
-        command = int(msg.command)
-        params = [float(getattr(msg, f"param{i}")) for i in range(1, 5)]
-        if command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
-            decision = (
-                self.arm(params[0] == 1.0, force=params[1] == FORCE_ARM_MAGIC)
-                if params[0] in (0.0, 1.0)
-                else Decision(False, "arm: param1 must be 0 or 1")
-            )
-        elif command == mavlink2.MAV_CMD_DO_SET_MODE:
-            decision = (
-                self.set_mode(int(params[1]))
-                if int(params[0]) & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-                else Decision(False, "DO_SET_MODE needs a custom mode")
-            )
-        elif command == mavlink2.MAV_CMD_MISSION_START:
-            decision = self.mission_start(int(params[0]) if math.isfinite(params[0]) else 0)
-        elif command == mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE:
-            decision = self.change_depth(-params[0])
-        elif command in (
-            mavlink2.MAV_CMD_REQUEST_MESSAGE,
-            mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
-        ):
-            wanted = (
-                int(params[0])
-                if command == mavlink2.MAV_CMD_REQUEST_MESSAGE and math.isfinite(params[0])
-                else mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
-            )
-            reply = self._requested_message(wanted)
-            if reply is None:
-                self._ack(
-                    link,
-                    peer,
-                    command,
-                    Decision(False, f"cannot send message {wanted}"),
-                    unsupported=True,
-                )
-                return
-            self._ack(link, peer, command, Decision(True, ""))
-            link.send(reply, peer)
-            return
-        else:
-            self._ack(link, peer, command, Decision(False, "unsupported"), unsupported=True)
-            return
-        self._ack(link, peer, command, decision)
-
-    def _ack(
-        self, link: Link, peer: Peer, command: int, decision: Decision, unsupported: bool = False
-    ) -> None:
-        if decision.accepted:
-            result = mavlink2.MAV_RESULT_ACCEPTED
-        elif unsupported:
-            result = mavlink2.MAV_RESULT_UNSUPPORTED
-        elif decision.temporary:
-            result = mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
-        else:
-            result = mavlink2.MAV_RESULT_DENIED
-        link.send(
-            mavlink2.MAVLink_command_ack_message(
-                command, result, 0, 0, peer.system_id or 0, peer.component_id or 0
-            ),
-            peer,
-        )
-        if not decision.accepted and decision.reason and not unsupported:
-            self.statustext(mavlink2.MAV_SEVERITY_WARNING, decision.reason)
-
-    def _requested_message(self, msg_id: int) -> Message | None:
-        snap = self.snapshot()
-        builders: dict[int, Callable[[], Message]] = {
-            mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda: telemetry.autopilot_version(
-                self.system_id, SOFTWARE_VERSION
-            ),
-            mavlink2.MAVLINK_MSG_ID_HEARTBEAT: lambda: telemetry.heartbeat(snap),
-            mavlink2.MAVLINK_MSG_ID_ATTITUDE: lambda: telemetry.attitude(snap),
-            mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: lambda: telemetry.global_position(snap),
-            mavlink2.MAVLINK_MSG_ID_VFR_HUD: lambda: telemetry.vfr_hud(snap),
-            mavlink2.MAVLINK_MSG_ID_SYS_STATUS: lambda: telemetry.sys_status(snap, 0),
-            mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: self.mission_current,
-        }
-        builder = builders.get(msg_id)
-        return builder() if builder is not None else None
+        system = getattr(msg, "target_system", 0)
+        component = getattr(msg, "target_component", 0)
+        return system in (0, self.system_id) and component in (0, self.component_id)
 
     # ---- requests --------------------------------------------------------------------------
     def _ready_reason(self) -> str | None:
@@ -839,6 +675,15 @@ class Autopilot:
             if math.isfinite(depth)
             else 0.0
         )
+
+    def set_mission_current(self, seq: int) -> Decision:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: fly from item ``seq`` next."""
+        indices = [i for i, sp in enumerate(self.plan) if sp.seq == seq]
+        if not indices:
+            return Decision(False, f"no flown mission item {seq}")
+        self.progress = Progress(indices[0])
+        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"current mission item {seq}")
+        return Decision(True, "current item set")
 
     def replace_mission(self, items: tuple[MissionItem, ...]) -> None:
         """Install a newly accepted mission (not while AUTO flies one: the server denies that)."""

@@ -74,7 +74,7 @@ def vfr_hud(s: Snapshot) -> mavlink2.MAVLink_vfr_hud_message:
     )
 
 
-def sys_status(s: Snapshot, load_permille: int) -> mavlink2.MAVLink_sys_status_message:
+def sys_status(s: Snapshot, load_permille: int = 0) -> mavlink2.MAVLink_sys_status_message:
     sensors = (
         mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
         | mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
