@@ -41,12 +41,15 @@ class GroundStation:
         self.conn = mavutil.mavlink_connection(
             url, source_system=system_id, source_component=component_id, dialect="common"
         )
-        self.conn.WIRE_PROTOCOL_VERSION = "2.0"
-        self.mav = self.conn.mav
         self.target_system = 1
         self.target_component = 1
         self.on_message = on_message
         self.statustexts: list[str] = []
+
+    @property
+    def mav(self) -> Any:
+        """The encoder; pymavlink replaces it with a MAVLink 2 one once the vehicle speaks 2."""
+        return self.conn.mav
 
     @property
     def port(self) -> int:

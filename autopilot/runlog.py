@@ -4,10 +4,12 @@ Columns (units in the names; angles in rad, thrust in N, speeds in rev/min):
 
     t_s, depth_m, pitch_rad, depth_ref_m, pitch_ref_rad, u_front_n, u_rear_n, du_front_n,
     du_rear_n, rpm_front, rpm_rear, solve_us, solver_status, mission_seq, iterations, step_us,
-    mode, true_depth_m, true_pitch_rad, buoyancy_surplus_n
+    mode, true_depth_m, true_pitch_rad, buoyancy_surplus_n, tuning
 
 ``depth_m`` and ``pitch_rad`` are what the controller measured; ``true_*`` and
 ``buoyancy_surplus_n`` are the simulator's truth, empty when the run is on a real board.
+``tuning`` names the controller that flew the sample (its Np, Nc and r_w), so a parameter
+change shows at the sample where it took effect.
 ``solve_us`` is OSQP's own solve time; ``step_us`` the wall time of the whole controller step
 (observer, QP, eq. (3)), empty where no clock was used. ``mission_seq`` is the index of the
 mission item being flown, −1 outside a mission.
@@ -45,6 +47,7 @@ class Sample:
     true_depth_m: float = math.nan
     true_pitch_rad: float = math.nan
     buoyancy_surplus_n: float = math.nan
+    tuning: str = ""
 
 
 COLUMNS = tuple(f.name for f in fields(Sample))

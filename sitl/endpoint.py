@@ -8,6 +8,9 @@ Out (MAVLink 2, to every peer that has sent it anything):
 In: SET_ACTUATOR_CONTROL_TARGET, controls[0] = front, controls[1] = rear, each the signed rpm
   set-point divided by ``thrusters.max_rpm``; ``time_usec`` names the sample it answers.
 
+Fault injection (``--sensor-fault KIND:T``, as ArduPilot's SIM_* parameters do): from T s of
+simulated time, stop or corrupt (NaN) the depth or attitude stream, or fall silent altogether.
+
 Clock modes:
   real time  one sensor sample every 1/(rate·speed) wall seconds;
   lockstep   simulated time advances one sample only when the command for the current sample
@@ -25,6 +28,7 @@ import logging
 import math
 import signal
 import sys
+from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -65,9 +69,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="T:DN",
         help="at T s of simulated time change B − W by DN N (repeatable)",
     )
+    parser.add_argument(
+        "--sensor-fault",
+        type=sensor_fault,
+        action="append",
+        default=[],
+        metavar="KIND:T",
+        help=f"from T s of simulated time: {', '.join(FAULT_KINDS)} (repeatable)",
+    )
     parser.add_argument("--system-id", type=int, default=1)
     parser.add_argument("--component-id", type=int, default=BOARD_COMPONENT_ID)
     parser.add_argument("-v", "--verbose", action="store_true")
+
+
+FAULT_KINDS = ("depth-stop", "depth-nan", "attitude-stop", "attitude-nan", "board-silent")
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """From ``time_s`` of simulated time on, the board misbehaves in the way ``kind`` says."""
+
+    kind: str
+    time_s: float
+
+
+def sensor_fault(text: str) -> SensorFault:
+    """``KIND:T`` on the command line, e.g. ``depth-stop:30``."""
+    kind, sep, time_text = text.partition(":")
+    try:
+        time_s = float(time_text) if sep else math.nan
+    except ValueError:
+        time_s = math.nan
+    if kind not in FAULT_KINDS or not (math.isfinite(time_s) and time_s >= 0.0):
+        raise argparse.ArgumentTypeError(
+            f"expected KIND:TIME_S with KIND one of {', '.join(FAULT_KINDS)}, got {text!r}"
+        )
+    return SensorFault(kind, time_s)
 
 
 class SitlBoard:
@@ -98,6 +135,7 @@ class SitlBoard:
         self._commanded = asyncio.Event()
         self._peer_seen = asyncio.Event()
         self.commands_received = 0
+        self.faults: tuple[SensorFault, ...] = ()
 
     @property
     def stamp_ms(self) -> int:
@@ -118,16 +156,25 @@ class SitlBoard:
         if msg.time_usec == 0 or msg.time_usec >= self.stamp_ms * 1000:
             self._commanded.set()
 
+    def _faulty(self, kind: str) -> bool:
+        return any(f.kind == kind and self.state.t_s >= f.time_s - 1e-9 for f in self.faults)
+
     def publish(self) -> None:
         reading = self.sensors.read(self.state)
         t_ms = reading.time_boot_ms
         link = self.link
-        link.send(
-            mavlink2.MAVLink_attitude_message(
-                t_ms, 0.0, reading.pitch_rad, 0.0, 0.0, reading.pitch_rate_rad_s, 0.0
+        if self._faulty("board-silent"):
+            return
+        pitch = math.nan if self._faulty("attitude-nan") else reading.pitch_rad
+        if not self._faulty("attitude-stop"):
+            link.send(
+                mavlink2.MAVLink_attitude_message(
+                    t_ms, 0.0, pitch, 0.0, 0.0, reading.pitch_rate_rad_s, 0.0
+                )
             )
-        )
-        link.send(mavlink2.MAVLink_scaled_pressure2_message(t_ms, reading.press_abs_hpa, 0.0, 1500))
+        pressure = math.nan if self._faulty("depth-nan") else reading.press_abs_hpa
+        if not self._faulty("depth-stop"):
+            link.send(mavlink2.MAVLink_scaled_pressure2_message(t_ms, pressure, 0.0, 1500))
         rpm = [round(reading.rpm[0]), round(reading.rpm[1]), 0, 0]
         link.send(MAVLink_esc_status_message(0, t_ms * 1000, rpm, [0.0] * 4, [0.0] * 4))
         body = self.state.body
@@ -217,6 +264,7 @@ def run(args: argparse.Namespace) -> int:
             system_id=args.system_id,
             component_id=args.component_id,
         )
+        board.faults = tuple(args.sensor_fault)
         asyncio.run(_main(board))
     except AutopilotError as exc:
         print(f"autopilot-sitl: {exc}", file=sys.stderr)

@@ -58,6 +58,8 @@ def closed_loop(
     vehicle = Delphin2(config.vehicle, config.thrusters, config.simulator)
     sensors = Sensors(config.simulator.sensors, config.vehicle.rho_kg_m3)
     controller = Controller(config, tuning, limits, solver)
+    t = controller.tuning
+    label = f"Np={t.np} Nc={t.nc} r_w={t.r_w:g} r_o={t.r_o:g}"
     surface_hpa = config.simulator.sensors.surface_pressure_hpa
     gravity = config.simulator.sensors.gravity_m_s2
     rho = config.vehicle.rho_kg_m3
@@ -101,6 +103,7 @@ def closed_loop(
             true_depth_m=state.body.depth_m,
             true_pitch_rad=state.body.pitch_rad,
             buoyancy_surplus_n=state.buoyancy_surplus_n,
+            tuning=label,
         )
         command = Command((float(result.rpm[0]), float(result.rpm[1])), t_s)
         state = vehicle.step(state, command, h)

@@ -77,6 +77,11 @@ class SensorState:
     true_pitch_rad: float = math.nan
 
 
+def tuning_label(resolved: Resolved) -> str:
+    t = resolved.tuning
+    return f"{resolved.tuning_name} Np={t.np} Nc={t.nc} r_w={t.r_w:g} r_o={t.r_o:g}"
+
+
 class Autopilot:
     """The service: owns the links, the controller, the mission, the logs."""
 
@@ -113,6 +118,7 @@ class Autopilot:
         self.live = LiveParams(config, state_dir, self.statustext)
         self.controller = build_controller(config, self.live.resolved)
         self.commands = CommandHandler(self)
+        self._tuning_label = tuning_label(self.live.resolved)
         self.ctrl_state: ControllerState | None = None
         self.sensors = SensorState()
         self.surface_hpa = svc.surface_pressure_hpa
@@ -473,6 +479,7 @@ class Autopilot:
             mode=self.mode.name if self.armed else "DISARMED",
             true_depth_m=self.sensors.true_depth_m,
             true_pitch_rad=self.sensors.true_pitch_rad,
+            tuning=self._tuning_label,
         )
         self.logs.write(sample)
         if self.on_sample is not None:
@@ -581,6 +588,7 @@ class Autopilot:
             return
         controller, resolved = pending
         self.controller = controller
+        self._tuning_label = tuning_label(resolved)
         if self.ctrl_state is not None:
             self.ctrl_state = controller.handover(self.ctrl_state)
         log.info(
