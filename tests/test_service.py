@@ -1,4 +1,4 @@
-"""The onboard service end to end: SITL, daemon and a ground station as separate processes over UDP."""
+"""The onboard service end to end: SITL, daemon and ground station as processes over UDP."""
 
 from __future__ import annotations
 
