@@ -12,20 +12,32 @@ was sent) and flown as a list of :class:`Setpoint`. The conventions, after ArduS
   (section 4: ±0.2 m for 60 s); leaving the band restarts the clock. After the last item the
   vehicle holds its depth and the mission is complete.
 
+Float fields travel as float32 in MAVLink; :func:`as_transmitted` rounds an item the way the wire
+does, so an item read from a file equals the one the vehicle stores after an upload.
+
 The MAV_* numbers are MAVLink's (common.xml); this module does not import pymavlink.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import struct
+import zlib
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_FRAME_GLOBAL = 0
+MAV_FRAME_MISSION = 2
 MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
 MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 FLOWN_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 MAV_MISSION_TYPE_MISSION = 0
+MAV_MISSION_TYPE_FENCE = 1
+MAV_MISSION_TYPE_RALLY = 2
+MAV_MISSION_TYPE_ALL = 255
+"""Only meaningful in MISSION_CLEAR_ALL: clear every mission type."""
 
 MAV_MISSION_ACCEPTED = 0
 MAV_MISSION_ERROR = 1
@@ -35,11 +47,21 @@ MAV_MISSION_NO_SPACE = 4
 MAV_MISSION_INVALID = 5
 MAV_MISSION_INVALID_PARAM1 = 6
 MAV_MISSION_INVALID_PARAM2 = 7
+MAV_MISSION_INVALID_PARAM3 = 8
+MAV_MISSION_INVALID_PARAM4 = 9
 MAV_MISSION_INVALID_PARAM5_X = 10
 MAV_MISSION_INVALID_PARAM6_Y = 11
 MAV_MISSION_INVALID_PARAM7 = 12
 MAV_MISSION_INVALID_SEQUENCE = 13
 MAV_MISSION_DENIED = 14
+MAV_MISSION_OPERATION_CANCELLED = 15
+
+MISSION_STATE_UNKNOWN = 0
+MISSION_STATE_NO_MISSION = 1
+MISSION_STATE_NOT_STARTED = 2
+MISSION_STATE_ACTIVE = 3
+MISSION_STATE_PAUSED = 4
+MISSION_STATE_COMPLETE = 5
 
 DEFAULT_BAND_M = 0.2
 """Section 4: the vehicle must stay within ±0.2 m of the set-point."""
@@ -104,8 +126,65 @@ def waypoint(seq: int, depth_m: float, hold_s: float, band_m: float = 0.0) -> Mi
     )
 
 
+def float32(value: float) -> float:
+    """``value`` as MAVLink carries a float field: rounded to float32 (overflow gives ±inf)."""
+    with np.errstate(over="ignore"):
+        return float(np.float32(value))
+
+
+def as_transmitted(item: MissionItem) -> MissionItem:
+    """The item as it arrives off the wire: params and z rounded to float32."""
+    return replace(
+        item,
+        param1=float32(item.param1),
+        param2=float32(item.param2),
+        param3=float32(item.param3),
+        param4=float32(item.param4),
+        z=float32(item.z),
+    )
+
+
+_ITEM_LAYOUT = struct.Struct("<HBHBBffffiifB")
+
+
+def mission_id(items: tuple[MissionItem, ...]) -> int:
+    """The plan id MAVLink calls opaque_id: a CRC-32 of every field of every item.
+
+    0 means "no mission" (MISSION_CURRENT.mission_id), so an empty mission has id 0 and a
+    non-empty one never does. The same items always give the same id, so a ground station that
+    uploads a mission identical to the stored one is told, correctly, that nothing changed.
+    """
+    if not items:
+        return 0
+    crc = 0
+    for item in items:
+        crc = zlib.crc32(
+            _ITEM_LAYOUT.pack(
+                item.seq,
+                item.frame,
+                item.command,
+                item.current,
+                item.autocontinue,
+                item.param1,
+                item.param2,
+                item.param3,
+                item.param4,
+                item.x,
+                item.y,
+                item.z,
+                item.mission_type,
+            ),
+            crc,
+        )
+    return crc or 1
+
+
 def check_item(item: MissionItem, max_depth_m: float) -> int:
-    """The MAV_MISSION_RESULT for one item: MAV_MISSION_ACCEPTED or the specific reason."""
+    """The MAV_MISSION_RESULT for one item: MAV_MISSION_ACCEPTED or the specific reason.
+
+    param3 and param4 are ignored when flying, so NaN there (MAVLink's "use the default") is
+    accepted; an infinite value never means anything and is refused.
+    """
     if is_home(item):
         return MAV_MISSION_ACCEPTED if math.isfinite(item.z) else MAV_MISSION_INVALID_PARAM7
     if item.command != MAV_CMD_NAV_WAYPOINT:
@@ -116,6 +195,10 @@ def check_item(item: MissionItem, max_depth_m: float) -> int:
         return MAV_MISSION_INVALID_PARAM1
     if not (math.isfinite(item.param2) and item.param2 >= 0.0):
         return MAV_MISSION_INVALID_PARAM2
+    if math.isinf(item.param3):
+        return MAV_MISSION_INVALID_PARAM3
+    if math.isinf(item.param4):
+        return MAV_MISSION_INVALID_PARAM4
     if not math.isfinite(item.z) or item.z > 0.0 or -item.z > max_depth_m:
         return MAV_MISSION_INVALID_PARAM7
     return MAV_MISSION_ACCEPTED
