@@ -40,7 +40,7 @@ HOME = MissionItem(0, m.MAV_FRAME_GLOBAL, 16, 1, 1, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.
 
 def item(seq: int, **change: float) -> MissionItem:
     base = MissionItem(seq, 3, 16, 0, 1, 60.0, 0.2, 0.0, 0.0, 0, 0, -1.5)
-    return as_transmitted(replace(base, **change))  # type: ignore[arg-type]
+    return as_transmitted(replace(base, **change))
 
 
 MIXED = (

@@ -1,0 +1,494 @@
+"""The vehicle side of the MAVLink mission protocol, as a sans-IO state machine.
+
+No sockets, clocks or asyncio. The daemon passes each decoded mission message with the peer it
+came from (an opaque hashable for link and address; the sender's sysid/compid come from the
+message header) and the time, and sends what comes back: a list of (message, peer) pairs, where
+the peer :data:`BROADCAST` means every ground-station link. :meth:`MissionServer.poll` runs the
+timeouts and must be called regularly (every control sample is plenty).
+
+What the spec (mavlink.io "Mission Protocol" and common.xml) fixes, and this follows:
+
+* upload: MISSION_COUNT → MISSION_REQUEST_INT per seq → MISSION_ITEM_INT → MISSION_ACK, whose
+  opaque_id is the id of the new plan; the stored mission is replaced only when the whole upload
+  is accepted, and an error ACK ends the upload with the stored mission unchanged;
+* the deprecated MISSION_ITEM is accepted in an upload like MISSION_ITEM_INT; the deprecated
+  MISSION_REQUEST is answered with MISSION_ITEM_INT, "as though MISSION_REQUEST_INT was
+  received" (common.xml's deprecation note for MISSION_REQUEST);
+* an out-of-sequence item is dropped and the expected one re-requested; an item re-sent after
+  it was accepted is ignored;
+* a request is re-sent after 250 ms (the spec's item timeout), at most 5 times; then the upload
+  is cancelled with MAV_MISSION_OPERATION_CANCELLED — six requests 250 ms apart, which is the
+  spec's 1500 ms default. A download holds a snapshot of the mission for its peer until the
+  peer's ACK or 1500 ms without a request;
+* MISSION_COUNT with count 0 clears the mission, as MISSION_CLEAR_ALL does;
+* MISSION_CURRENT is broadcast when the current item changes; a failed set-current broadcasts a
+  STATUSTEXT; MAV_CMD_DO_SET_MISSION_CURRENT fails with MAV_RESULT_FAILED for a bad seq.
+
+What the spec leaves open, decided here (docs/missions.md): a second ground station that sends
+MISSION_COUNT or MISSION_CLEAR_ALL while another uploads gets MAV_MISSION_DENIED ("not accepting
+mission commands from this communication partner") and the first upload carries on; the same
+ground station sending MISSION_COUNT again restarts its upload. Fence and rally plans are not
+supported: a download gets count 0, an empty upload or a clear is accepted (there is nothing to
+store), a non-empty upload gets MAV_MISSION_UNSUPPORTED. Every refusal also sends a STATUSTEXT
+with the reason, for the operator. A repeat of the last item of a finished upload within 1500 ms
+(the GCS did not get our ACK) is answered with the same ACK again.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from autopilot.core.mission import (
+    MAV_MISSION_ACCEPTED,
+    MAV_MISSION_DENIED,
+    MAV_MISSION_ERROR,
+    MAV_MISSION_INVALID_PARAM1,
+    MAV_MISSION_INVALID_PARAM2,
+    MAV_MISSION_INVALID_PARAM3,
+    MAV_MISSION_INVALID_PARAM4,
+    MAV_MISSION_INVALID_PARAM5_X,
+    MAV_MISSION_INVALID_PARAM6_Y,
+    MAV_MISSION_INVALID_PARAM7,
+    MAV_MISSION_INVALID_SEQUENCE,
+    MAV_MISSION_NO_SPACE,
+    MAV_MISSION_OPERATION_CANCELLED,
+    MAV_MISSION_TYPE_ALL,
+    MAV_MISSION_TYPE_FENCE,
+    MAV_MISSION_TYPE_MISSION,
+    MAV_MISSION_TYPE_RALLY,
+    MAV_MISSION_UNSUPPORTED,
+    MAV_MISSION_UNSUPPORTED_FRAME,
+    MAX_ITEMS,
+    MISSION_STATE_NO_MISSION,
+    MissionItem,
+    check_item,
+    check_mission,
+    is_home,
+)
+from autopilot.errors import MissionError
+from autopilot.mavlink import messages
+from autopilot.mission_store import MissionStore
+
+log = logging.getLogger(__name__)
+
+ITEM_TIMEOUT_S = 0.25
+"""The spec's timeout for a mission item request."""
+DEFAULT_TIMEOUT_S = 1.5
+"""The spec's default timeout."""
+MAX_RETRIES = 5
+"""The spec's maximum number of retries."""
+NO_MISSION_TOTAL = 65535
+"""MISSION_CURRENT.total when there is no mission (UINT16_MAX)."""
+
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_DENIED = 2
+MAV_RESULT_FAILED = 4
+
+MISSION_MODE_UNKNOWN = 0
+MISSION_MODE_IN_MISSION = 1
+MISSION_MODE_SUSPENDED = 2
+
+_OTHER_PLAN_TYPES = (MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_RALLY)
+
+
+class _Broadcast:
+    def __repr__(self) -> str:
+        return "BROADCAST"
+
+
+BROADCAST: Hashable = _Broadcast()
+"""The peer of a message for every ground-station link."""
+
+Outgoing = tuple[Any, Hashable]
+"""(pymavlink message, peer): the daemon packs the message with its own MAVLink instance."""
+_Key = tuple[Hashable, int, int]
+"""A conversation partner: (daemon's peer, sender sysid, sender compid)."""
+
+
+@dataclass(frozen=True)
+class CurrentStatus:
+    """The sequencer's state for MISSION_CURRENT, supplied by the daemon."""
+
+    seq: int
+    mission_state: int
+    mission_mode: int = MISSION_MODE_UNKNOWN
+
+
+@dataclass
+class _Upload:
+    key: _Key
+    count: int
+    deadline_s: float
+    items: list[MissionItem] = field(default_factory=list)
+    retries: int = 0
+
+
+@dataclass
+class _Download:
+    items: tuple[MissionItem, ...]
+    last_s: float
+
+
+@dataclass(frozen=True)
+class _Finished:
+    key: _Key
+    last_seq: int
+    ack: Any
+    at_s: float
+
+
+class MissionServer:
+    """The mission protocol of one vehicle component; see the module docstring."""
+
+    def __init__(
+        self,
+        system_id: int,
+        component_id: int,
+        store: MissionStore,
+        max_depth_m: float,
+        *,
+        upload_allowed: Callable[[], str | None],
+        on_mission_replaced: Callable[[tuple[MissionItem, ...]], None],
+        set_current: Callable[[int], bool],
+        current_status: Callable[[], CurrentStatus],
+    ) -> None:
+        """``upload_allowed`` returns None, or the reason an upload or clear is refused now
+        (answered MAV_MISSION_DENIED); ``on_mission_replaced`` is called after a new mission
+        (possibly empty) is stored; ``set_current(seq)`` moves the sequencer to mission item
+        ``seq`` (an index into the stored items, never the home item) and says whether it did;
+        ``current_status`` gives the sequencer's state for MISSION_CURRENT."""
+        if not math.isclose(store.max_depth_m, max_depth_m):
+            raise MissionError(
+                f"the store checks against {store.max_depth_m} m, the server against "
+                f"{max_depth_m} m; both must use the configured maximum depth"
+            )
+        self.system_id = system_id
+        self.component_id = component_id
+        self.store = store
+        self.max_depth_m = max_depth_m
+        self._upload_allowed = upload_allowed
+        self._on_mission_replaced = on_mission_replaced
+        self._set_current = set_current
+        self._current_status = current_status
+        self._upload: _Upload | None = None
+        self._downloads: dict[_Key, _Download] = {}
+        self._finished: _Finished | None = None
+
+    @property
+    def items(self) -> tuple[MissionItem, ...]:
+        return self.store.items
+
+    @property
+    def mission_id(self) -> int:
+        return self.store.mission_id
+
+    @property
+    def upload_in_progress(self) -> bool:
+        return self._upload is not None
+
+    # --- entry points ---------------------------------------------------------------------
+
+    def handle(self, msg: Any, peer: Hashable, now_s: float) -> list[Outgoing]:
+        """Answer one decoded message; messages of other protocols are ignored (empty list)."""
+        handler = self._HANDLERS.get(msg.get_type())
+        if handler is None or not self._for_us(msg):
+            return []
+        key: _Key = (peer, msg.get_srcSystem(), msg.get_srcComponent())
+        return handler(self, msg, key, now_s)
+
+    def poll(self, now_s: float) -> list[Outgoing]:
+        """Re-send a request whose item is late, cancel an upload out of retries, expire state."""
+        for key in [k for k, d in self._downloads.items() if now_s - d.last_s > DEFAULT_TIMEOUT_S]:
+            log.debug("download by %s timed out", key)
+            del self._downloads[key]
+        if self._finished is not None and now_s - self._finished.at_s > DEFAULT_TIMEOUT_S:
+            self._finished = None
+        upload = self._upload
+        if upload is None or now_s < upload.deadline_s:
+            return []
+        return self._request_again(upload, now_s)
+
+    def set_current_command(
+        self, seq_param: float, reset_param: float
+    ) -> tuple[int, list[Outgoing]]:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: (MAV_RESULT for the COMMAND_ACK, messages to send).
+
+        param1 = -1 keeps the current item; param2 (reset) must be 0 or 1. These missions have
+        no jump counters, and moving the sequencer to an item restarts it there, so a reset
+        needs nothing more than the set itself.
+        """
+        if reset_param not in (0.0, 1.0):
+            return MAV_RESULT_DENIED, [self._tell(f"Set current: reset {reset_param} not 0 or 1")]
+        if seq_param == -1.0:
+            return self._do_set_current(self._current_status().seq)
+        if not (math.isfinite(seq_param) and seq_param >= 0 and seq_param == int(seq_param)):
+            return MAV_RESULT_DENIED, [self._tell(f"Set current: {seq_param} is not an item")]
+        return self._do_set_current(int(seq_param))
+
+    def mission_current(self) -> Any:
+        """MISSION_CURRENT for the daemon's 1 Hz stream (also sent when the current item moves)."""
+        status = self._current_status()
+        total = len(self.items) - (1 if self.items and is_home(self.items[0]) else 0)
+        if total == 0:
+            return messages.mission_current(
+                status.seq, NO_MISSION_TOTAL, MISSION_STATE_NO_MISSION, status.mission_mode, 0
+            )
+        return messages.mission_current(
+            status.seq, total, status.mission_state, status.mission_mode, self.mission_id
+        )
+
+    # --- upload ---------------------------------------------------------------------------
+
+    def _on_count(self, msg: Any, key: _Key, now_s: float) -> list[Outgoing]:
+        plan, count = msg.mission_type, msg.count
+        if plan in _OTHER_PLAN_TYPES:
+            result = MAV_MISSION_ACCEPTED if count == 0 else MAV_MISSION_UNSUPPORTED
+            return [self._ack(key, result, plan)]
+        if plan != MAV_MISSION_TYPE_MISSION:
+            return [self._ack(key, MAV_MISSION_UNSUPPORTED, plan)]
+        refusal = self._refusal(key)
+        if refusal is not None:
+            return self._deny(key, plan, refusal)
+        if self._upload is not None:
+            log.info("upload restarted by %s with %d items", key, count)
+            self._upload = None
+        if count > MAX_ITEMS:
+            return self._reject(key, MAV_MISSION_NO_SPACE, f"{count} items, at most {MAX_ITEMS}")
+        if count == 0:
+            return self._store(key, (), now_s, last_seq=-1)
+        log.info("upload of %d items started by %s", count, key)
+        self._upload = _Upload(key, count, now_s + ITEM_TIMEOUT_S)
+        return [self._request(key, 0)]
+
+    def _on_item(self, msg: Any, key: _Key, now_s: float) -> list[Outgoing]:
+        upload = self._upload
+        if upload is None or upload.key != key:
+            finished = self._finished
+            if finished is not None and finished.key == key and msg.seq == finished.last_seq:
+                return [(finished.ack, key[0])]  # our ACK was lost; the GCS re-sent its item
+            return []
+        if msg.mission_type != MAV_MISSION_TYPE_MISSION:
+            return []
+        expected = len(upload.items)
+        if msg.seq >= upload.count:
+            return self._fail(
+                upload,
+                msg.seq,
+                MAV_MISSION_INVALID_SEQUENCE,
+                f"item {msg.seq} beyond count {upload.count}",
+                now_s,
+            )
+        if msg.seq == expected - 1:
+            return []  # a repeat of the item just accepted: the request for the next is out
+        if msg.seq != expected:
+            log.debug("item %d from %s out of sequence, expected %d", msg.seq, key, expected)
+            return self._request_again(upload, now_s)
+        item, result = messages.item_from_message(msg)
+        if item is None:
+            return self._fail(upload, msg.seq, result, _reason(result, msg.seq), now_s)
+        result = check_item(item, self.max_depth_m)
+        if result != MAV_MISSION_ACCEPTED:
+            reason = _reason(result, item.seq, item, self.max_depth_m)
+            return self._fail(upload, item.seq, result, reason, now_s)
+        upload.items.append(item)
+        upload.retries = 0
+        if len(upload.items) < upload.count:
+            upload.deadline_s = now_s + ITEM_TIMEOUT_S
+            return [self._request(key, len(upload.items))]
+        self._upload = None
+        items = tuple(upload.items)
+        result, index = check_mission(items, self.max_depth_m)
+        if result != MAV_MISSION_ACCEPTED:
+            seq = index if index is not None else item.seq
+            return self._fail(upload, item.seq, result, _reason(result, seq), now_s)
+        refusal = self._upload_allowed()
+        if refusal is not None:
+            return self._fail(upload, item.seq, MAV_MISSION_DENIED, refusal, now_s)
+        return self._store(key, items, now_s, last_seq=item.seq)
+
+    def _request_again(self, upload: _Upload, now_s: float) -> list[Outgoing]:
+        seq = len(upload.items)
+        if upload.retries >= MAX_RETRIES:
+            self._upload = None
+            log.warning(
+                "upload by %s cancelled: no item %d after %d retries", upload.key, seq, MAX_RETRIES
+            )
+            return [
+                self._ack(upload.key, MAV_MISSION_OPERATION_CANCELLED, MAV_MISSION_TYPE_MISSION),
+                self._tell(f"Mission upload timed out at item {seq}", upload.key[0]),
+            ]
+        upload.retries += 1
+        upload.deadline_s = now_s + ITEM_TIMEOUT_S
+        return [self._request(upload.key, seq)]
+
+    def _fail(
+        self, upload: _Upload, last_seq: int, result: int, reason: str, now_s: float
+    ) -> list[Outgoing]:
+        self._upload = None
+        log.info("upload by %s rejected (MAV_MISSION_RESULT %d): %s", upload.key, result, reason)
+        ack = self._ack(upload.key, result, MAV_MISSION_TYPE_MISSION)
+        self._finished = _Finished(upload.key, last_seq, ack[0], now_s)
+        return [ack, self._tell(f"Mission rejected: {reason}", upload.key[0])]
+
+    def _store(
+        self, key: _Key, items: tuple[MissionItem, ...], now_s: float, last_seq: int
+    ) -> list[Outgoing]:
+        """Make ``items`` the mission (after every check passed) and answer ``key``."""
+        try:
+            ident = self.store.replace(items)
+        except (OSError, MissionError) as exc:
+            log.error("could not store the mission from %s: %s", key, exc)
+            return [
+                self._ack(key, MAV_MISSION_ERROR, MAV_MISSION_TYPE_MISSION),
+                self._tell("Mission not stored: state directory error", key[0]),
+            ]
+        self._downloads.pop(key, None)
+        log.info("mission of %d items from %s stored, id %#010x", len(items), key, ident)
+        self._on_mission_replaced(items)
+        ack = self._ack(key, MAV_MISSION_ACCEPTED, MAV_MISSION_TYPE_MISSION, ident)
+        self._finished = _Finished(key, last_seq, ack[0], now_s)
+        return [ack, (self.mission_current(), BROADCAST)]
+
+    def _on_clear(self, msg: Any, key: _Key, now_s: float) -> list[Outgoing]:
+        plan = msg.mission_type
+        if plan in _OTHER_PLAN_TYPES:
+            return [self._ack(key, MAV_MISSION_ACCEPTED, plan)]
+        if plan not in (MAV_MISSION_TYPE_MISSION, MAV_MISSION_TYPE_ALL):
+            return [self._ack(key, MAV_MISSION_UNSUPPORTED, plan)]
+        refusal = self._refusal(key)
+        if refusal is not None:
+            return self._deny(key, plan, refusal)
+        self._upload = None  # only this peer's own upload can be in progress here
+        out = self._store(key, (), now_s, last_seq=-1)
+        ack, *rest = out
+        if plan == MAV_MISSION_TYPE_ALL and ack[0].type == MAV_MISSION_ACCEPTED:
+            ack = self._ack(key, MAV_MISSION_ACCEPTED, plan)
+        return [ack, *rest]
+
+    def _refusal(self, key: _Key) -> str | None:
+        """Why ``key`` may not change the mission now, or None."""
+        if self._upload is not None and self._upload.key != key:
+            return "another ground station is uploading"
+        return self._upload_allowed()
+
+    def _deny(self, key: _Key, plan: int, reason: str) -> list[Outgoing]:
+        log.info("mission change by %s denied: %s", key, reason)
+        return [
+            self._ack(key, MAV_MISSION_DENIED, plan),
+            self._tell(f"Mission denied: {reason}", key[0]),
+        ]
+
+    def _reject(self, key: _Key, result: int, reason: str) -> list[Outgoing]:
+        log.info("upload by %s rejected (MAV_MISSION_RESULT %d): %s", key, result, reason)
+        return [
+            self._ack(key, result, MAV_MISSION_TYPE_MISSION),
+            self._tell(f"Mission rejected: {reason}", key[0]),
+        ]
+
+    # --- download -------------------------------------------------------------------------
+
+    def _on_request_list(self, msg: Any, key: _Key, now_s: float) -> list[Outgoing]:
+        plan = msg.mission_type
+        if plan in _OTHER_PLAN_TYPES:
+            return [(messages.mission_count(key[1], key[2], 0, plan, 0), key[0])]
+        if plan != MAV_MISSION_TYPE_MISSION:
+            return [self._ack(key, MAV_MISSION_UNSUPPORTED, plan)]
+        items = self.items
+        self._downloads[key] = _Download(items, now_s)
+        count = messages.mission_count(key[1], key[2], len(items), plan, self.mission_id)
+        return [(count, key[0])]
+
+    def _on_request(self, msg: Any, key: _Key, now_s: float) -> list[Outgoing]:
+        plan = msg.mission_type
+        if plan in _OTHER_PLAN_TYPES:
+            return [self._ack(key, MAV_MISSION_INVALID_SEQUENCE, plan)]
+        if plan != MAV_MISSION_TYPE_MISSION:
+            return [self._ack(key, MAV_MISSION_UNSUPPORTED, plan)]
+        download = self._downloads.get(key)
+        if download is not None:
+            download.last_s = now_s
+        items = download.items if download is not None else self.items
+        if msg.seq >= len(items):
+            return [self._ack(key, MAV_MISSION_INVALID_SEQUENCE, plan)]
+        return [(messages.mission_item_int(key[1], key[2], items[msg.seq]), key[0])]
+
+    def _on_ack(self, msg: Any, key: _Key, now_s: float) -> list[Outgoing]:
+        self._downloads.pop(key, None)
+        if self._upload is not None and self._upload.key == key:
+            log.info("upload cancelled by %s (MAV_MISSION_RESULT %d)", key, msg.type)
+            self._upload = None
+        return []
+
+    # --- current item ---------------------------------------------------------------------
+
+    def _on_set_current(self, msg: Any, key: _Key, now_s: float) -> list[Outgoing]:
+        return self._do_set_current(msg.seq)[1]
+
+    def _do_set_current(self, seq: int) -> tuple[int, list[Outgoing]]:
+        items = self.items
+        if not 0 <= seq < len(items):
+            return MAV_RESULT_FAILED, [self._tell(f"Set current: no item {seq} of {len(items)}")]
+        if is_home(items[seq]):
+            return MAV_RESULT_FAILED, [self._tell("Set current: item 0 is home, not flown")]
+        if not self._set_current(seq):
+            return MAV_RESULT_DENIED, [self._tell(f"Set current: item {seq} refused now")]
+        return MAV_RESULT_ACCEPTED, [(self.mission_current(), BROADCAST)]
+
+    # --- helpers --------------------------------------------------------------------------
+
+    def _for_us(self, msg: Any) -> bool:
+        if (msg.get_srcSystem(), msg.get_srcComponent()) == (self.system_id, self.component_id):
+            return False  # our own message, echoed by a router
+        return msg.target_system in (0, self.system_id) and msg.target_component in (
+            0,
+            self.component_id,
+        )
+
+    def _ack(self, key: _Key, result: int, plan: int, opaque_id: int = 0) -> Outgoing:
+        return messages.mission_ack(key[1], key[2], result, plan, opaque_id), key[0]
+
+    def _request(self, key: _Key, seq: int) -> Outgoing:
+        return messages.mission_request_int(key[1], key[2], seq, MAV_MISSION_TYPE_MISSION), key[0]
+
+    def _tell(self, text: str, peer: Hashable = BROADCAST) -> Outgoing:
+        return messages.statustext(messages.MAV_SEVERITY_WARNING, text), peer
+
+    _HANDLERS: ClassVar[dict[str, Callable[[MissionServer, Any, _Key, float], list[Outgoing]]]] = {
+        "MISSION_COUNT": _on_count,
+        "MISSION_ITEM_INT": _on_item,
+        "MISSION_ITEM": _on_item,
+        "MISSION_REQUEST_LIST": _on_request_list,
+        "MISSION_REQUEST_INT": _on_request,
+        "MISSION_REQUEST": _on_request,
+        "MISSION_ACK": _on_ack,
+        "MISSION_CLEAR_ALL": _on_clear,
+        "MISSION_SET_CURRENT": _on_set_current,
+    }
+
+
+def _reason(
+    result: int, seq: int, item: MissionItem | None = None, max_depth_m: float = math.nan
+) -> str:
+    """A short operator-facing reason (STATUSTEXT carries 50 characters)."""
+    if item is not None:
+        detail = {
+            MAV_MISSION_UNSUPPORTED: f"command {item.command} (only 16)",
+            MAV_MISSION_UNSUPPORTED_FRAME: f"frame {item.frame} (3 or 6)",
+            MAV_MISSION_INVALID_PARAM1: f"hold {item.param1:g} s",
+            MAV_MISSION_INVALID_PARAM2: f"band {item.param2:g} m",
+            MAV_MISSION_INVALID_PARAM3: "param3 infinite",
+            MAV_MISSION_INVALID_PARAM4: "param4 infinite",
+            MAV_MISSION_INVALID_PARAM7: f"depth {-item.z:g} m not 0..{max_depth_m:g}",
+        }.get(result)
+        if detail is not None:
+            return f"item {seq}: {detail}"
+    detail = {
+        MAV_MISSION_INVALID_PARAM5_X: "x not finite",
+        MAV_MISSION_INVALID_PARAM6_Y: "y not finite",
+        MAV_MISSION_INVALID_SEQUENCE: "out of sequence",
+    }.get(result, f"result {result}")
+    return f"item {seq}: {detail}"
