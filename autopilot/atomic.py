@@ -11,12 +11,20 @@ import os
 import tempfile
 from pathlib import Path
 
+TEMP_SUFFIX = ".tmp"
+
+
+def _temp_prefix(target: Path) -> str:
+    return f".{target.name}."
+
 
 def write_atomic(path: str | Path, data: bytes) -> None:
     """Replace ``path`` with ``data`` atomically; raises OSError if the directory is unwritable."""
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, temporary = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    fd, temporary = tempfile.mkstemp(
+        prefix=_temp_prefix(target), suffix=TEMP_SUFFIX, dir=target.parent
+    )
     try:
         with os.fdopen(fd, "wb") as stream:
             stream.write(data)
@@ -32,3 +40,14 @@ def write_atomic(path: str | Path, data: bytes) -> None:
         os.fsync(directory)
     finally:
         os.close(directory)
+
+
+def remove_stale_temporaries(path: str | Path) -> list[Path]:
+    """Delete temporary files an interrupted :func:`write_atomic` of ``path`` left; returns them."""
+    target = Path(path)
+    removed = []
+    for stale in target.parent.glob(f"{_temp_prefix(target)}*{TEMP_SUFFIX}"):
+        with contextlib.suppress(FileNotFoundError):
+            stale.unlink()
+            removed.append(stale)
+    return removed

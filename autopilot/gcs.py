@@ -124,6 +124,34 @@ class GroundStation:
     def mission_start(self, first: int = 0) -> int:
         return self.command(mavlink2.MAV_CMD_MISSION_START, float(first), 0.0)
 
+    # ---- parameters --------------------------------------------------------------------
+    def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> float:
+        """PARAM_SET; returns the value the vehicle reports back (the old one if it refused)."""
+        for _ in range(RETRIES):
+            self.mav.param_set_send(
+                self.target_system, self.target_component, name.encode("ascii"), value,
+                mavlink2.MAV_PARAM_TYPE_REAL32,
+            )  # fmt: skip
+            reply = self.wait("PARAM_VALUE", timeout_s / RETRIES * 2, lambda m: m.param_id == name)
+            if reply is not None:
+                return float(reply.param_value)
+        raise GcsError(f"no PARAM_VALUE for {name}")
+
+    def params(self, timeout_s: float = 5.0) -> dict[str, float]:
+        """PARAM_REQUEST_LIST: every parameter by name."""
+        self.mav.param_request_list_send(self.target_system, self.target_component)
+        values: dict[str, float] = {}
+        count: int | None = None
+        deadline = time.monotonic() + timeout_s
+        while (count is None or len(values) < count) and time.monotonic() < deadline:
+            msg = self.wait("PARAM_VALUE", deadline - time.monotonic())
+            if msg is not None:
+                values[str(msg.param_id)] = float(msg.param_value)
+                count = int(msg.param_count)
+        if count is None or len(values) < count:
+            raise GcsError(f"got {len(values)} of {count} parameters")
+        return values
+
     # ---- missions ----------------------------------------------------------------------
     def upload(self, items: tuple[MissionItem, ...], timeout_s: float = 10.0) -> int:
         """The upload sequence of the mission protocol; returns the MAV_MISSION_RESULT."""

@@ -13,16 +13,15 @@ returns exactly what was uploaded.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import logging
 import math
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
+from autopilot.atomic import remove_stale_temporaries, write_atomic
 from autopilot.core.mission import (
     MAV_MISSION_ACCEPTED,
     MissionItem,
@@ -36,8 +35,6 @@ log = logging.getLogger(__name__)
 MISSION_FILE = "mission.json"
 FILE_FORMAT = "delphin-autopilot mission"
 FILE_VERSION = 1
-_TEMP_PREFIX = f".{MISSION_FILE}."
-_TEMP_SUFFIX = ".tmp"
 
 _INT_FIELDS = {
     "seq": (0, 65535),
@@ -98,30 +95,11 @@ class MissionStore:
     # --- disk -----------------------------------------------------------------------------
 
     def _write(self, text: str) -> None:
-        fd, temporary = tempfile.mkstemp(
-            dir=self.directory, prefix=_TEMP_PREFIX, suffix=_TEMP_SUFFIX
-        )
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as file:
-                file.write(text)
-                file.flush()
-                os.fsync(file.fileno())
-            os.replace(temporary, self.path)
-        except BaseException:
-            with contextlib.suppress(FileNotFoundError):
-                os.unlink(temporary)
-            raise
-        directory = os.open(self.directory, os.O_RDONLY)
-        try:
-            os.fsync(directory)  # makes the rename itself durable
-        finally:
-            os.close(directory)
+        write_atomic(self.path, text.encode("utf-8"))
 
     def _remove_stale_temporaries(self) -> None:
-        for stale in self.directory.glob(f"{_TEMP_PREFIX}*{_TEMP_SUFFIX}"):
-            log.info("removing %s, left by an interrupted mission write", stale)
-            with contextlib.suppress(FileNotFoundError):
-                stale.unlink()
+        for stale in remove_stale_temporaries(self.path):
+            log.info("removed %s, left by an interrupted mission write", stale)
 
     def _load(self) -> tuple[MissionItem, ...]:
         try:

@@ -63,8 +63,10 @@ class CommandHandler:
         elif command == mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE:
             decision = v.change_depth(-params[0])
         elif command == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
-            seq = whole(params[0])
-            decision = v.set_mission_current(seq if seq is not None else -1)
+            result, outgoing = v.missions.set_current_command(params[0], params[1])
+            self.ack_result(link, peer, command, result)
+            v.send_mission(outgoing)
+            return
         elif command in (
             mavlink2.MAV_CMD_REQUEST_MESSAGE,
             mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
@@ -125,11 +127,14 @@ class CommandHandler:
             result = mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
         else:
             result = mavlink2.MAV_RESULT_DENIED
+        self.ack_result(link, peer, command, result)
+        if not decision.accepted and decision.reason and not unsupported:
+            self.vehicle.statustext(mavlink2.MAV_SEVERITY_WARNING, decision.reason)
+
+    def ack_result(self, link: Link, peer: Peer, command: int, result: int) -> None:
         link.send(
             mavlink2.MAVLink_command_ack_message(
                 command, result, 0, 0, peer.system_id or 0, peer.component_id or 0
             ),
             peer,
         )
-        if not decision.accepted and decision.reason and not unsupported:
-            self.vehicle.statustext(mavlink2.MAV_SEVERITY_WARNING, decision.reason)

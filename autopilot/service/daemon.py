@@ -15,7 +15,7 @@ import asyncio
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,7 +46,10 @@ from autopilot.core.mission import (
 from autopilot.core.modes import Decision, Mode, can_arm, can_enter
 from autopilot.core.params import Resolved
 from autopilot.core.sensing import depth_from_pressure
+from autopilot.mavlink import messages as mission_messages
 from autopilot.mavlink.links import Link, Message, Peer, RateLimit
+from autopilot.mavlink.mission_server import BROADCAST, CurrentStatus, MissionServer
+from autopilot.mission_store import MissionStore
 from autopilot.runlog import Sample
 from autopilot.sdnotify import Notifier, WatchdogPolicy
 from autopilot.service import telemetry
@@ -58,6 +61,8 @@ from autopilot.service.telemetry import Snapshot
 log = logging.getLogger(__name__)
 
 LOG_FLUSH_S = 1.0
+MISSION_POLL_S = 0.05
+"""Mission protocol timers (250 ms re-requests) need a finer tick than that."""
 WATCH_PERIOD_S = 0.1
 SATURATION_TOL_N = 1e-6
 SAFE_STOP_REPEATS = 3
@@ -91,7 +96,7 @@ class Autopilot:
         vehicle_url: str | None = None,
         gcs_urls: tuple[str, ...] | None = None,
         log_dir: Path | None = None,
-        state_dir: Path | None = None,
+        state_dir: Path = Path("runs/state"),
     ) -> None:
         self.config = config
         svc = config.service
@@ -118,6 +123,20 @@ class Autopilot:
         self.live = LiveParams(config, state_dir, self.statustext)
         self.controller = build_controller(config, self.live.resolved)
         self.commands = CommandHandler(self)
+        max_depth = self.live.resolved.failsafe.max_depth_m
+        self.mission_store = MissionStore(state_dir, max_depth)
+        self.missions = MissionServer(
+            svc.system_id,
+            svc.component_id,
+            self.mission_store,
+            max_depth,
+            upload_allowed=self._upload_allowed,
+            on_mission_replaced=self.replace_mission,
+            set_current=self._set_current_item,
+            current_status=self._current_status,
+        )
+        self._mission_peers: dict[Hashable, tuple[Link, Peer]] = {}
+        self.live.extra_check = self._check_params_against_mission
         self._tuning_label = tuning_label(self.live.resolved)
         self.ctrl_state: ControllerState | None = None
         self.sensors = SensorState()
@@ -129,10 +148,10 @@ class Autopilot:
         self.armed = False
         self.mode = Mode.STANDBY
         self.hold_depth_m = 0.0
-        self.mission: tuple[MissionItem, ...] = ()
-        self.plan: tuple[Setpoint, ...] = ()
         self.progress = Progress()
         self.mission_running = False
+        self.mission = self.mission_store.items
+        self.plan = setpoints(self.mission)
         self.last_result: StepResult | None = None
         self.u_applied = np.zeros(2)
         self.board: Peer | None = None
@@ -176,6 +195,7 @@ class Autopilot:
                 self._every(1.0 / svc.position_hz, self._send_position),
                 self._every(1.0, self._send_status),
                 self._every(LOG_FLUSH_S, self._flush_logs),
+                self._every(MISSION_POLL_S, self._poll_missions),
                 self.live.apply_changes(
                     self._samples_flowing, self._install_pending, self._broadcast
                 ),
@@ -421,16 +441,18 @@ class Autopilot:
         before = self.progress
         self.progress, reached = advance(self.plan, self.progress, depth_m, t_s)
         if reached is not None:
-            self._broadcast(mavlink2.MAVLink_mission_item_reached_message(reached.seq))
+            self._broadcast(mission_messages.mission_item_reached(reached.seq))
             self.statustext(
                 mavlink2.MAV_SEVERITY_INFO, f"reached item {reached.seq}: {reached.depth_m:.2f} m"
             )
-        if self.progress.complete and not before.complete:
+        finished = self.progress.complete and not before.complete
+        moved = self.progress.index != before.index
+        if finished:
             self.statustext(mavlink2.MAV_SEVERITY_NOTICE, "mission complete: holding depth")
-        elif self.progress.index != before.index:
-            nxt = target(self.plan, self.progress)
-            if nxt is not None:
-                self.statustext(mavlink2.MAV_SEVERITY_INFO, f"item {nxt.seq}: {nxt.depth_m:.2f} m")
+        elif moved and (nxt := target(self.plan, self.progress)) is not None:
+            self.statustext(mavlink2.MAV_SEVERITY_INFO, f"item {nxt.seq}: {nxt.depth_m:.2f} m")
+        if finished or moved:
+            self._broadcast(self.mission_current())  # the spec: sent whenever the item changes
         return target(self.plan, self.progress)
 
     def _send_command(self, t_ms: int, u_n: np.ndarray) -> None:
@@ -512,8 +534,14 @@ class Autopilot:
         if self.ctrl_state is not None:
             heave = float(self.ctrl_state.estimate[0]) / self.config.controller.sample_time_s
         depth = self.sensors.depth_m if math.isfinite(self.sensors.depth_m) else 0.0
+        # Sensor-derived telemetry carries the board's time: when the data was measured.
+        stamp = (
+            self.sensors.pressure_ms
+            if self.sensors.pressure_ms is not None
+            else self.time_boot_ms()
+        )
         return Snapshot(
-            time_boot_ms=self.time_boot_ms(),
+            time_boot_ms=stamp,
             armed=self.armed,
             mode=self.mode,
             system_status=status,
@@ -550,18 +578,7 @@ class Autopilot:
         self._broadcast(self.mission_current())
 
     def mission_current(self) -> Message:
-        total = len(self.mission)
-        if total == 0:
-            state = mavlink2.MISSION_STATE_NO_MISSION
-        elif self.progress.complete:
-            state = mavlink2.MISSION_STATE_COMPLETE
-        elif self.mission_running and self.mode is Mode.AUTO:
-            state = mavlink2.MISSION_STATE_ACTIVE if self.armed else mavlink2.MISSION_STATE_PAUSED
-        else:
-            state = mavlink2.MISSION_STATE_NOT_STARTED
-        current = target(self.plan, self.progress)
-        seq = current.seq if current is not None else 0
-        return mavlink2.MAVLink_mission_current_message(seq, total, state, 0)
+        return self.missions.mission_current()
 
     def _on_gcs_message(self, link: Link, peer: Peer, msg: Message) -> None:
         kind = msg.get_type()
@@ -578,6 +595,53 @@ class Autopilot:
             self.commands.on_command(link, peer, msg)
         elif kind.startswith("PARAM_"):
             self.live.handle(link, peer, msg)
+        elif kind.startswith("MISSION_"):
+            key = (link.name, peer.address)
+            self._mission_peers[key] = (link, peer)
+            self.send_mission(self.missions.handle(msg, key, time.monotonic()))
+
+    def send_mission(self, outgoing: list[tuple[Message, Hashable]]) -> None:
+        for msg, key in outgoing:
+            if key is BROADCAST:
+                self._broadcast(msg)
+            elif key in self._mission_peers:
+                link, peer = self._mission_peers[key]
+                link.send(msg, peer)
+
+    def _poll_missions(self) -> None:
+        self.send_mission(self.missions.poll(time.monotonic()))
+
+    def _upload_allowed(self) -> str | None:
+        if (
+            self.armed
+            and self.mode is Mode.AUTO
+            and self.mission_running
+            and not self.progress.complete
+        ):
+            return "AUTO is flying the mission: switch to DEPTH_HOLD to change it"
+        return None
+
+    def _set_current_item(self, seq: int) -> bool:
+        return self.set_mission_current(seq).accepted
+
+    def _current_status(self) -> CurrentStatus:
+        current = target(self.plan, self.progress)
+        seq = current.seq if current is not None else 0
+        if not self.plan:
+            state = mavlink2.MISSION_STATE_NO_MISSION
+        elif self.progress.complete:
+            state = mavlink2.MISSION_STATE_COMPLETE
+        elif self.mission_running and self.mode is Mode.AUTO:
+            state = mavlink2.MISSION_STATE_ACTIVE if self.armed else mavlink2.MISSION_STATE_PAUSED
+        else:
+            state = mavlink2.MISSION_STATE_NOT_STARTED
+        return CurrentStatus(seq, state)
+
+    def _check_params_against_mission(self, resolved: Resolved) -> str | None:
+        deepest = max((sp.depth_m for sp in self.plan), default=0.0)
+        if resolved.failsafe.max_depth_m < deepest:
+            return f"FS_MAX_DEPTH below the stored mission's {deepest:g} m set-point"
+        return None
 
     def _samples_flowing(self) -> bool:
         return self.ctrl_state is not None and time.monotonic() - self._last_sample_wall < 0.5
@@ -588,6 +652,7 @@ class Autopilot:
             return
         controller, resolved = pending
         self.controller = controller
+        self.missions.max_depth_m = self.mission_store.max_depth_m = resolved.failsafe.max_depth_m
         self._tuning_label = tuning_label(resolved)
         if self.ctrl_state is not None:
             self.ctrl_state = controller.handover(self.ctrl_state)
@@ -696,6 +761,9 @@ class Autopilot:
     def replace_mission(self, items: tuple[MissionItem, ...]) -> None:
         """Install a newly accepted mission (not while AUTO flies one: the server denies that)."""
         self.mission = items
+        if self.mode is Mode.AUTO:
+            self.mode = Mode.DEPTH_HOLD if self.armed else Mode.STANDBY
+            self.hold_depth_m = self._current_depth()
         self.plan = setpoints(items)
         self.progress = Progress()
         self.mission_running = False

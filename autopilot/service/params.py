@@ -53,6 +53,8 @@ class LiveParams:
         self.report = report
         self._queue: asyncio.Queue[Change] = asyncio.Queue()
         self.pending: tuple[Controller, Resolved] | None = None
+        self.extra_check: Callable[[Resolved], str | None] = lambda resolved: None
+        """The service's own veto (e.g. a maximum depth shallower than the stored mission)."""
         self._installed = asyncio.Event()
 
     def handle(self, link: Link, peer: Peer, msg: Message) -> None:
@@ -68,6 +70,8 @@ class LiveParams:
             outcome = self.server.propose(str(msg.param_id), float(msg.param_value))
             if outcome is None:
                 return  # the spec: an unknown parameter is not answered
+            if isinstance(outcome, Change) and (veto := self.extra_check(outcome.resolved)):
+                outcome = Refusal(self.server.value_message(str(msg.param_id)), veto)
             if isinstance(outcome, Refusal):
                 link.send(outcome.reply, peer)
                 self.report(mavlink2.MAV_SEVERITY_WARNING, f"refused {outcome.reason}")

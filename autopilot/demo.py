@@ -1,0 +1,263 @@
+"""``autopilot-demo``: the main job — the paper's tank test flown end to end over MAVLink.
+
+Starts the lockstep SITL vehicle and the onboard daemon as separate processes on free UDP
+ports, then acts as a ground station: uploads ``configs/missions/tank_test.yaml`` over the
+MAVLink mission protocol, arms, starts the mission and follows it to completion, showing
+progress. Then it stops both processes (SIGTERM: thrusters to the safe command, logs flushed),
+prints the per-set-point summary beside the paper's figures, draws Figs. 4–6 and says where
+everything is. Nothing to configure; the options only change what is flown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import IO, Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.config import DEFAULT_CONFIG, VehicleConfig, load_config
+from autopilot.core.mission import MAV_MISSION_ACCEPTED, MissionItem, Setpoint, setpoints
+from autopilot.errors import AutopilotError, ConfigError, MissionError
+from autopilot.gcs import GroundStation
+from autopilot.missionfile import load_mission
+from autopilot.runlog import read_run_log
+from autopilot.summary import format_summary, summarise
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_MISSION = ROOT / "configs" / "missions" / "tank_test.yaml"
+READY = re.compile(r"SITL ready: \w+:[\d.]+:(\d+)")
+START_TIMEOUT_S = 60.0
+MISSION_TIMEOUT_S = 600.0
+PROGRESS_EVERY_S = 15.0
+"""Simulated seconds between progress lines."""
+
+
+class DemoError(AutopilotError):
+    pass
+
+
+def _start(args: list[str], log_path: Path) -> tuple[subprocess.Popen[str], IO[str]]:
+    log_file = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed by the caller
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=log_file, text=True, env=env)
+    return proc, log_file
+
+
+def _read_ready(proc: subprocess.Popen[str], timeout_s: float) -> int:
+    found: list[str] = []
+    reader = threading.Thread(
+        target=lambda: found.append(proc.stdout.readline() if proc.stdout else "")
+    )
+    reader.start()
+    reader.join(timeout_s)
+    match = READY.search(found[0]) if found else None
+    if match is None:
+        raise DemoError("the SITL did not start (see sitl.log)")
+    return int(match.group(1))
+
+
+def _stop(proc: subprocess.Popen[str], name: str) -> int:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(15.0)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+            print(f"  {name} did not stop on SIGTERM and was killed")
+    return int(proc.returncode)
+
+
+class Progress:
+    """Prints what the ground station hears once the mission runs: events, and the state."""
+
+    def __init__(self, depths: dict[int, float]) -> None:
+        self.depths = depths
+        self.started_ms: int | None = None
+        self.next_print_ms = 0
+        self.current_seq = min(depths, default=0)
+        self.reached: list[int] = []
+        self.complete = False
+        self.last_ms = 0
+
+    def __call__(self, msg: Any) -> None:
+        kind = msg.get_type()
+        if kind == "STATUSTEXT":
+            print(f"  vehicle: {msg.text}")
+        elif kind == "MISSION_ITEM_REACHED":
+            self.reached.append(int(msg.seq))
+            later = [seq for seq in self.depths if seq > msg.seq]
+            self.current_seq = min(later) if later else self.current_seq
+        elif kind == "MISSION_CURRENT":
+            self.complete = self.complete or msg.mission_state == mavlink2.MISSION_STATE_COMPLETE
+        elif kind == "GLOBAL_POSITION_INT" and self.started_ms is not None:
+            self.last_ms = msg.time_boot_ms
+            if msg.time_boot_ms >= self.next_print_ms:
+                self.next_print_ms = msg.time_boot_ms + int(PROGRESS_EVERY_S * 1000)
+                target = self.depths.get(self.current_seq, float("nan"))
+                print(
+                    f"  t = {(msg.time_boot_ms - self.started_ms) / 1000:6.1f} s"
+                    f"   item {self.current_seq}   depth {-msg.relative_alt / 1000:5.2f} m"
+                    f" → {target:.2f} m"
+                )
+
+    def start(self, msg: Any | None) -> None:
+        self.started_ms = msg.time_boot_ms if msg is not None else 0
+
+
+class Processes:
+    """The SITL and the daemon as child processes, with their logs in the run directory."""
+
+    def __init__(self, config: Path, out: Path) -> None:
+        self.config = config
+        self.out = out
+        self.children: list[tuple[str, subprocess.Popen[str], IO[str]]] = []
+
+    def start_sitl(self) -> int:
+        args = [sys.executable, "-m", "sitl", "run", "--config", str(self.config)]
+        proc = self._start("SITL", [*args, "--link", "udpin:127.0.0.1:0", "--lockstep"])
+        return _read_ready(proc, START_TIMEOUT_S)
+
+    def start_daemon(self, board_port: int, gcs_port: int) -> None:
+        self._start(
+            "autopilot",
+            [
+                sys.executable, "-m", "autopilot", "--config", str(self.config),
+                "--vehicle", f"udpout:127.0.0.1:{board_port}",
+                "--gcs", f"udpout:127.0.0.1:{gcs_port}",
+                "--log-dir", str(self.out / "logs"), "--state-dir", str(self.out / "state"),
+            ],
+        )  # fmt: skip
+
+    def _start(self, name: str, args: list[str]) -> subprocess.Popen[str]:
+        log_name = "sitl.log" if name == "SITL" else "daemon.log"
+        proc, log_file = _start(args, self.out / log_name)
+        self.children.append((name, proc, log_file))
+        return proc
+
+    def stop(self) -> dict[str, int]:
+        """SIGTERM, daemon first (it stops the thrusters), then the SITL."""
+        codes = {}
+        for name, proc, log_file in reversed(self.children):
+            codes[name] = _stop(proc, name)
+            log_file.close()
+        return codes
+
+
+def fly(gcs: GroundStation, items: tuple[MissionItem, ...], tuning_index: int | None) -> float:
+    """Upload, arm, start and follow the mission; returns the wall time it took."""
+    if tuning_index is not None:
+        gcs.set_param("MPC_TUNING", float(tuning_index))
+    result = gcs.upload(items)
+    if result != MAV_MISSION_ACCEPTED:
+        raise DemoError(f"mission upload refused: MAV_MISSION_RESULT {result}")
+    print(f"  {len(items)} items accepted; arming and starting the mission")
+    if gcs.arm(True) != mavlink2.MAV_RESULT_ACCEPTED:
+        raise DemoError("arming refused: " + "; ".join(gcs.statustexts[-3:]))
+    progress = gcs.on_message
+    if not isinstance(progress, Progress):
+        raise DemoError("the ground station has no progress display")
+    started = time.monotonic()
+    if gcs.mission_start() != mavlink2.MAV_RESULT_ACCEPTED:
+        raise DemoError("mission start refused: " + "; ".join(gcs.statustexts[-3:]))
+    progress.start(gcs.wait("GLOBAL_POSITION_INT", 5.0))
+    deadline = started + MISSION_TIMEOUT_S
+    while not progress.complete and time.monotonic() < deadline:
+        gcs.heartbeat()
+        gcs.wait("MISSION_CURRENT", 1.0)
+    if not progress.complete:
+        raise DemoError(f"the mission did not complete within {MISSION_TIMEOUT_S:.0f} s")
+    wall_s = time.monotonic() - started
+    gcs.arm(False)
+    return wall_s
+
+
+def report(
+    out: Path, config: VehicleConfig, tuning: str, plan: tuple[Setpoint, ...], wall_s: float
+) -> None:
+    run_logs = sorted((out / "logs").glob("run-*.csv"))
+    if not run_logs:
+        raise DemoError(f"the autopilot wrote no run log in {out / 'logs'}")
+    flown = [s for s in read_run_log(run_logs[-1]) if s.mission_seq >= 0]
+    if not flown:
+        raise DemoError("the run log has no mission samples")
+    start = flown[0].t_s
+    samples = [replace(s, t_s=s.t_s - start) for s in flown]
+    print(f"\nmission complete: {samples[-1].t_s:.0f} s simulated in {wall_s:.1f} s of wall time\n")
+    summary = summarise(samples, config.limits, {sp.seq: sp.band_m for sp in plan})
+    print(format_summary(summary, tuning, config.controller.tunings[tuning]))
+    from autopilot.plot import write_png  # noqa: PLC0415 - matplotlib is the plot extra
+
+    title = f"{tuning}: the tank test over MAVLink (time from mission start)"
+    figure = write_png(samples, out / "tank_test.png", config.limits, title)
+    print(f"\nplot:        {figure}")
+    print(f"run log:     {run_logs[-1]}")
+    for tlog in sorted((out / "logs").glob("flight-*.tlog"))[-1:]:
+        print(f"tlog:        {tlog}  (read it with mavlogdump.py or MAVExplorer)")
+    print(f"service log: {out / 'daemon.log'}")
+    print(f"SITL log:    {out / 'sitl.log'}")
+
+
+def run(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    items = load_mission(args.mission)
+    plan = setpoints(items)
+    tuning = args.tuning or config.controller.tuning
+    names = list(config.controller.tunings)
+    if tuning not in names:
+        raise DemoError(f"unknown tuning {tuning!r} (defined: {', '.join(names)})")
+    out = Path(args.out_dir or f"runs/demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
+    (out / "logs").mkdir(parents=True, exist_ok=True)
+    print(f"delphin-autopilot demo: {Path(args.mission).name}, {tuning} tuning, in {out}")
+    processes = Processes(Path(args.config), out)
+    gcs = GroundStation(on_message=Progress({sp.seq: sp.depth_m for sp in plan}))
+    try:
+        port = processes.start_sitl()
+        print(f"  SITL vehicle up (lockstep) on udp 127.0.0.1:{port}")
+        processes.start_daemon(port, gcs.port)
+        gcs.wait_heartbeat(START_TIMEOUT_S)
+        ready = gcs.wait(
+            "HEARTBEAT", START_TIMEOUT_S, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY
+        )
+        if ready is None:
+            raise DemoError(f"the autopilot did not become ready (see {out / 'daemon.log'})")
+        print("  autopilot ready; uploading the mission with the MAVLink mission protocol")
+        index = names.index(tuning) if tuning != config.controller.tuning else None
+        wall_s = fly(gcs, items, index)
+    finally:
+        codes = processes.stop()
+        gcs.close()
+    print("  stopped: " + ", ".join(f"{name} exit {code}" for name, code in codes.items()))
+    report(out, config, tuning, plan, wall_s)
+    return 0 if all(code == 0 for code in codes.values()) else 1
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="autopilot-demo", description=__doc__.split("\n")[0])
+    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
+    parser.add_argument("--mission", default=str(DEFAULT_MISSION), help="mission file to fly")
+    parser.add_argument("--tuning", help="tuning to fly (default: the config's active one)")
+    parser.add_argument("--out-dir", help="where logs and the plot go (default runs/demo-TIME)")
+    args = parser.parse_args(argv)
+    try:
+        return run(args)
+    except (ConfigError, MissionError) as exc:
+        print(f"autopilot-demo: {exc}", file=sys.stderr)
+        return 2
+    except AutopilotError as exc:
+        print(f"autopilot-demo: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
