@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +57,7 @@ def test_tank_test_flies_to_completion_over_mavlink(tmp_path: Path) -> None:
     references = [s.depth_ref_m for s in flown]
     sequence = [
         references[0],
-        *(b for a, b in zip(references, references[1:], strict=False) if b != a),
+        *(b for a, b in itertools.pairwise(references) if b != a),
     ]
     assert sequence == [1.0, 3.0, 2.0]
     assert [s.mission_seq for s in flown][-1] == 2
