@@ -81,6 +81,9 @@ def sys_status(s: Snapshot, load_permille: int = 0) -> mavlink2.MAVLink_sys_stat
         | mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
     )
     health = sensors if s.sensors_healthy else mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    # No geofence here, so none is breached: ground stations that assume a fence (MAVProxy's
+    # fence module) otherwise announce a "fence breach" on the first SYS_STATUS.
+    health |= mavlink2.MAV_SYS_STATUS_GEOFENCE
     return mavlink2.MAVLink_sys_status_message(
         sensors, sensors, health, max(0, min(1000, load_permille)), 0, -1, -1, 0, 0, 0, 0, 0, 0
     )
