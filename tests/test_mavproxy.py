@@ -78,8 +78,6 @@ def test_mavproxy_loads_tunes_arms_and_flies_the_tank_test(tmp_path: Path) -> No
     assert abs(step_s - 0.1) < 1e-6, "the new controller took over at the next sample, none missed"
     flown = [s for s in samples if s.mission_seq >= 0 and s.mode == "AUTO"]
     assert all("r_w=2 " in s.tuning for s in flown), "the mission flew the tuned controller"
-    assert [s.mission_seq for s in flown][0] == 1 and flown[-1].mission_seq == 3, (
-        "home (0) not flown"
-    )
+    assert flown[0].mission_seq == 1 and flown[-1].mission_seq == 3, "home (0) not flown"
     u = np.array([[s.u_front_n, s.u_rear_n] for s in flown])
     assert np.all(u >= 0.7 - BOUND_TOL_N) and np.all(u <= 10.0 + BOUND_TOL_N)
