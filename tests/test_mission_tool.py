@@ -1,0 +1,125 @@
+"""``autopilot-mission`` against the real daemon, bad items over the wire, and restarts."""
+
+from __future__ import annotations
+
+import math
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.core import mission as m
+from autopilot.gcs import GroundStation
+from autopilot.missionfile import load_mission
+from tests.conftest import ROOT
+from tests.flight import flight
+from tests.procs import running_daemon, running_sitl, stop_cleanly
+from tests.test_mavproxy import free_udp_port
+
+MISSIONS = ROOT / "configs" / "missions"
+
+
+def tool(port: int, *args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "autopilot.mission_tool", "--link", f"udpin:127.0.0.1:{port}", *args],
+        capture_output=True, text=True, timeout=60, cwd=ROOT, check=False,
+    )  # fmt: skip
+
+
+def test_the_tool_uploads_every_format_downloads_clears_starts(tmp_path: Path) -> None:
+    port = free_udp_port()
+    with (
+        running_sitl(tmp_path) as (sitl, board_port),
+        running_daemon(board_port, port, tmp_path) as daemon,
+    ):
+        for name in ("tank_test.yaml", "tank_test.plan", "tank_test.waypoints"):
+            done = tool(port, "upload", str(MISSIONS / name))
+            assert done.returncode == 0, done.stdout + done.stderr
+            assert "3 set-points" in done.stdout
+            saved = tmp_path / f"down-{name}"
+            done = tool(port, "download", "--out", str(saved))
+            assert done.returncode == 0, done.stderr
+            assert load_mission(saved) == load_mission(MISSIONS / name), (
+                f"{name} reads back as sent"
+            )
+        listing = tool(port, "download")
+        assert "home (not flown)" in listing.stdout and "depth 3.00 m  hold 60 s" in listing.stdout
+        status = tool(port, "status")
+        assert status.returncode == 0 and "disarmed" in status.stdout and "of 3" in status.stdout
+        started = tool(port, "start")
+        assert started.returncode == 0, started.stdout
+        refused = tool(port, "clear")
+        assert refused.returncode == 1 and "MAV_MISSION_DENIED" in refused.stdout, (
+            "not while AUTO flies"
+        )
+        status = tool(port, "status")
+        assert "AUTO (3), armed" in status.stdout
+        stop_cleanly(daemon)
+        stop_cleanly(sitl)
+
+
+def test_a_malformed_file_names_its_line_and_exits_2(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.waypoints"
+    lines = (MISSIONS / "tank_test.waypoints").read_text().splitlines()
+    lines[2] = lines[2].replace("\t16\t", "\tsixteen\t")
+    bad.write_text("\n".join(lines) + "\n")
+    done = tool(free_udp_port(), "upload", str(bad))
+    assert done.returncode == 2
+    assert str(bad) in done.stderr and ":3" in done.stderr
+
+
+BAD_ITEMS = [
+    ("unsupported command", {"command": mavlink2.MAV_CMD_NAV_LAND}, m.MAV_MISSION_UNSUPPORTED),
+    ("unsupported frame", {"frame": mavlink2.MAV_FRAME_LOCAL_NED}, m.MAV_MISSION_UNSUPPORTED_FRAME),
+    ("deeper than the maximum", {"z": -3.9}, m.MAV_MISSION_INVALID_PARAM7),
+    ("above the surface", {"z": 0.5}, m.MAV_MISSION_INVALID_PARAM7),
+    ("NaN depth", {"z": math.nan}, m.MAV_MISSION_INVALID_PARAM7),
+    ("infinite hold", {"param1": math.inf}, m.MAV_MISSION_INVALID_PARAM1),
+    ("negative hold", {"param1": -1.0}, m.MAV_MISSION_INVALID_PARAM1),
+    ("negative band", {"param2": -0.2}, m.MAV_MISSION_INVALID_PARAM2),
+    ("NaN band", {"param2": math.nan}, m.MAV_MISSION_INVALID_PARAM2),
+]
+
+
+def test_bad_items_over_udp_get_their_result_and_leave_the_mission(tmp_path: Path) -> None:
+    good = load_mission(MISSIONS / "tank_test.yaml")
+    with flight(tmp_path) as f:
+        assert f.gcs.upload(good) == m.MAV_MISSION_ACCEPTED
+        for what, change, expected in BAD_ITEMS:
+            bad = (*good[:1], m.MissionItem(**{**good[1].__dict__, **change}), *good[2:])
+            assert f.gcs.upload(bad) == expected, what
+            assert f.gcs.download() == good, f"{what}: stored mission unchanged"
+        f.stop()
+
+
+@pytest.mark.parametrize("signal_name", ["SIGTERM", "SIGKILL"])
+def test_mission_and_parameters_survive_a_restart(tmp_path: Path, signal_name: str) -> None:
+    good = load_mission(MISSIONS / "tank_test.waypoints")
+    gcs = GroundStation()
+    try:
+        with running_sitl(tmp_path) as (sitl, board_port):
+            with running_daemon(board_port, gcs.port, tmp_path) as daemon:
+                gcs.wait_heartbeat(30.0)
+                ready = gcs.wait(
+                    "HEARTBEAT", 30.0, lambda msg: msg.system_status == mavlink2.MAV_STATE_STANDBY
+                )
+                assert ready is not None
+                assert gcs.upload(good) == m.MAV_MISSION_ACCEPTED
+                assert gcs.set_param("MPC_RW", 3.5) == pytest.approx(3.5)
+                assert gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
+                daemon.stop(getattr(signal, signal_name))
+            with running_daemon(board_port, gcs.port, tmp_path) as daemon:
+                hb = gcs.wait(
+                    "HEARTBEAT", 30.0, lambda msg: msg.type == mavlink2.MAV_TYPE_SUBMARINE
+                )
+                assert hb is not None
+                assert not hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED, "comes up disarmed"
+                assert gcs.download() == good
+                assert gcs.params()["MPC_RW"] == pytest.approx(3.5)
+                stop_cleanly(daemon)
+            stop_cleanly(sitl)
+    finally:
+        gcs.close()
