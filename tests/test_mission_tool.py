@@ -23,10 +23,10 @@ MISSIONS = ROOT / "configs" / "missions"
 
 
 def tool(port: int, *args: str) -> subprocess.CompletedProcess[str]:
+    command = [sys.executable, "-m", "autopilot.mission_tool", "--link", f"udpin:127.0.0.1:{port}"]
     return subprocess.run(
-        [sys.executable, "-m", "autopilot.mission_tool", "--link", f"udpin:127.0.0.1:{port}", *args],
-        capture_output=True, text=True, timeout=60, cwd=ROOT, check=False,
-    )  # fmt: skip
+        [*command, *args], capture_output=True, text=True, timeout=60, cwd=ROOT, check=False
+    )
 
 
 def test_the_tool_uploads_every_format_downloads_clears_starts(tmp_path: Path) -> None:
