@@ -22,6 +22,7 @@ GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = mavlink2.MAV_COMP_ID_MISSIONPLANNER
 ITEM_TIMEOUT_S = 1.5
 RETRIES = 5
+STATUSTEXT_LEN = 50
 
 
 class GcsError(AutopilotError):
@@ -45,6 +46,7 @@ class GroundStation:
         self.target_component = 1
         self.on_message = on_message
         self.statustexts: list[str] = []
+        self._chunks: dict[int, list[str]] = {}
 
     @property
     def mav(self) -> Any:
@@ -64,10 +66,22 @@ class GroundStation:
         if msg is None:
             return None
         if msg.get_type() == "STATUSTEXT":
-            self.statustexts.append(str(msg.text))
+            self._statustext(msg)
         if self.on_message is not None:
             self.on_message(msg)
         return msg
+
+    def _statustext(self, msg: Message) -> None:
+        """Collect STATUSTEXT, joining MAVLink 2 chunks (same id, chunk_seq 0, 1, …)."""
+        text = str(msg.text)
+        chunk_id = int(getattr(msg, "id", 0) or 0)
+        if chunk_id == 0:
+            self.statustexts.append(text)
+            return
+        parts = self._chunks.setdefault(chunk_id, [])
+        parts.append(text)
+        if len(text.encode("ascii", "replace")) < STATUSTEXT_LEN:
+            self.statustexts.append("".join(self._chunks.pop(chunk_id)))
 
     def wait(
         self,

@@ -9,7 +9,8 @@ In: SET_ACTUATOR_CONTROL_TARGET, controls[0] = front, controls[1] = rear, each t
   set-point divided by ``thrusters.max_rpm``; ``time_usec`` names the sample it answers.
 
 Fault injection (``--sensor-fault KIND:T``, as ArduPilot's SIM_* parameters do): from T s of
-simulated time, stop or corrupt (NaN) the depth or attitude stream, or fall silent altogether.
+simulated time, stop or corrupt (NaN) the depth or attitude stream, or fall silent altogether;
+``KIND:SIGUSR1`` starts the fault when the process receives SIGUSR1.
 
 Clock modes:
   real time  one sensor sample every 1/(rate·speed) wall seconds;
@@ -28,12 +29,12 @@ import logging
 import math
 import signal
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.aio import serve_until
-from autopilot.config import DEFAULT_CONFIG, VehicleConfig, load_config
+from autopilot.config import DEFAULT_CONFIG, BuoyancyStep, VehicleConfig, load_config
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.mavlink.dialect import MAVLink_esc_status_message
 from autopilot.mavlink.links import Link, Message, Peer
@@ -77,6 +78,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KIND:T",
         help=f"from T s of simulated time: {', '.join(FAULT_KINDS)} (repeatable)",
     )
+    parser.add_argument(
+        "--signal-buoyancy-step",
+        type=float,
+        action="append",
+        default=[],
+        metavar="DN",
+        help="on SIGUSR1 change B − W by DN N (repeatable), for a disturbance on cue",
+    )
     parser.add_argument("--system-id", type=int, default=1)
     parser.add_argument("--component-id", type=int, default=BOARD_COMPONENT_ID)
     parser.add_argument("-v", "--verbose", action="store_true")
@@ -93,16 +102,24 @@ class SensorFault:
     time_s: float
 
 
+ON_SIGNAL = "SIGUSR1"
+"""A fault given as ``KIND:SIGUSR1`` starts when the process receives SIGUSR1 (a bench switch)."""
+
+
 def sensor_fault(text: str) -> SensorFault:
-    """``KIND:T`` on the command line, e.g. ``depth-stop:30``."""
+    """``KIND:T`` on the command line, e.g. ``depth-stop:30``, or ``KIND:SIGUSR1``."""
     kind, sep, time_text = text.partition(":")
-    try:
-        time_s = float(time_text) if sep else math.nan
-    except ValueError:
-        time_s = math.nan
-    if kind not in FAULT_KINDS or not (math.isfinite(time_s) and time_s >= 0.0):
+    if time_text == ON_SIGNAL:
+        time_s = math.inf  # armed by the signal
+    else:
+        try:
+            time_s = float(time_text) if sep else math.nan
+        except ValueError:
+            time_s = math.nan
+    if kind not in FAULT_KINDS or not (time_s >= 0.0):
         raise argparse.ArgumentTypeError(
-            f"expected KIND:TIME_S with KIND one of {', '.join(FAULT_KINDS)}, got {text!r}"
+            f"expected KIND:TIME_S or KIND:{ON_SIGNAL} with KIND one of "
+            f"{', '.join(FAULT_KINDS)}, got {text!r}"
         )
     return SensorFault(kind, time_s)
 
@@ -136,6 +153,8 @@ class SitlBoard:
         self._peer_seen = asyncio.Event()
         self.commands_received = 0
         self.faults: tuple[SensorFault, ...] = ()
+        self.signal_steps: tuple[float, ...] = ()
+        """Buoyancy changes (N) that SIGUSR1 applies."""
 
     @property
     def stamp_ms(self) -> int:
@@ -155,6 +174,28 @@ class SitlBoard:
         self.commands_received += 1
         if msg.time_usec == 0 or msg.time_usec >= self.stamp_ms * 1000:
             self._commanded.set()
+
+    def trigger_faults(self) -> None:
+        """SIGUSR1: faults and buoyancy steps waiting for the signal start now."""
+        now = self.state.t_s
+        self.faults = tuple(
+            SensorFault(f.kind, now) if math.isinf(f.time_s) else f for f in self.faults
+        )
+        if self.signal_steps:
+            sim = self.config.simulator
+            steps = sorted(
+                (*sim.buoyancy_steps, *(BuoyancyStep(now, change) for change in self.signal_steps)),
+                key=lambda step: step.time_s,
+            )
+            self.vehicle = Delphin2(
+                self.config.vehicle,
+                self.config.thrusters,
+                replace(sim, buoyancy_steps=tuple(steps)),
+            )
+            self.signal_steps = ()
+        log.info(
+            "SIGUSR1 at %.1f s: faults %s", now, ", ".join(f.kind for f in self.faults) or "none"
+        )
 
     def _faulty(self, kind: str) -> bool:
         return any(f.kind == kind and self.state.t_s >= f.time_s - 1e-9 for f in self.faults)
@@ -265,6 +306,7 @@ def run(args: argparse.Namespace) -> int:
             component_id=args.component_id,
         )
         board.faults = tuple(args.sensor_fault)
+        board.signal_steps = tuple(args.signal_buoyancy_step)
         asyncio.run(_main(board))
     except AutopilotError as exc:
         print(f"autopilot-sitl: {exc}", file=sys.stderr)
@@ -277,5 +319,6 @@ async def _main(board: SitlBoard) -> None:
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
+    loop.add_signal_handler(signal.SIGUSR1, board.trigger_faults)
     await board.run(stop)
     log.info("stopped after %d samples (%.1f s simulated)", board.samples, board.state.t_s)

@@ -17,7 +17,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from autopilot.config import GCS_ACTIONS, FailsafeParams, Limits, Tuning, VehicleConfig
+from autopilot.config import (
+    GCS_ACTIONS,
+    FailsafeParams,
+    Limits,
+    SolverSettings,
+    Tuning,
+    VehicleConfig,
+)
 
 INT = "int"
 FLOAT = "float"
@@ -65,6 +72,7 @@ def _defs(config: VehicleConfig) -> tuple[ParamDef, ...]:
         ParamDef("MPC_RO", FLOAT, 0.0, 1e6, "observer weight r_o of (19)", lo_open=True),
         ParamDef("MPC_WDEPTH", FLOAT, 0.0, 1e4, "depth output weight in (14)", lo_open=True),
         ParamDef("MPC_WPITCH", FLOAT, 0.0, 1e4, "pitch output weight in (14)", lo_open=True),
+        ParamDef("MPC_MAXITER", INT, 10, 100_000, "OSQP iteration cap per solve"),
         ParamDef("LIM_UMIN_F", FLOAT, -max_thrust, max_thrust, "front u_min (17), N"),
         ParamDef("LIM_UMIN_R", FLOAT, -max_thrust, max_thrust, "rear u_min (17), N"),
         ParamDef("LIM_UMAX_F", FLOAT, -max_thrust, max_thrust, "front u_max (17), N"),
@@ -103,6 +111,7 @@ class Resolved:
     tuning: Tuning
     limits: Limits
     failsafe: FailsafeParams
+    solver: SolverSettings
 
 
 class ParamTable:
@@ -128,6 +137,7 @@ class ParamTable:
                 "LIM_DUMIN_R": lim.du_min_n[1],
                 "LIM_DUMAX_F": lim.du_max_n[0],
                 "LIM_DUMAX_R": lim.du_max_n[1],
+                "MPC_MAXITER": float(c.controller.solver.max_iter),
                 "FS_SENS_TOUT": fs.sensor_timeout_s,
                 "FS_GCS_ACTION": float(GCS_ACTIONS.index(fs.gcs_action)),
                 "FS_GCS_TOUT": fs.gcs_timeout_s,
@@ -210,4 +220,5 @@ class ParamTable:
         name = self.tuning_names[round(values["MPC_TUNING"])]
         if tuning != self.config.controller.tunings[name]:
             name = f"{name}*"  # modified from the preset
-        return Resolved(name, tuning, limits, failsafe), None
+        solver = replace(self.config.controller.solver, max_iter=round(values["MPC_MAXITER"]))
+        return Resolved(name, tuning, limits, failsafe, solver), None

@@ -32,6 +32,7 @@ def build_controller(config: VehicleConfig, resolved: Resolved) -> Controller:
         config,
         tuning=resolved.tuning,
         limits=resolved.limits,
+        solver=resolved.solver,
         max_fallback=resolved.failsafe.solver_fallback_samples,
     )
 

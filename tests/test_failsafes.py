@@ -1,0 +1,166 @@
+"""Every failsafe end to end against the SITL: announced, in HEARTBEAT, acted on, latched."""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from tests.flight import Flight, flight
+
+SURFACE = 9
+DEPTH_HOLD = 2
+STANDBY = 0
+BOUND_TOL_N = 1e-9
+
+
+def hold_at(f: Flight, depth_m: float) -> None:
+    gcs = f.gcs
+    assert gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
+    assert gcs.set_mode(DEPTH_HOLD) == mavlink2.MAV_RESULT_ACCEPTED
+    assert (
+        gcs.command(mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE, -depth_m) == mavlink2.MAV_RESULT_ACCEPTED
+    )
+
+
+def wait_mode(f: Flight, custom_mode: int, status: int, timeout_s: float = 30.0) -> None:
+    hb = f.gcs.wait(
+        "HEARTBEAT",
+        timeout_s,
+        lambda m: (
+            m.type == mavlink2.MAV_TYPE_SUBMARINE
+            and m.custom_mode == custom_mode
+            and m.system_status == status
+        ),
+    )
+    assert hb is not None, f"no HEARTBEAT mode {custom_mode} status {status}; {f.gcs.statustexts}"
+
+
+def assert_latched_then_cleared(f: Flight, clearable: bool) -> None:
+    gcs = f.gcs
+    assert gcs.set_mode(DEPTH_HOLD) == mavlink2.MAV_RESULT_DENIED, "latched: no flying modes"
+    assert gcs.arm(False) == mavlink2.MAV_RESULT_ACCEPTED
+    result = gcs.set_mode(STANDBY)  # the operator clears the latch
+    if clearable:
+        assert result == mavlink2.MAV_RESULT_ACCEPTED
+        f.wait_text("failsafes cleared")
+        f.wait_status(mavlink2.MAV_STATE_STANDBY)
+    else:
+        assert result == mavlink2.MAV_RESULT_DENIED
+        f.wait_text("cannot clear: still present")
+
+
+def thrust_within_limits(f: Flight) -> None:
+    samples = f.run_log()
+    u = np.array([[s.u_front_n, s.u_rear_n] for s in samples if s.mode != "DISARMED"])
+    du = np.diff(np.array([[s.u_front_n, s.u_rear_n] for s in samples]), axis=0)
+    assert np.all(u <= 10.0 + BOUND_TOL_N)
+    armed = np.array([s.mode != "DISARMED" for s in samples])
+    assert np.all(np.abs(du[armed[1:] & armed[:-1]]) <= 2.0 + BOUND_TOL_N), (
+        "rate limit even in failsafe"
+    )
+
+
+@pytest.mark.parametrize(
+    ("fault", "words"),
+    [
+        ("depth-stop", "depth data"),
+        ("depth-nan", "not a number"),
+        ("attitude-stop", "sensor data"),
+        ("attitude-nan", "not a number"),
+        ("board-silent", "no board data"),
+    ],
+)
+def test_bad_sensor_data_surfaces_without_mpc(tmp_path: Path, fault: str, words: str) -> None:
+    sitl = ("--sensor-fault", f"{fault}:SIGUSR1", "--lockstep-timeout", "0.05")
+    with flight(tmp_path, sitl_extra=sitl) as f:
+        hold_at(f, 1.0)
+        assert f.gcs.wait("GLOBAL_POSITION_INT", 30.0, lambda m: m.relative_alt < -800) is not None
+        f.sitl.proc.send_signal(signal.SIGUSR1)  # the fault, now that the vehicle is flying
+        text = f.wait_text("FAILSAFE sensor", 60.0)
+        assert words in text and "surface" in text
+        wait_mode(f, SURFACE, mavlink2.MAV_STATE_EMERGENCY)
+        assert_latched_then_cleared(f, clearable=False)
+        f.stop()
+    samples = f.run_log()
+    faulty = [s for s in samples if s.solver_status == "sensor_fault"]
+    if fault not in ("board-silent", "depth-stop"):  # those stop the samples themselves
+        assert faulty, "samples with bad data are logged as such"
+        assert all(s.iterations == 0 for s in faulty), "no MPC on bad data"
+    thrust_within_limits(f)
+
+
+def test_lost_ground_station_holds_depth_as_configured(tmp_path: Path) -> None:
+    with flight(tmp_path) as f:
+        gcs = f.gcs
+        assert gcs.set_param("FS_GCS_TOUT", 1.0) == pytest.approx(1.0)
+        assert gcs.set_param("FS_GCS_ACTION", 2.0) == 2.0  # hold depth
+        hold_at(f, 1.0)
+        deadline = time.monotonic() + 3.0
+        while time.monotonic() < deadline:  # a ground station that is there …
+            gcs.heartbeat()
+            gcs.wait("HEARTBEAT", 0.5)
+        assert not any("FAILSAFE" in t for t in gcs.statustexts)
+        text = f.wait_text("FAILSAFE gcs", 10.0)  # … and then is not
+        assert "hold" in text
+        wait_mode(f, DEPTH_HOLD, mavlink2.MAV_STATE_CRITICAL)
+        for _ in range(3):  # it comes back: the failsafe stays latched until cleared
+            gcs.heartbeat()
+            gcs.wait("HEARTBEAT", 0.5)
+        assert_latched_then_cleared(f, clearable=True)
+        f.stop()
+
+
+def test_deeper_than_the_maximum_surfaces(tmp_path: Path) -> None:
+    with flight(tmp_path) as f:
+        hold_at(f, 1.5)
+        assert f.gcs.wait("GLOBAL_POSITION_INT", 60.0, lambda m: m.relative_alt < -1400) is not None
+        assert f.gcs.set_param("FS_MAX_DEPTH", 1.2) == pytest.approx(1.2)
+        text = f.wait_text("FAILSAFE depth", 20.0)
+        assert "surface" in text
+        wait_mode(f, SURFACE, mavlink2.MAV_STATE_CRITICAL)
+        assert f.gcs.wait("GLOBAL_POSITION_INT", 60.0, lambda m: m.relative_alt > -300) is not None
+        assert_latched_then_cleared(f, clearable=True)
+        f.stop()
+    thrust_within_limits(f)
+
+
+def test_failed_solves_fly_the_last_plan_then_surface(tmp_path: Path) -> None:
+    with flight(tmp_path) as f:
+        hold_at(f, 1.0)
+        assert f.gcs.wait("GLOBAL_POSITION_INT", 30.0, lambda m: m.relative_alt < -800) is not None
+        # Ten OSQP iterations cannot meet the 1e-6 tolerances: every solve from now on fails.
+        assert f.gcs.set_param("MPC_MAXITER", 10.0) == 10.0
+        text = f.wait_text("FAILSAFE solver", 30.0)
+        assert "max_iter_reached" in text
+        wait_mode(f, SURFACE, mavlink2.MAV_STATE_EMERGENCY)
+        f.stop()
+    samples = f.run_log()
+    failing = [i for i, s in enumerate(samples) if s.solver_status == "max_iter_reached"]
+    assert failing, "the starved solver reports its failures"
+    first = failing[0]
+    assert samples[first - 1].solver_status == "solved" and samples[first - 1].mode == "DEPTH_HOLD"
+    flown_on_old_plan = [s for s in samples[first:] if s.mode == "DEPTH_HOLD"]
+    fallback = 5  # FS_SOLVER_MAX in the shipped config
+    assert 1 <= len(flown_on_old_plan) <= fallback + 1, (
+        "the last plan flies at most FS_SOLVER_MAX samples"
+    )
+    assert samples[-1].mode in ("SURFACE", "DISARMED")
+    thrust_within_limits(f)
+
+
+def test_a_disturbance_the_thrusters_cannot_hold_is_reported(tmp_path: Path) -> None:
+    # On cue the vehicle turns 8 N heavier: 4 N net weight even at zero thrust, and the
+    # thrusters can only push down (u ≥ 0.7 N): no command holds depth.
+    with flight(tmp_path, sitl_extra=("--signal-buoyancy-step", "-8")) as f:
+        assert f.gcs.set_param("FS_SAT_TOUT", 3.0) == pytest.approx(3.0)
+        hold_at(f, 1.0)
+        assert f.gcs.wait("GLOBAL_POSITION_INT", 30.0, lambda m: m.relative_alt < -800) is not None
+        f.sitl.proc.send_signal(signal.SIGUSR1)
+        text = f.wait_text("FAILSAFE disturbance", 60.0)
+        assert "floor" in text
+        f.stop()
