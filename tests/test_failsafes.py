@@ -136,11 +136,12 @@ def test_failed_solves_fly_the_last_plan_then_surface(tmp_path: Path) -> None:
         # Ten OSQP iterations cannot meet the 1e-6 tolerances: every solve from now on fails.
         assert f.gcs.set_param("MPC_MAXITER", 10.0) == 10.0
         text = f.wait_text("FAILSAFE solver", 30.0)
-        assert "max_iter_reached" in text
+        assert "no plan left" in text
         wait_mode(f, SURFACE, mavlink2.MAV_STATE_EMERGENCY)
         f.stop()
     samples = f.run_log()
-    failing = [i for i, s in enumerate(samples) if s.solver_status == "max_iter_reached"]
+    starved = ("max_iter_reached", "solved_inaccurate")  # OSQP's answers at the iteration cap
+    failing = [i for i, s in enumerate(samples) if s.solver_status in starved]
     assert failing, "the starved solver reports its failures"
     first = failing[0]
     assert samples[first - 1].solver_status == "solved" and samples[first - 1].mode == "DEPTH_HOLD"

@@ -90,8 +90,13 @@ class Controller:
         return ControllerState(self.observer.initial(np.asarray(y0, dtype=float)), u0)
 
     def handover(self, state: ControllerState) -> ControllerState:
-        """The state to continue with after a tuning or limit change (same estimate and u)."""
-        return replace(state, last_moves=None, fallback_count=0)
+        """The state to continue with after a tuning or limit change.
+
+        The estimate and u(k−1) carry over (the model is the same), so the new QP slews from
+        where the old one left off; so does the old plan, whose moves are clipped to the new
+        limits if a fallback ever flies them.
+        """
+        return replace(state, fallback_count=0)
 
     def step(
         self, state: ControllerState, y: Vector, reference: Vector
