@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import csv
 import math
+import operator
 from collections.abc import Iterable, Iterator
-from dataclasses import astuple, dataclass, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import IO
 
@@ -51,6 +52,8 @@ class Sample:
 
 
 COLUMNS = tuple(f.name for f in fields(Sample))
+_values = operator.attrgetter(*COLUMNS)
+"""The row of a Sample, fast (dataclasses.astuple deep-copies: 100 µs a row)."""
 _TYPES = {f.name: f.type for f in fields(Sample)}
 
 
@@ -70,7 +73,7 @@ class RunLogWriter:
         self._writer.writerow(COLUMNS)
 
     def write(self, sample: Sample) -> None:
-        self._writer.writerow([_cell(v) for v in astuple(sample)])
+        self._writer.writerow([_cell(v) for v in _values(sample)])
 
     def flush(self) -> None:
         self._stream.flush()

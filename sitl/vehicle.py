@@ -15,7 +15,7 @@ eq. (3) → forces → RK4 → surface and floor bounds.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from autopilot.config import SimulatorParams, ThrusterParams, VehicleParams
 from autopilot.core.thrusters import ThrustMap
@@ -82,10 +82,20 @@ class Delphin2:
         self, body: RigidBody, thrust_n: tuple[float, float], surplus_n: float
     ) -> tuple[float, float]:
         """(ẇ, q̇) of eqs. (2) and (1) for the given thrusts and buoyancy surplus B − W."""
+        return self._accel(
+            body.heave_m_s,
+            body.pitch_rad,
+            body.pitch_rate_rad_s,
+            thrust_n[0],
+            thrust_n[1],
+            surplus_n,
+        )
+
+    def _accel(
+        self, w: float, theta: float, q: float, front: float, rear: float, surplus: float
+    ) -> tuple[float, float]:
         v = self.vehicle
-        w, theta, q = body.heave_m_s, body.pitch_rad, body.pitch_rate_rad_s
-        front, rear = thrust_n
-        heave = (front + rear) * math.cos(theta) - surplus_n - self._heave_drag * abs(w) * w
+        heave = (front + rear) * math.cos(theta) - surplus - self._heave_drag * abs(w) * w
         moment = (
             self._lever[0] * front
             + self._lever[1] * rear
@@ -94,37 +104,41 @@ class Delphin2:
         )
         return heave / v.mass_heave_kg, -moment / v.inertia_pitch_kg_m2
 
-    def _derivative(
-        self, y: tuple[float, float, float, float], thrust: tuple[float, float], surplus: float
-    ) -> tuple[float, float, float, float]:
-        body = RigidBody(*y)
-        w_dot, q_dot = self.accelerations(body, thrust, surplus)
-        return (y[1], w_dot, y[3], q_dot)
-
     def _rk4(
-        self, body: RigidBody, thrust: tuple[float, float], surplus: float, dt: float
-    ) -> RigidBody:
-        y0 = (body.depth_m, body.heave_m_s, body.pitch_rad, body.pitch_rate_rad_s)
-        k1 = self._derivative(y0, thrust, surplus)
-        y1 = tuple(a + 0.5 * dt * b for a, b in zip(y0, k1, strict=True))
-        k2 = self._derivative(y1, thrust, surplus)  # type: ignore[arg-type]
-        y2 = tuple(a + 0.5 * dt * b for a, b in zip(y0, k2, strict=True))
-        k3 = self._derivative(y2, thrust, surplus)  # type: ignore[arg-type]
-        y3 = tuple(a + dt * b for a, b in zip(y0, k3, strict=True))
-        k4 = self._derivative(y3, thrust, surplus)  # type: ignore[arg-type]
-        y = [
-            a + dt / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
-            for a, b1, b2, b3, b4 in zip(y0, k1, k2, k3, k4, strict=True)
-        ]
-        return self._bounded(RigidBody(*y))
+        self,
+        y: tuple[float, float, float, float],
+        front: float,
+        rear: float,
+        surplus: float,
+        dt: float,
+    ) -> tuple[float, float, float, float]:
+        """One classical Runge–Kutta step of (z, w, θ, q) with the thrust held; plain floats."""
+        accel = self._accel
+        z, w, th, q = y
+        a1, b1 = accel(w, th, q, front, rear, surplus)
+        h = 0.5 * dt
+        w2, th2, q2 = w + h * a1, th + h * q, q + h * b1
+        a2, b2 = accel(w2, th2, q2, front, rear, surplus)
+        w3, th3, q3 = w + h * a2, th + h * q2, q + h * b2
+        a3, b3 = accel(w3, th3, q3, front, rear, surplus)
+        w4, th4, q4 = w + dt * a3, th + dt * q3, q + dt * b3
+        a4, b4 = accel(w4, th4, q4, front, rear, surplus)
+        sixth = dt / 6.0
+        return (
+            z + sixth * (w + 2.0 * w2 + 2.0 * w3 + w4),
+            w + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+            th + sixth * (q + 2.0 * q2 + 2.0 * q3 + q4),
+            q + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4),
+        )
 
-    def _bounded(self, body: RigidBody) -> RigidBody:
+    def _bounded(self, y: tuple[float, float, float, float]) -> tuple[float, float, float, float]:
         """The surface (the hull floats at z = 0) and the tank floor stop heave motion."""
-        if body.depth_m <= 0.0:
-            return replace(body, depth_m=0.0, heave_m_s=max(body.heave_m_s, 0.0))
-        if body.depth_m >= self.sim.tank_depth_m:
-            return replace(body, depth_m=self.sim.tank_depth_m, heave_m_s=min(body.heave_m_s, 0.0))
-        return body
+        z, w, th, q = y
+        if z <= 0.0:
+            return (0.0, max(w, 0.0), th, q)
+        if z >= self.sim.tank_depth_m:
+            return (self.sim.tank_depth_m, min(w, 0.0), th, q)
+        return y
 
     def rotor(self, rpm: float, command_rpm: float, dt: float) -> float:
         """One ESC and rotor over dt: dead band, first-order lag, slew limit."""
@@ -147,11 +161,14 @@ class Delphin2:
             applied += 1
         n = self.sim.substeps
         dt = dt_s / n
-        body, rpm, t = state.body, state.rpm, state.t_s
+        b = state.body
+        y = (b.depth_m, b.heave_m_s, b.pitch_rad, b.pitch_rate_rad_s)
+        rpm, t = state.rpm, state.t_s
+        thrust = self.thrust_map.thrust_scalar
         for _ in range(n):
             stale = t - command.received_s > self.sim.thruster.command_timeout_s
             commanded = (0.0, 0.0) if stale else command.rpm
             rpm = (self.rotor(rpm[0], commanded[0], dt), self.rotor(rpm[1], commanded[1], dt))
-            body = self._rk4(body, self.thrust(rpm), surplus, dt)
+            y = self._bounded(self._rk4(y, thrust(rpm[0]), thrust(rpm[1]), surplus, dt))
             t += dt
-        return VehicleState(state.t_s + dt_s, body, rpm, surplus, applied)
+        return VehicleState(state.t_s + dt_s, RigidBody(*y), rpm, surplus, applied)
