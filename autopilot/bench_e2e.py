@@ -1,0 +1,174 @@
+"""End-to-end benchmarks: the real processes over real UDP (issue 7, items 4 and 6).
+
+* ``e2e_lockstep``: the paper's tank test flown over MAVLink with the lockstep SITL and the
+  daemon as processes, a pymavlink ground station uploading and starting it; simulated seconds
+  per wall second from mission start to MISSION_STATE_COMPLETE (goal ≥ 200).
+* ``footprint``: the daemon's time from exec to READY=1 (read from a real NOTIFY_SOCKET the
+  benchmark binds, as systemd would) and its resident set size while it flies at 10 Hz wall
+  clock against the real-time SITL, with its CPU share over the same window.
+
+Each prints a ``BENCH …`` line; nothing here is a test.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.config import DEFAULT_CONFIG
+from autopilot.gcs import GroundStation
+from autopilot.missionfile import load_mission
+
+ROOT = Path(__file__).resolve().parent.parent
+TANK_TEST = ROOT / "configs" / "missions" / "tank_test.yaml"
+READY_LINE = re.compile(r"SITL ready: \w+:[\d.]+:(\d+)")
+CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
+
+
+def _sitl(*extra: str) -> tuple[subprocess.Popen[str], int]:
+    args = [sys.executable, "-m", "sitl", "run", "--config", str(DEFAULT_CONFIG)]
+    proc = subprocess.Popen(
+        [*args, "--link", "udpin:127.0.0.1:0", *extra],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
+    assert proc.stdout is not None
+    match = READY_LINE.search(proc.stdout.readline())
+    if match is None:
+        proc.kill()
+        raise RuntimeError("the SITL did not start")
+    return proc, int(match.group(1))
+
+
+def _daemon(
+    board_port: int, gcs_port: int, work: Path, env: dict[str, str] | None = None
+) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [
+            sys.executable, "-m", "autopilot", "--config", str(DEFAULT_CONFIG),
+            "--vehicle", f"udpout:127.0.0.1:{board_port}", "--gcs", f"udpout:127.0.0.1:{gcs_port}",
+            "--log-dir", str(work / "logs"), "--state-dir", str(work / "state"),
+        ],
+        stderr=subprocess.DEVNULL, env=env,
+    )  # fmt: skip
+
+
+def _stop(*procs: subprocess.Popen[str] | subprocess.Popen[bytes]) -> None:
+    for proc in procs:
+        proc.send_signal(signal.SIGTERM)
+    for proc in procs:
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def lockstep_mission(runs: int = 3) -> dict[str, object]:
+    """Simulated seconds per wall second of the tank test over MAVLink, best and median of runs."""
+    items = load_mission(TANK_TEST)
+    rates, walls, simulated = [], [], []
+    for _ in range(runs):
+        with tempfile.TemporaryDirectory() as tmp:
+            sitl, port = _sitl("--lockstep")
+            gcs = GroundStation()
+            daemon = _daemon(port, gcs.port, Path(tmp))
+            try:
+                gcs.wait_heartbeat(30)
+                gcs.wait("HEARTBEAT", 30, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY)
+                gcs.upload(items)
+                gcs.arm(True)
+                start = gcs.wait("GLOBAL_POSITION_INT", 5)
+                started = time.perf_counter()
+                gcs.mission_start()
+                done = gcs.wait(
+                    "MISSION_CURRENT",
+                    300,
+                    lambda m: m.mission_state == mavlink2.MISSION_STATE_COMPLETE,
+                )
+                wall = time.perf_counter() - started
+                end = gcs.wait("GLOBAL_POSITION_INT", 5)
+                if done is None or start is None or end is None:
+                    raise RuntimeError("the mission did not complete")
+                sim_s = (end.time_boot_ms - start.time_boot_ms) / 1000.0
+            finally:
+                _stop(daemon, sitl)
+                gcs.close()
+        rates.append(sim_s / wall)
+        walls.append(wall)
+        simulated.append(sim_s)
+    order = sorted(range(runs), key=lambda i: rates[i])
+    median = order[runs // 2]
+    return {
+        "runs": runs,
+        "sim_s": round(simulated[median], 1),
+        "wall_s": round(walls[median], 3),
+        "median_sim_per_wall": round(rates[median], 1),
+        "best_sim_per_wall": round(max(rates), 1),
+        "goal": 200,
+    }
+
+
+def _cpu_s(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
+
+
+def _rss_mb(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def footprint(window_s: float = 30.0) -> dict[str, object]:
+    """Start → READY=1, then RSS and CPU share while holding depth at 10 Hz wall clock."""
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        notify.bind(str(work / "notify.sock"))
+        notify.settimeout(30.0)
+        sitl, port = _sitl("--realtime")
+        gcs = GroundStation()
+        env = dict(os.environ, NOTIFY_SOCKET=str(work / "notify.sock"))
+        launched = time.perf_counter()
+        daemon = _daemon(port, gcs.port, work, env)
+        try:
+            ready_s = None
+            while ready_s is None:
+                if b"READY=1" in notify.recv(4096):
+                    ready_s = time.perf_counter() - launched
+            gcs.wait_heartbeat(30)
+            gcs.wait("HEARTBEAT", 30, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY)
+            gcs.arm(True)
+            gcs.set_mode(2)
+            gcs.command(mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE, -1.0)
+            cpu0, t0 = _cpu_s(daemon.pid), time.perf_counter()
+            deadline = t0 + window_s
+            peak_rss = 0.0
+            while time.perf_counter() < deadline:
+                gcs.heartbeat()
+                gcs.wait("HEARTBEAT", 1.0)
+                peak_rss = max(peak_rss, _rss_mb(daemon.pid))
+            cpu_share = (_cpu_s(daemon.pid) - cpu0) / (time.perf_counter() - t0)
+        finally:
+            _stop(daemon, sitl)
+            gcs.close()
+            notify.close()
+    return {
+        "ready_s": round(ready_s, 3),
+        "rss_mb": round(peak_rss, 1),
+        "cpu_percent_of_one_core": round(100.0 * cpu_share, 2),
+        "window_s": window_s,
+        "goal_cpu_percent": 5,
+        "goal_rss_mb": 150,
+    }
