@@ -117,36 +117,53 @@ class MpcProblem:
         S = np.tile(np.eye(q), (np_, 1))
         self.H = 2.0 * (PhiTQ @ self.Phi + tuning.r_w * np.eye(m * nc))
         self._G = np.hstack([2.0 * PhiTQ @ self.F, -2.0 * PhiTQ @ S])  # q = G @ [x; r]
-        self._n_x = model.n_states
 
         def tiled(values: tuple[float, float]) -> Vector:
             return np.tile(np.asarray(values, dtype=float), nc)
 
         n_var = m * nc
+        n_x = model.n_states
         self._u_min, self._u_max = tiled(limits.u_min_n), tiled(limits.u_max_n)
         du_min, du_max = tiled(limits.du_min_n), tiled(limits.du_max_n)
         steps = np.repeat(np.arange(1.0, nc + 1.0), m)
         # What the rate limit lets u(k+j) − u(k−1) reach after j+1 moves, down and up.
         self._reach_down = steps * du_min
         self._reach_up = steps * du_max
-        self._lower = np.concatenate([du_min, np.empty(n_var)])
-        self._upper = np.concatenate([du_max, np.empty(n_var)])
-        self._lower_amp = self._lower[n_var:]
-        self._upper_amp = self._upper[n_var:]
-        self._lower_amp[:] = self._u_min
-        self._upper_amp[:] = self._u_max
+        # One matrix gives all the sample vectors: [q; l; u] = M [x; r; u(k−1); 1], laid out as q,
+        # then l = [Δu_min; u_min − u(k−1)], then u = [Δu_max; u_max − u(k−1)], so that q, l and u
+        # are contiguous views of one buffer and a sample costs one matrix-vector product.
+        tile_u = np.tile(np.eye(m), (nc, 1))
+        n_in = n_x + q + m
+        vector_map = np.zeros((5 * n_var, n_in + 1))
+        vector_map[:n_var, : n_x + q] = self._G
+        vector_map[2 * n_var : 3 * n_var, n_x + q : n_in] = -tile_u
+        vector_map[4 * n_var :, n_x + q : n_in] = -tile_u
+        vector_map[:, n_in] = np.concatenate(
+            [np.zeros(n_var), du_min, self._u_min, du_max, self._u_max]
+        )
+        self._vector_map = vector_map
+        self._vectors = np.empty(5 * n_var)
+        self._q = self._vectors[:n_var]
+        self._lower = self._vectors[n_var : 3 * n_var]
+        self._upper = self._vectors[3 * n_var :]
+        self._lower_amp = self._vectors[2 * n_var : 3 * n_var]
+        self._upper_amp = self._vectors[4 * n_var :]
         self._u_prev_tiled = np.empty(n_var)
         self._u_prev_rows = self._u_prev_tiled.reshape(nc, m)
-        self._stacked = np.empty(self._n_x + q)
-        # Per-thruster limits as floats for the two-element clip on the hot path.
+        self._stacked = np.empty(n_in + 1)
+        self._one = np.ones(1)
+        # Per-thruster limits as floats for the scalar checks and clips on the hot path.
+        self._amplitude = tuple(zip(limits.u_min_n, limits.u_max_n, strict=True))
         self._first_limits = tuple(
             zip(limits.du_min_n, limits.du_max_n, limits.u_min_n, limits.u_max_n, strict=True)
         )
+        self.qp_vectors(np.zeros(n_x), np.zeros(q), np.zeros(m))  # u(k−1) = 0: at rest
         cumulative = np.kron(np.tril(np.ones((nc, nc))), np.eye(m))
         self.constraints = np.vstack([np.eye(n_var), cumulative])
         """Rows: the Nc·m moves (18), then the Nc·m cumulative sums u(k+j) − u(k−1) (17)."""
         self._n_var = n_var
         self._m = m
+        self._nc = nc
 
     def solve(self, x: Vector, r: Vector, u_prev: Vector) -> Plan:
         """Solve the QP for estimate x(k), set-point r(k) = (depth, pitch) and u(k−1)."""
@@ -165,17 +182,24 @@ class MpcProblem:
 
         The arrays are the MPC's own buffers, overwritten by the next call.
         """
-        stacked = self._stacked
-        stacked[: self._n_x] = x
-        stacked[self._n_x :] = r
-        q = self._G @ stacked
+        np.concatenate((x, r, u_prev, self._one), out=self._stacked)
+        np.dot(self._vector_map, self._stacked, out=self._vectors)
+        for value, (u_lo, u_hi) in zip(u_prev.tolist(), self._amplitude, strict=True):
+            if not u_lo <= value <= u_hi:
+                self._widen(u_prev)
+                break
+        return self._q, self._lower, self._upper
+
+    def _widen(self, u_prev: Vector) -> None:
+        """Amplitude bounds when u(k−1) is outside (17): what the rate limit can reach instead.
+
+        min(u_min, u(k−1) + reach) − u(k−1) = min(u_min − u(k−1), reach), and likewise above.
+        """
         self._u_prev_rows[:] = u_prev
-        # min(u_min, u(k−1) + reach) − u(k−1) = min(u_min − u(k−1), reach), and likewise above.
         np.subtract(self._u_min, self._u_prev_tiled, out=self._lower_amp)
         np.minimum(self._lower_amp, self._reach_up, out=self._lower_amp)
         np.subtract(self._u_max, self._u_prev_tiled, out=self._upper_amp)
         np.maximum(self._upper_amp, self._reach_down, out=self._upper_amp)
-        return q, self._lower, self._upper
 
     def unconstrained(self, x: Vector, r: Vector) -> Vector:
         """Eq. (15): ΔU = (ΦᵀQΦ + R̄)⁻¹ ΦᵀQ (R_s − F x), the optimum with no active limit."""
@@ -187,14 +211,19 @@ class MpcProblem:
 
         Applied to every solution to remove OSQP's tolerance-sized overshoot of a bound.
         """
-        out = np.empty(len(self._first_limits))
-        for i, (du_lo, du_hi, u_lo, u_hi) in enumerate(self._first_limits):
-            prev = float(u_prev[i])
-            move = min(max(float(du[i]), du_lo), du_hi)
+        moves = []
+        for wanted, prev, (du_lo, du_hi, u_lo, u_hi) in zip(
+            du[: self._m].tolist(), u_prev.tolist(), self._first_limits, strict=True
+        ):
+            # Inside both limits (nearly every sample) the move stands as it is.
+            if du_lo <= wanted <= du_hi and u_lo <= prev + wanted <= u_hi:
+                moves.append(wanted)
+                continue
+            move = min(max(wanted, du_lo), du_hi)
             low = min(u_lo, prev + du_hi)
             high = max(u_hi, prev + du_lo)
-            out[i] = min(max(prev + move, low), high) - prev
-        return out
+            moves.append(min(max(prev + move, low), high) - prev)
+        return np.array(moves)
 
 
 class ConstrainedMPC(MpcProblem):
@@ -237,23 +266,22 @@ class ConstrainedMPC(MpcProblem):
         q, lower, upper = self.qp_vectors(x, r, u_prev)
         raw = self._raw
         if raw is not None:
-            raw.update_data_vec(q=q, l=lower, u=upper)
+            raw.update_data_vec(q, lower, upper)
             raw.solve()
             info = raw.info
-            solution = raw.solution.x
+            solution = raw.solution.x  # a fresh array on every access: ours to keep
         else:  # pragma: no cover - only for an osqp without the bound object
             self._solver.update(q=q, l=lower, u=upper)
             result = self._solver.solve(raise_error=False)
-            info, solution = result.info, result.x
+            info, solution = result.info, np.array(result.x, dtype=float)
         status = int(info.status_val)
-        name = _STATUS_NAMES.get(status, f"osqp_status_{status}")
         iterations = int(info.iter)
         solve_time = float(info.solve_time)
         if status != _SOLVED:
+            name = _STATUS_NAMES.get(status, f"osqp_status_{status}")
             return Plan(False, name, None, None, iterations, solve_time)
         # One dot product is the cheapest finiteness test: NaN or inf anywhere makes it non-finite.
-        if not math.isfinite(float(solution @ solution)):
+        if not math.isfinite(solution @ solution):
             return Plan(False, "non_finite_solution", None, None, iterations, solve_time)
-        moves = np.array(solution, dtype=float).reshape(self.tuning.nc, self._m)
-        first = self.clip_move(moves[0], u_prev)
-        return Plan(True, name, first, moves, iterations, solve_time)
+        moves = solution.reshape(self._nc, self._m)
+        return Plan(True, "solved", self.clip_move(solution, u_prev), moves, iterations, solve_time)

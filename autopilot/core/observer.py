@@ -48,9 +48,9 @@ class Observer:
         self.gain = gain
         self._n_dx = n - q
         self._closed = model.A - gain @ model.C
-        self._inputs = np.hstack([model.B, gain])  # multiplies [Δu; y]
-        self._stacked = np.empty(m + q)
-        self._m = m
+        # x̂(k+1) = [A − K C, B, K] [x̂(k); Δu(k); y(k)]: one matrix-vector product per sample.
+        self._update_map = np.hstack([self._closed, model.B, gain])
+        self._stacked = np.empty(n + m + q)
 
     @property
     def spectral_radius(self) -> float:
@@ -64,7 +64,6 @@ class Observer:
 
     def update(self, estimate: Vector, measurement: Vector, du: Vector) -> Vector:
         """x̂(k+1) from x̂(k), the measurement y(k) and the applied move Δu(k)."""
-        stacked = self._stacked
-        stacked[: self._m] = du
-        stacked[self._m :] = measurement
-        return np.asarray(self._closed @ estimate + self._inputs @ stacked)
+        np.concatenate((estimate, du, measurement), out=self._stacked)
+        estimate_next: Vector = np.dot(self._update_map, self._stacked)
+        return estimate_next

@@ -7,7 +7,7 @@ in rev/min. ``max_rpm`` scales the normalised actuator command (±1) that the bo
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -25,6 +25,11 @@ class ThrustMap:
     k_t: float
     diameter_m: float
     max_rpm: float
+    _rpm_per_sqrt_n: float = field(init=False, repr=False, compare=False)
+    """60 / sqrt(ρ K_T D⁴): eq. (3) is n = this · sqrt(T)."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_rpm_per_sqrt_n", 60.0 / math.sqrt(self.coefficient))
 
     @classmethod
     def from_config(cls, thrusters: ThrusterParams, rho_kg_m3: float) -> ThrustMap:
@@ -42,7 +47,7 @@ class ThrustMap:
 
     def rpm_pair(self, thrust_n: Vector) -> Vector:
         """Eq. (3) for the two thrusters, without numpy's per-call overhead (the hot path)."""
-        scale = 60.0 / math.sqrt(self.coefficient)
+        scale = self._rpm_per_sqrt_n
         front, rear = float(thrust_n[0]), float(thrust_n[1])
         return np.array(
             [
