@@ -115,15 +115,24 @@ class Tuning:
             )
 
 
+QP_BACKENDS = ("osqp", "daqp")
+"""The QP solvers the controller can use: OSQP (ADMM) or DAQP (exact dual active set)."""
+
+
 @dataclass(frozen=True)
 class SolverSettings:
-    """OSQP settings; the defaults of OSQP (1e-3) are too loose for a 1e-3 N first move."""
+    """QP solver settings; the defaults of OSQP (1e-3) are too loose for a 1e-3 N first move."""
 
     eps_abs: float = field(metadata={"gt": 0.0, "le": 1e-2})
+    """OSQP's absolute tolerance (DAQP is exact and does not use it)."""
     eps_rel: float = field(metadata={"gt": 0.0, "le": 1e-2})
+    """OSQP's relative tolerance (DAQP is exact and does not use it)."""
     max_iter: int = field(metadata={"ge": 10})
+    """Iteration cap: ADMM iterations for OSQP, active-set iterations for DAQP."""
     time_limit_s: float = field(metadata={"gt": 0.0, "le": 1.0})
     """Wall-clock cap per solve; a solve that hits it is reported as failed, never applied."""
+    backend: str = field(default="osqp", metadata={"choices": QP_BACKENDS})
+    """Which QP solver: ``osqp`` (the default, a runtime dependency) or ``daqp``."""
 
 
 @dataclass(frozen=True)

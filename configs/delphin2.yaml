@@ -54,10 +54,11 @@ controller:
       r_w: 8.0               # Table 2 (the caption of Fig. 6 says 12.0; Table 2 is used)
       r_o: 50.0
       output_weights: [1.0, 1.0]
-  solver:                    # OSQP; its default 1e-3 tolerances miss the 1e-3 N accuracy goal
-    eps_abs: 1.0e-6
-    eps_rel: 1.0e-6
-    max_iter: 4000
+  solver:                    # the QP solver; see autopilot/core/mpc.py and qp_daqp.py
+    backend: osqp            # osqp (ADMM) or daqp (exact active set); `autopilot-bench` compares them
+    eps_abs: 1.0e-6          # OSQP only: its default 1e-3 tolerances miss the 1e-3 N accuracy goal
+    eps_rel: 1.0e-6          # OSQP only
+    max_iter: 4000           # ADMM iterations (osqp) or active-set iterations (daqp)
     time_limit_s: 0.02       # a fifth of the sample: a slower solve is a failed solve
 
 simulator:                   # the SITL vehicle (sitl/); the paper gives none of these

@@ -10,6 +10,10 @@ input applied at k−1:
 3. advance the observer, x̂(k+1) from x̂(k), y(k) and the Δu(k) actually applied;
 4. convert u(k) to thruster rpm by eq. (3).
 
+The QP backend is ``controller.solver.backend`` of the config: OSQP (:mod:`autopilot.core.mpc`)
+or DAQP (:mod:`autopilot.core.qp_daqp`, imported only when chosen: DAQP is an optional
+dependency). Both return the same :class:`Plan`.
+
 Everything here is pure: time is the sample index, the caller owns the state.
 """
 
@@ -22,11 +26,27 @@ from numpy.typing import NDArray
 
 from autopilot.config import Limits, SolverSettings, Tuning, VehicleConfig
 from autopilot.core.model import StateSpace, design_model
-from autopilot.core.mpc import ConstrainedMPC, Plan
+from autopilot.core.mpc import ConstrainedMPC, MpcProblem, Plan
 from autopilot.core.observer import Observer, observer_gain
 from autopilot.core.thrusters import ThrustMap
+from autopilot.errors import SolverError
 
 Vector = NDArray[np.float64]
+
+
+def make_mpc(
+    model: StateSpace, tuning: Tuning, limits: Limits, settings: SolverSettings
+) -> MpcProblem:
+    """The constrained MPC on the QP backend that ``settings.backend`` names."""
+    if settings.backend == "osqp":
+        return ConstrainedMPC(model, tuning, limits, settings)
+    if settings.backend == "daqp":
+        try:
+            from autopilot.core.qp_daqp import DaqpMPC  # noqa: PLC0415 - DAQP is optional
+        except ImportError as exc:
+            raise SolverError(f"QP backend 'daqp' needs the daqp package: {exc}") from exc
+        return DaqpMPC(model, tuning, limits, settings)
+    raise SolverError(f"unknown QP backend {settings.backend!r} (expected osqp or daqp)")
 
 
 @dataclass(frozen=True)
@@ -72,7 +92,7 @@ class Controller:
         self.tuning = tuning if tuning is not None else config.active_tuning()
         self.limits = limits if limits is not None else config.limits
         self.model: StateSpace = design_model(config.vehicle, config.controller.sample_time_s)
-        self.mpc = ConstrainedMPC(
+        self.mpc: MpcProblem = make_mpc(
             self.model,
             self.tuning,
             self.limits,

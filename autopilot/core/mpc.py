@@ -71,7 +71,7 @@ class Plan:
     """All Nc planned moves, shape (Nc, 2), N; row 0 is ``du``."""
     iterations: int
     solve_time_s: float
-    """OSQP's own solve time."""
+    """The solver's own solve time."""
 
 
 def prediction_matrices(model: StateSpace, np_: int, nc: int) -> tuple[NDArray[Any], NDArray[Any]]:
