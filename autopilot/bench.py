@@ -1,42 +1,97 @@
-"""Benchmark of the controller step (observer update + QP + eq. (3)) in a closed loop.
+"""Benchmarks of issue 7: the controller beside its peers, on the same problems, in one run.
 
-Runs the paper's tank-test set-points, repeated until ``--steps`` samples, against the
-nonlinear SITL vehicle in-process, for each tuning, and times every controller step with
-``time.perf_counter``. Beside it: OSQP's own reported solve time for the same solves, the
-iterations, and how often a constraint was active. Prints a table and one machine-readable
-line per case::
+``autopilot-bench`` (``make bench``) prints the machine it ran on, one table, and one
+machine-readable line per figure::
 
-    BENCH controller_step tuning=conservative np=100 nc=8 steps=… median_us=… p99_us=… …
+    BENCH machine cpu=… cores=2 python=… osqp=… loadavg_1m_start=… loadavg_1m_end=…
+    BENCH controller_step np=100 … solver=osqp median_us=… p99_us=… max_first_move_error_n=…
+    BENCH qp_replay np=100 … solver=do-mpc+ipopt median_us=… ratio_vs_ours=…
+    BENCH goal np=100 name=step_median_us value=… target=50 direction=<= met=yes
 
-Not part of the tests: timings depend on the machine and its load.
+Sections, each a function of the config and the options that returns table lines and figures:
+
+* ``controller`` — items 1–3 of issue 7 (:mod:`autopilot.bench_controller`);
+* items 4–6 (end to end over MAVLink, the loop under load, footprint) need the onboard daemon
+  and are not here yet; they are meant to be further entries of :data:`SECTIONS`.
+
+Not part of the tests, which assert behaviour and not speed: timings depend on the machine and
+its load (the ``loadavg`` fields say how busy it was). Run it more than once.
 """
 
 from __future__ import annotations
 
 import argparse
-import gc
+import importlib.util
 import os
 import platform
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 
-import numpy as np
-import osqp
-import scipy
-
+from autopilot.bench_controller import (
+    HEADER,
+    PEERS,
+    controller_rows,
+    goal_lines,
+    table_line,
+)
 from autopilot.config import DEFAULT_CONFIG, VehicleConfig, load_config
-from autopilot.core.mission import MissionItem, waypoint
 from autopilot.errors import ConfigError
-from sitl.simulate import closed_loop
 
-TANK_TEST_DEPTHS_M = (1.0, 3.0, 2.0)
-ACTIVE_TOL_N = 1e-6
+DEFAULT_STEPS = 5000
+"""Closed-loop samples per tuning (issue 7: at least 5000)."""
+DEFAULT_PEER_STEPS = 1000
+"""Samples replayed to do-mpc (about 25 ms each); CVXPY gets every sample."""
+QUICK_STEPS = 600
+QUICK_PEER_STEPS = 150
+VERSIONED = ("numpy", "scipy", "osqp", "daqp", "cvxpy", "do-mpc", "casadi")
 
 
-def machine_description() -> str:
-    """CPU model, cores, Python and library versions: the context every figure needs."""
+@dataclass(frozen=True)
+class Options:
+    steps: int
+    peer_steps: int
+    tunings: tuple[str, ...]
+    peers: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SectionResult:
+    table: list[str]
+    figures: list[tuple[str, dict[str, object]]]
+    """(kind, fields) of each BENCH line."""
+    notes: list[str]
+
+
+def controller_section(config: VehicleConfig, options: Options) -> SectionResult:
+    """Issue 7, items 1–3: controller step, the same QPs to the peers, accuracy, DAQP."""
+    rows = []
+    for name in options.tunings:
+        rows.extend(
+            controller_rows(
+                config, name, options.steps, options.peer_steps, options.peers, _progress
+            )
+        )
+    goals = goal_lines(rows)
+    notes = [
+        f"goal at Np={g['np']}: {g['what']} = {g['value']:.4g} "
+        f"(target {g['direction']} {g['target']:g}): {g['met']}".replace("_", " ")
+        for g in goals
+    ]
+    figures = [(r.kind, r.fields()) for r in rows] + [("goal", g) for g in goals]
+    return SectionResult([HEADER, *(table_line(r) for r in rows)], figures, notes)
+
+
+SECTIONS: dict[str, Callable[[VehicleConfig, Options], SectionResult]] = {
+    "controller": controller_section,
+}
+
+
+def machine_fields() -> dict[str, object]:
+    """CPU model, cores, Python, library versions and load: the context every figure needs."""
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -45,107 +100,107 @@ def machine_description() -> str:
                 break
     except OSError:
         pass
-    return (
-        f'cpu="{cpu}" cores={os.cpu_count()} python={platform.python_version()} '
-        f"numpy={np.__version__} scipy={scipy.__version__} osqp={osqp.__version__}"
-    )
-
-
-def repeated_tank_test(steps: int, sample_time_s: float) -> tuple[MissionItem, ...]:
-    """Enough repetitions of 1 → 3 → 2 m (60 s holds) to last ``steps`` samples."""
-    per_item_s = 80.0  # a transit plus the 60 s hold, comfortably
-    count = int(steps * sample_time_s / per_item_s) + len(TANK_TEST_DEPTHS_M)
-    depths = [TANK_TEST_DEPTHS_M[i % len(TANK_TEST_DEPTHS_M)] for i in range(count)]
-    return tuple(waypoint(i, d, 60.0, 0.2) for i, d in enumerate(depths))
-
-
-def percentile_summary(values_us: np.ndarray) -> dict[str, float]:
-    return {
-        "median_us": float(np.median(values_us)),
-        "p99_us": float(np.percentile(values_us, 99)),
-        "max_us": float(np.max(values_us)),
+    fields: dict[str, object] = {
+        "cpu": f'"{cpu}"',
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
     }
-
-
-def bench_controller_step(config: VehicleConfig, name: str, steps: int) -> dict[str, object]:
-    tuning = config.controller.tunings[name]
-    mission = repeated_tank_test(steps, config.controller.sample_time_s)
-    # A short untimed run first, so that imports, caches and allocator warm-up are not counted.
-    for _ in closed_loop(config, mission, tuning, max_duration_s=20.0):
-        pass
-    gc.collect()
-    samples = list(
-        closed_loop(
-            config,
-            mission,
-            tuning,
-            max_duration_s=steps * config.controller.sample_time_s,
-            clock=time.perf_counter,
-        )
-    )
-    step = np.array([s.step_us for s in samples])
-    osqp_us = np.array([s.solve_us for s in samples])
-    u = np.array([[s.u_front_n, s.u_rear_n] for s in samples])
-    du = np.array([[s.du_front_n, s.du_rear_n] for s in samples])
-    lim = config.limits
-    on_limit = (
-        np.isclose(u, lim.u_min_n, atol=ACTIVE_TOL_N)
-        | np.isclose(u, lim.u_max_n, atol=ACTIVE_TOL_N)
-        | np.isclose(du, lim.du_min_n, atol=ACTIVE_TOL_N)
-        | np.isclose(du, lim.du_max_n, atol=ACTIVE_TOL_N)
-    ).any(axis=1)
-    failed = sum(s.solver_status != "solved" for s in samples)
-    result: dict[str, object] = {
-        "tuning": name,
-        "np": tuning.np,
-        "nc": tuning.nc,
-        "steps": len(samples),
-    }
-    result.update(percentile_summary(step))
-    result.update({f"osqp_{k}": v for k, v in percentile_summary(osqp_us).items()})
-    result["iter_median"] = float(np.median([s.iterations for s in samples]))
-    result["active_share"] = float(np.mean(on_limit))
-    result["failed_solves"] = failed
-    return result
+    for package in VERSIONED:
+        try:
+            fields[package.replace("-", "_")] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            fields[package.replace("-", "_")] = "absent"
+    return fields
 
 
 def format_bench_line(kind: str, fields: dict[str, object]) -> str:
     def cell(value: object) -> str:
-        return f"{value:.4g}" if isinstance(value, float) else str(value)
+        return f"{value:.4g}" if isinstance(value, float) else str(value).replace(" ", "_")
 
     parts = " ".join(f"{key}={cell(value)}" for key, value in fields.items())
     return f"BENCH {kind} {parts}"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def _progress(message: str) -> None:
+    print(f"autopilot-bench: {message}", file=sys.stderr, flush=True)
+
+
+def _peers_available(wanted: Sequence[str]) -> tuple[tuple[str, ...], list[str]]:
+    modules = {"cvxpy": "cvxpy", "dompc": "do_mpc"}
+    found, notes = [], []
+    for peer in wanted:
+        if importlib.util.find_spec(modules[peer]) is None:
+            notes.append(f"{peer} is not installed (pip install -e '.[bench]'): left out")
+        else:
+            found.append(peer)
+    return tuple(found), notes
+
+
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="autopilot-bench", description=__doc__.split("\n")[0])
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
-    parser.add_argument("--steps", type=int, default=3000, help="closed-loop samples per tuning")
+    parser.add_argument("--steps", type=int, help=f"closed-loop samples (default {DEFAULT_STEPS})")
+    parser.add_argument(
+        "--peer-steps", type=int, help=f"samples for do-mpc (default {DEFAULT_PEER_STEPS})"
+    )
+    parser.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"{QUICK_STEPS} samples, {QUICK_PEER_STEPS} for do-mpc: checks the bench runs",
+    )
     parser.add_argument("--tuning", action="append", help="tuning to run (default: all)")
-    args = parser.parse_args(argv)
+    parser.add_argument(
+        "--peers",
+        default=",".join(PEERS),
+        help="peers to replay the QPs to, comma-separated: cvxpy,dompc (empty for none)",
+    )
+    parser.add_argument("--section", action="append", choices=sorted(SECTIONS), help="default: all")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         config = load_config(args.config)
     except ConfigError as exc:
         print(f"autopilot-bench: {exc}", file=sys.stderr)
         return 2
-    names = args.tuning or list(config.controller.tunings)
+    names = tuple(args.tuning or config.controller.tunings)
     unknown = [n for n in names if n not in config.controller.tunings]
     if unknown:
         print(f"autopilot-bench: unknown tuning {unknown[0]!r}", file=sys.stderr)
         return 2
-    print(f"BENCH machine {machine_description()}")
-    rows = [bench_controller_step(config, name, args.steps) for name in names]
-    header = f"{'tuning':<13}{'Np':>4}{'Nc':>4}{'steps':>7}{'median µs':>11}{'p99 µs':>9}"
-    header += f"{'max µs':>9}{'OSQP med µs':>13}{'OSQP p99 µs':>13}{'iter':>6}{'on limit':>10}"
-    print(header)
-    for r in rows:
-        print(
-            f"{r['tuning']!s:<13}{r['np']:>4}{r['nc']:>4}{r['steps']:>7}{r['median_us']:>11.1f}"
-            f"{r['p99_us']:>9.1f}{r['max_us']:>9.1f}{r['osqp_median_us']:>13.1f}"
-            f"{r['osqp_p99_us']:>13.1f}{r['iter_median']:>6.0f}{r['active_share']:>9.0%}"
-        )
-    for r in rows:
-        print(format_bench_line("controller_step", r))
+    wanted = tuple(p for p in args.peers.split(",") if p)
+    bad = [p for p in wanted if p not in PEERS]
+    if bad:
+        print(f"autopilot-bench: unknown peer {bad[0]!r} (known: cvxpy, dompc)", file=sys.stderr)
+        return 2
+    peers, notes = _peers_available(wanted)
+    steps, peer_steps = (
+        (QUICK_STEPS, QUICK_PEER_STEPS) if args.quick else (DEFAULT_STEPS, DEFAULT_PEER_STEPS)
+    )
+    steps = steps if args.steps is None else args.steps
+    peer_steps = peer_steps if args.peer_steps is None else args.peer_steps
+    if steps < 1 or peer_steps < 1:
+        print("autopilot-bench: --steps and --peer-steps must be positive", file=sys.stderr)
+        return 2
+    options = Options(steps, min(peer_steps, steps), names, peers)
+
+    machine = machine_fields()
+    machine["loadavg_1m_start"] = os.getloadavg()[0]
+    started = time.perf_counter()
+    results = [SECTIONS[name](config, options) for name in args.section or SECTIONS]
+    machine["loadavg_1m_end"] = os.getloadavg()[0]
+    machine["bench_wall_s"] = time.perf_counter() - started
+
+    print(format_bench_line("machine", machine))
+    for result in results:
+        print("\n".join(result.table))
+    for note in [n for r in results for n in r.notes] + notes:
+        print(note)
+    for result in results:
+        for kind, fields in result.figures:
+            print(format_bench_line(kind, fields))
     return 0
 
 

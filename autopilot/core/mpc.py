@@ -55,8 +55,8 @@ _STATUS_NAMES = {
     11: "unsolved",
 }
 _SOLVED = 1
-_CHECK_TERMINATION = 10
-"""Iterations between OSQP's termination checks (see :class:`ConstrainedMPC`)."""
+OSQP_SETTINGS = {"check_termination": 10, "check_dualgap": False}
+"""OSQP settings fixed for this problem class, beside the configured ones (see ConstrainedMPC)."""
 
 
 @dataclass(frozen=True)
@@ -256,15 +256,14 @@ class ConstrainedMPC(MpcProblem):
                 # give the 1e-3 N first-move accuracy instead (tests/test_mpc.py shows it).
                 polishing=False,
                 warm_starting=True,
-                # Termination is checked every 10 iterations instead of OSQP's 25: a warm-started
-                # sample needs 20–40 iterations at 1e-6, so checks at 25 and 50 ran most solves to
-                # 50. The extra duality-gap criterion of OSQP 1.x is off: the primal and dual
-                # residuals at 1e-6 already hold the first move within 1e-5 N of the exact
-                # optimum, and the gap costs a pass over the data at every check. Measured on the
-                # recorded closed loops of `autopilot-bench` for all three tunings: median
-                # iterations 50 → 30–40, p99 no worse, OSQP solve time about 30 % lower.
-                check_termination=_CHECK_TERMINATION,
-                check_dualgap=False,
+                # OSQP_SETTINGS: termination is checked every 10 iterations instead of OSQP's 25:
+                # a warm-started sample needs 20–40 iterations at 1e-6, so checks at 25 and 50 ran
+                # most solves to 50. The extra duality-gap criterion of OSQP 1.x is off: the
+                # primal and dual residuals at 1e-6 already hold the first move within 1e-5 N of
+                # the exact optimum, and the gap costs a pass over the data at every check.
+                # Measured on the recorded closed loops of `autopilot-bench` for all three
+                # tunings: median iterations 50 → 30–40, p99 no worse, OSQP solve time ~30 % less.
+                **OSQP_SETTINGS,
             )
         except Exception as exc:  # osqp raises ValueError or its own OSQPException
             raise SolverError(f"OSQP setup failed: {exc}") from exc

@@ -1,0 +1,274 @@
+"""Bench section "controller": the controller step and the same QPs beside the peers (issue 7, 1–3).
+
+For each tuning (the paper's Table 2: Np = 60, 80, 100 with Nc = 8 and their own r_w):
+
+1. the closed loop against the nonlinear SITL vehicle, timing every controller step (observer
+   update + QP + eq. (3)) with the OSQP backend, then again with the DAQP backend;
+2. the QPs of the OSQP run, rebuilt exactly from its run log (:mod:`autopilot.bench_replay`),
+   solved by DAQP cold for the exact optimum, and replayed in order to each solver: our two
+   backends, CVXPY + OSQP and do-mpc (:mod:`autopilot.bench_peers`). do-mpc, at some 25 ms a
+   sample, gets the first ``peer_steps`` samples (the descent to 1 m and the start of the
+   1 → 3 m step, with limits active about as often as over the whole run).
+
+Each row reports median, p99 and max of its timed call, the solver's own reported time, its
+iterations, the largest first-move error against the exact optimum over the samples it solved,
+how often a constraint is active at the exact optimum in those samples, and its median over our
+OSQP controller step's median on the same samples ("× ours"; the controller step also runs the
+observer and eq. (3), so the ratio is conservative for the peers' QP-only calls).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.bench_peers import SolverFactory, backend_solver, cvxpy_solver, dompc_solver
+from autopilot.bench_replay import (
+    Exact,
+    RecordedRun,
+    exact_solutions,
+    first_move_error,
+    record_closed_loop,
+    replay,
+)
+from autopilot.config import SolverSettings, Tuning, VehicleConfig
+from autopilot.core.controller import make_mpc
+from autopilot.core.model import design_model
+from autopilot.core.mpc import MpcProblem
+
+ACCURACY_GOAL_N = 1e-3
+GOAL_NP = 100
+GOALS = (
+    # (name, what it measures, target, True when larger is better)
+    ("step_median_us", "OSQP controller step median, µs", 50.0, False),
+    ("step_p99_us", "OSQP controller step p99, µs", 150.0, False),
+    ("first_move_error_n", "OSQP first move vs exact, N", ACCURACY_GOAL_N, False),
+    ("dompc_ratio", "do-mpc median / ours", 300.0, True),
+    ("cvxpy_ratio", "CVXPY median / ours", 30.0, True),
+)
+PEERS = ("cvxpy", "dompc")
+
+
+@dataclass(frozen=True)
+class Row:
+    """One line of the table and one BENCH line."""
+
+    kind: str
+    tuning: Tuning
+    tuning_name: str
+    solver: str
+    timed: str
+    wall_us: NDArray[np.float64]
+    own_us: NDArray[np.float64]
+    iterations: NDArray[np.float64]
+    max_error_n: float
+    active_share: float
+    ratio: float
+    failed: int
+    extra: dict[str, object] = dataclasses.field(default_factory=dict)
+
+    def fields(self) -> dict[str, object]:
+        wall, own = self.wall_us, self.own_us
+        finite_own = own[np.isfinite(own)]
+        values: dict[str, object] = {
+            "np": self.tuning.np,
+            "nc": self.tuning.nc,
+            "r_w": self.tuning.r_w,
+            "tuning": self.tuning_name,
+            "solver": self.solver,
+            "timed": self.timed,
+            "steps": len(wall),
+            "median_us": float(np.median(wall)),
+            "p99_us": float(np.percentile(wall, 99)),
+            "max_us": float(np.max(wall)),
+            "own_median_us": float(np.median(finite_own)) if finite_own.size else float("nan"),
+            "own_p99_us": float(np.percentile(finite_own, 99)) if finite_own.size else float("nan"),
+            "iter_median": float(np.median(self.iterations)),
+            "max_first_move_error_n": self.max_error_n,
+            "active_share": self.active_share,
+            "failed": self.failed,
+            "ratio_vs_ours": self.ratio,
+        }
+        values.update(self.extra)
+        return values
+
+
+def _share(exact: Exact, count: int) -> float:
+    return float(np.mean(exact.active_rows[:count] > 0))
+
+
+def _loop_row(
+    tuning: Tuning, name: str, backend: str, run: RecordedRun, exact: Exact, ours: float
+) -> Row:
+    return Row(
+        kind="controller_step",
+        tuning=tuning,
+        tuning_name=name,
+        solver=backend,
+        timed="Controller.step",
+        wall_us=run.step_us,
+        own_us=run.own_us,
+        iterations=np.array([s.iterations for s in run.samples], dtype=float),
+        max_error_n=first_move_error(run.applied_du, exact),
+        active_share=_share(exact, len(run.samples)),
+        ratio=float(np.median(run.step_us)) / ours,
+        failed=run.failed,
+        extra={"first_on_bound_share": float(np.mean(exact.first_on_bound))},
+    )
+
+
+def controller_rows(
+    config: VehicleConfig,
+    name: str,
+    steps: int,
+    peer_steps: int,
+    peers: Sequence[str],
+    progress: Callable[[str], None],
+) -> list[Row]:
+    """All rows for one tuning."""
+    tuning = config.controller.tunings[name]
+    osqp_settings = dataclasses.replace(config.controller.solver, backend="osqp")
+    daqp_settings = dataclasses.replace(config.controller.solver, backend="daqp")
+    progress(f"{name}: closed loop, OSQP")
+    run = record_closed_loop(config, tuning, steps, osqp_settings)
+    progress(f"{name}: closed loop, DAQP")
+    run_daqp = record_closed_loop(config, tuning, steps, daqp_settings)
+
+    model = design_model(config.vehicle, config.controller.sample_time_s)
+
+    def mpc_for(settings: SolverSettings) -> Callable[[], MpcProblem]:
+        return lambda: make_mpc(model, tuning, config.limits, settings)
+
+    reference = mpc_for(osqp_settings)()
+    progress(f"{name}: exact solutions (DAQP, cold)")
+    exact = exact_solutions(reference, run.problems)
+    exact_daqp = exact_solutions(reference, run_daqp.problems)
+    ours = float(np.median(run.step_us))
+    rows = [
+        _loop_row(tuning, name, "osqp", run, exact, ours),
+        _loop_row(tuning, name, "daqp", run_daqp, exact_daqp, ours),
+    ]
+    replays: list[tuple[str, str, SolverFactory, int]] = [
+        ("osqp", "MpcProblem.solve", backend_solver(mpc_for(osqp_settings)), steps),
+        ("daqp", "MpcProblem.solve", backend_solver(mpc_for(daqp_settings)), steps),
+    ]
+    if "cvxpy" in peers:
+        replays.append(
+            ("cvxpy+osqp", "Problem.solve", cvxpy_solver(reference, osqp_settings), steps)
+        )
+    widened = _widened_mask(reference, run, min(peer_steps, steps))
+    if "dompc" in peers:
+        count = min(peer_steps, steps)
+        replays.append(("do-mpc+ipopt", "MPC.make_step", dompc_solver(reference), count))
+    for solver, timed, factory, count in replays:
+        progress(f"{name}: replay {solver} ({count} QPs)")
+        problems = run.problems[:count]
+        result = replay(factory, problems)
+        window = dataclasses.replace(
+            exact,
+            first_moves=exact.first_moves[:count],
+            active_rows=exact.active_rows[:count],
+            first_on_bound=exact.first_on_bound[:count],
+        )
+        firsts = result.first_moves
+        extra: dict[str, object] = {}
+        if solver == "osqp":
+            # The recording is faithful if OSQP, replayed from a fresh setup, repeats the run.
+            same = np.array_equal(firsts, run.applied_du[:count])
+            extra["replay_identical"] = "yes" if same else "no"
+        if solver.startswith("do-mpc"):
+            extra["widened_samples_left_out"] = int(np.sum(widened))
+            firsts = firsts.copy()
+            firsts[widened[:count]] = np.nan
+        rows.append(
+            Row(
+                kind="qp_replay",
+                tuning=tuning,
+                tuning_name=name,
+                solver=solver,
+                timed=timed,
+                wall_us=result.wall_us,
+                own_us=result.own_us,
+                iterations=result.iterations.astype(float),
+                max_error_n=first_move_error(firsts, window),
+                active_share=_share(exact, count),
+                ratio=float(np.median(result.wall_us)) / float(np.median(run.step_us[:count])),
+                failed=result.failed,
+                extra=extra,
+            )
+        )
+    return rows
+
+
+def _widened_mask(mpc: MpcProblem, run: RecordedRun, count: int) -> NDArray[np.bool_]:
+    """Samples whose amplitude bounds are widened (u(k−1) far outside (17)): not do-mpc's QP."""
+    mask = np.zeros(count, dtype=bool)
+    plain_low = np.tile(np.asarray(mpc.limits.u_min_n), mpc.tuning.nc)
+    plain_high = np.tile(np.asarray(mpc.limits.u_max_n), mpc.tuning.nc)
+    n = mpc.n_variables
+    for k, p in enumerate(run.problems[:count]):
+        _, lower, upper = mpc.qp_vectors(p.x, p.r, p.u_prev)
+        tiled = np.tile(p.u_prev, mpc.tuning.nc)
+        mask[k] = not (
+            np.allclose(lower[n:], plain_low - tiled) and np.allclose(upper[n:], plain_high - tiled)
+        )
+    return mask
+
+
+def goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
+    """The issue's goals at Np = 100, each with its value and whether it is met."""
+    at = [r for r in rows if r.tuning.np == GOAL_NP]
+    if not at:
+        return []
+    loop = next(r for r in at if r.kind == "controller_step" and r.solver == "osqp")
+    by_solver = {r.solver: r for r in at if r.kind == "qp_replay"}
+    values: dict[str, float | None] = {
+        "step_median_us": float(np.median(loop.wall_us)),
+        "step_p99_us": float(np.percentile(loop.wall_us, 99)),
+        "first_move_error_n": loop.max_error_n,
+        "dompc_ratio": by_solver["do-mpc+ipopt"].ratio if "do-mpc+ipopt" in by_solver else None,
+        "cvxpy_ratio": by_solver["cvxpy+osqp"].ratio if "cvxpy+osqp" in by_solver else None,
+    }
+    lines = []
+    for key, words, target, larger_better in GOALS:
+        value = values[key]
+        if value is None:
+            met = "not_run"
+        elif larger_better:
+            met = "yes" if value >= target else "no"
+        else:
+            met = "yes" if value <= target else "no"
+        lines.append(
+            {
+                "np": GOAL_NP,
+                "name": key,
+                "value": float("nan") if value is None else value,
+                "target": target,
+                "direction": ">=" if larger_better else "<=",
+                "met": met,
+                "what": words.replace(" ", "_"),
+            }
+        )
+    return lines
+
+
+HEADER = (
+    f"{'Np':>4} {'r_w':>4} {'solver':<13} {'timed':<16} {'n':>5} {'median µs':>10} "
+    f"{'p99 µs':>9} {'max µs':>9} {'own med µs':>10} {'iter':>5} {'active':>6} "
+    f"{'max err N':>9} {'× ours':>7}"
+)
+
+
+def table_line(row: Row) -> str:
+    f = row.fields()
+    label = ("loop " if row.kind == "controller_step" else "") + str(f["solver"])
+    return (
+        f"{f['np']:>4} {f['r_w']:>4g} {label:<13} {f['timed']!s:<16} {f['steps']:>5} "
+        f"{f['median_us']:>10.1f} {f['p99_us']:>9.1f} {f['max_us']:>9.0f} "
+        f"{f['own_median_us']:>10.1f} {f['iter_median']:>5.0f} {f['active_share']:>6.0%} "
+        f"{f['max_first_move_error_n']:>9.1e} {f['ratio_vs_ours']:>7.1f}"
+    )

@@ -1,0 +1,105 @@
+"""A smoke test of the benchmark code path: a few samples, structure only, never timings."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from autopilot import bench
+from autopilot.bench_controller import Row, goal_lines
+from autopilot.config import Tuning
+from tests.conftest import CONFIG_PATH
+
+ACCURACY_N = 1e-3
+SMALL_NP = 12
+"""A short horizon keeps do-mpc's CasADi setup in the smoke test to a fraction of a second."""
+FIELD = re.compile(r"(\w+)=(\S+)")
+
+
+def small_config(tmp_path: Path) -> Path:
+    text = CONFIG_PATH.read_text().replace("      np: 60\n", f"      np: {SMALL_NP}\n")
+    path = tmp_path / "small.yaml"
+    path.write_text(text)
+    return path
+
+
+def bench_lines(output: str) -> list[tuple[str, dict[str, str]]]:
+    lines = []
+    for line in output.splitlines():
+        if line.startswith("BENCH "):
+            kind = line.split()[1]
+            lines.append((kind, dict(FIELD.findall(line))))
+    return lines
+
+
+def test_the_bench_prints_a_table_and_one_line_per_figure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["--config", str(small_config(tmp_path)), "--tuning", "aggressive"]
+    assert bench.main([*argv, "--steps", "60", "--peer-steps", "8"]) == 0
+    out = capsys.readouterr().out
+    lines = bench_lines(out)
+    assert lines[0][0] == "machine" and {"cpu", "cores", "osqp", "daqp"} <= set(lines[0][1])
+    assert "median µs" in out and "× ours" in out
+    figures = {(kind, f["solver"]): f for kind, f in lines if kind != "machine"}
+    assert set(figures) == {
+        ("controller_step", "osqp"),
+        ("controller_step", "daqp"),
+        ("qp_replay", "osqp"),
+        ("qp_replay", "daqp"),
+        ("qp_replay", "cvxpy+osqp"),
+        ("qp_replay", "do-mpc+ipopt"),
+    }
+    for (kind, _), f in figures.items():
+        assert f["np"] == str(SMALL_NP) and f["nc"] == "8"
+        assert int(f["steps"]) == (8 if f["solver"] == "do-mpc+ipopt" else 60)
+        for key in ("median_us", "p99_us", "max_us", "own_median_us", "ratio_vs_ours"):
+            assert float(f[key]) > 0.0, (kind, key)
+        assert f["failed"] == "0"
+        # Accuracy is behaviour, not speed: every solver's first move is the exact optimum's.
+        assert float(f["max_first_move_error_n"]) <= ACCURACY_N, (kind, f["solver"])
+    assert figures[("qp_replay", "osqp")]["replay_identical"] == "yes"
+    assert figures[("controller_step", "osqp")]["ratio_vs_ours"] == "1"
+    assert not [kind for kind, _ in lines if kind == "goal"], "goals are stated at Np = 100 only"
+
+
+def test_without_peers_only_our_backends_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["--config", str(small_config(tmp_path)), "--tuning", "aggressive", "--peers", ""]
+    assert bench.main([*argv, "--steps", "30"]) == 0
+    solvers = {f["solver"] for kind, f in bench_lines(capsys.readouterr().out) if kind != "machine"}
+    assert solvers == {"osqp", "daqp"}
+
+
+@pytest.mark.parametrize(
+    "argv", [["--tuning", "nonesuch"], ["--peers", "matlab"], ["--steps", "0"]]
+)
+def test_bad_arguments_stop_the_bench(argv: list[str]) -> None:
+    assert bench.main(argv) == 2
+
+
+def _row(solver: str, kind: str, median_us: float, ratio: float, error_n: float) -> Row:
+    tuning = Tuning(np=100, nc=8, r_w=8.0, r_o=50.0, output_weights=(1.0, 1.0))
+    wall = np.full(10, median_us)
+    return Row(kind, tuning, "conservative", solver, "t", wall, wall, wall, error_n, 0.2, ratio, 0)
+
+
+def test_goals_are_judged_at_np_100() -> None:
+    rows = [
+        _row("osqp", "controller_step", 40.0, 1.0, 1e-6),
+        _row("cvxpy+osqp", "qp_replay", 1000.0, 25.0, 1e-6),
+        _row("do-mpc+ipopt", "qp_replay", 20000.0, 500.0, 1e-6),
+    ]
+    met = {g["name"]: g["met"] for g in goal_lines(rows)}
+    assert met == {
+        "step_median_us": "yes",
+        "step_p99_us": "yes",
+        "first_move_error_n": "yes",
+        "dompc_ratio": "yes",
+        "cvxpy_ratio": "no",
+    }
+    assert {g["met"] for g in goal_lines(rows[:1]) if "ratio" in str(g["name"])} == {"not_run"}
