@@ -117,7 +117,11 @@ def _loop_row(
         active_share=_share(exact, len(run.samples)),
         ratio=float(np.median(run.step_us)) / ours,
         failed=run.failed,
-        extra={"first_on_bound_share": float(np.mean(exact.first_on_bound))},
+        extra={
+            "cpu_median_us": float(np.median(run.step_cpu_us)),
+            "cpu_p99_us": float(np.percentile(run.step_cpu_us, 99)),
+            "first_on_bound_share": float(np.mean(exact.first_on_bound)),
+        },
     )
 
 

@@ -43,7 +43,7 @@ WARM_UP_S = 20.0
 
 def repeated_tank_test(steps: int, sample_time_s: float) -> tuple[MissionItem, ...]:
     """Enough repetitions of 1 → 3 → 2 m (60 s holds) to last ``steps`` samples."""
-    per_item_s = 80.0  # a transit plus the 60 s hold, comfortably
+    per_item_s = 60.0  # the hold alone lasts 60 s, so the mission outlasts the run
     count = int(steps * sample_time_s / per_item_s) + len(TANK_TEST_DEPTHS_M)
     depths = [TANK_TEST_DEPTHS_M[i % len(TANK_TEST_DEPTHS_M)] for i in range(count)]
     return tuple(waypoint(i, d, 60.0, 0.2) for i, d in enumerate(depths))
@@ -66,12 +66,42 @@ class RecordedRun:
     problems: tuple[Problem, ...]
     step_us: Vector
     """Wall time of each controller step (observer, QP, eq. (3))."""
+    step_cpu_us: Vector
+    """CPU time of this thread in each step: the wall time less what other processes took."""
     own_us: Vector
     """The backend's own reported solve time of each step."""
     applied_du: NDArray[np.float64]
     """Δu(k) the controller applied, shape (steps, 2)."""
     failed: int
     """Samples whose solve was not accepted (the controller fell back)."""
+
+
+class TwoClocks:
+    """A ``clock`` for ``closed_loop`` that also records this thread's CPU time.
+
+    ``closed_loop`` calls it at the start and at the end of every controller step and takes the
+    difference of the returned wall times. The CPU clock (a system call, about 0.7 µs here) is
+    read outside that wall interval: before the wall clock at a start, after it at an end.
+    """
+
+    def __init__(self) -> None:
+        self._cpu: list[float] = []
+        self._starting = True
+
+    def __call__(self) -> float:
+        if self._starting:
+            self._cpu.append(time.thread_time())
+            wall = time.perf_counter()
+        else:
+            wall = time.perf_counter()
+            self._cpu.append(time.thread_time())
+        self._starting = not self._starting
+        return wall
+
+    def intervals_us(self) -> Vector:
+        marks = np.array(self._cpu)
+        intervals: Vector = (marks[1::2] - marks[0::2]) * 1e6
+        return intervals
 
 
 def record_closed_loop(
@@ -83,15 +113,9 @@ def record_closed_loop(
     for _ in closed_loop(config, mission, tuning, solver=solver, max_duration_s=WARM_UP_S):
         pass
     gc.collect()
+    clock = TwoClocks()
     samples = tuple(
-        closed_loop(
-            config,
-            mission,
-            tuning,
-            solver=solver,
-            max_duration_s=steps * h,
-            clock=time.perf_counter,
-        )
+        closed_loop(config, mission, tuning, solver=solver, max_duration_s=steps * h, clock=clock)
     )
     observer = Controller(config, tuning, solver=solver).observer
     problems = []
@@ -109,6 +133,7 @@ def record_closed_loop(
         samples=samples,
         problems=tuple(problems),
         step_us=np.array([s.step_us for s in samples]),
+        step_cpu_us=clock.intervals_us(),
         own_us=np.array([s.solve_us for s in samples]),
         applied_du=np.array([[s.du_front_n, s.du_rear_n] for s in samples]),
         failed=sum(s.solver_status != "solved" for s in samples),

@@ -50,6 +50,8 @@ class DaqpMPC(MpcProblem):
         super().__init__(model, tuning, limits)
         self.settings = settings
         n_var = self.n_variables
+        if not hasattr(daqp, "Model"):  # the reusable workspace came after daqp 0.5
+            raise SolverError("the DAQP backend needs daqp.Model (daqp 0.11 is known to work)")
         self._daqp = daqp.Model()
         # The bound vectors hold the simple bounds first, so only the cumulative rows are in A.
         flag, _ = self._daqp.setup(
