@@ -33,6 +33,7 @@ from pathlib import Path
 
 from autopilot.bench_controller import (
     HEADER,
+    LEGEND,
     PEERS,
     controller_rows,
     goal_lines,
@@ -82,7 +83,7 @@ def controller_section(config: VehicleConfig, options: Options) -> SectionResult
         for g in goals
     ]
     figures = [(r.kind, r.fields()) for r in rows] + [("goal", g) for g in goals]
-    return SectionResult([HEADER, *(table_line(r) for r in rows)], figures, notes)
+    return SectionResult([HEADER, *(table_line(r) for r in rows)], figures, [*LEGEND, *notes])
 
 
 SECTIONS: dict[str, Callable[[VehicleConfig, Options], SectionResult]] = {

@@ -113,7 +113,7 @@ def _loop_row(
         wall_us=run.step_us,
         own_us=run.own_us,
         iterations=np.array([s.iterations for s in run.samples], dtype=float),
-        max_error_n=first_move_error(run.applied_du, exact),
+        max_error_n=first_move_error(run.solver_moves(), exact),
         active_share=_share(exact, len(run.samples)),
         ratio=float(np.median(run.step_us)) / ours,
         failed=run.failed,
@@ -262,17 +262,29 @@ def goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
 
 HEADER = (
     f"{'Np':>4} {'r_w':>4} {'solver':<13} {'timed':<16} {'n':>5} {'median µs':>10} "
-    f"{'p99 µs':>9} {'max µs':>9} {'own med µs':>10} {'iter':>5} {'active':>6} "
-    f"{'max err N':>9} {'× ours':>7}"
+    f"{'p99 µs':>9} {'max µs':>8} {'cpu med µs':>10} {'own med µs':>10} {'iter':>5} {'active':>6} "
+    f"{'fail':>4} {'max err N':>9} {'× ours':>7}"
+)
+
+
+LEGEND = (
+    "loop rows: Controller.step in the closed loop (observer + QP + eq. (3)); other rows: the "
+    "same QPs replayed to each solver's timed call",
+    "cpu med: this thread's CPU time per step; own med: the solver's own reported time; iter: "
+    "median iterations",
+    "active: samples with a constraint active at the exact optimum; fail: solves not accepted; "
+    "max err: largest |Δu(k) − Δu*(k)| of accepted solves against DAQP solved cold",
+    "× ours: median over the OSQP loop row's median on the same samples",
 )
 
 
 def table_line(row: Row) -> str:
     f = row.fields()
     label = ("loop " if row.kind == "controller_step" else "") + str(f["solver"])
+    cpu = f"{f['cpu_median_us']:>10.1f}" if "cpu_median_us" in f else f"{'-':>10}"
     return (
         f"{f['np']:>4} {f['r_w']:>4g} {label:<13} {f['timed']!s:<16} {f['steps']:>5} "
-        f"{f['median_us']:>10.1f} {f['p99_us']:>9.1f} {f['max_us']:>9.0f} "
+        f"{f['median_us']:>10.1f} {f['p99_us']:>9.1f} {f['max_us']:>8.0f} {cpu} "
         f"{f['own_median_us']:>10.1f} {f['iter_median']:>5.0f} {f['active_share']:>6.0%} "
-        f"{f['max_first_move_error_n']:>9.1e} {f['ratio_vs_ours']:>7.1f}"
+        f"{f['failed']:>4} {f['max_first_move_error_n']:>9.1e} {f['ratio_vs_ours']:>7.1f}"
     )

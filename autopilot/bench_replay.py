@@ -72,8 +72,19 @@ class RecordedRun:
     """The backend's own reported solve time of each step."""
     applied_du: NDArray[np.float64]
     """Δu(k) the controller applied, shape (steps, 2)."""
-    failed: int
-    """Samples whose solve was not accepted (the controller fell back)."""
+    accepted: NDArray[np.bool_]
+    """Whether the solve of each sample was accepted; if not, Δu(k) came from the fallback."""
+
+    @property
+    def failed(self) -> int:
+        """Samples whose solve was not accepted (the controller fell back)."""
+        return int(np.sum(~self.accepted))
+
+    def solver_moves(self) -> NDArray[np.float64]:
+        """The applied moves of the accepted solves, NaN where the fallback supplied Δu(k)."""
+        moves = self.applied_du.copy()
+        moves[~self.accepted] = np.nan
+        return moves
 
 
 class TwoClocks:
@@ -136,7 +147,7 @@ def record_closed_loop(
         step_cpu_us=clock.intervals_us(),
         own_us=np.array([s.solve_us for s in samples]),
         applied_du=np.array([[s.du_front_n, s.du_rear_n] for s in samples]),
-        failed=sum(s.solver_status != "solved" for s in samples),
+        accepted=np.array([s.solver_status == "solved" for s in samples]),
     )
 
 
