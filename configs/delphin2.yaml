@@ -55,7 +55,8 @@ controller:
       r_o: 50.0
       output_weights: [1.0, 1.0]
   solver:                    # the QP solver; see autopilot/core/mpc.py and qp_daqp.py
-    backend: osqp            # osqp (ADMM) or daqp (exact active set); `autopilot-bench` compares them
+    backend: osqp            # osqp (ADMM) or daqp (exact active set, ~2x faster step, `make bench`);
+                             # osqp stays default while daqp is not a runtime dependency (qp_daqp.py)
     eps_abs: 1.0e-6          # OSQP only: its default 1e-3 tolerances miss the 1e-3 N accuracy goal
     eps_rel: 1.0e-6          # OSQP only
     max_iter: 4000           # ADMM iterations (osqp) or active-set iterations (daqp)

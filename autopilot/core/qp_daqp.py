@@ -12,6 +12,14 @@ no wall-clock stop that this project relies on, so ``time_limit_s`` is checked a
 own solve time after the solve: a solve that took longer is reported as
 ``time_limit_reached`` and not applied, as OSQP's is. ``max_iter`` caps the active-set
 iterations.
+
+Why OSQP is still the default (``controller.solver.backend``). On the recorded closed loops of
+``autopilot-bench`` DAQP is exact (first move within 1e-14 N of a cold DAQP solve, OSQP within
+1e-5 N), its own solve takes about 1 µs against OSQP's 25–35 µs, its worst case over 5000
+samples is 17 iterations, and the whole controller step costs about half of OSQP's. The figures
+argue for DAQP. It is not the default only because daqp is a test and bench extra, not a runtime
+dependency, and because OSQP stops itself at ``time_limit_s`` while DAQP is checked afterwards.
+Making it the default is one config line once daqp is in the runtime dependencies.
 """
 
 from __future__ import annotations
