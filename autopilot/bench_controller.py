@@ -164,9 +164,10 @@ def controller_rows(
         replays.append(
             ("cvxpy+osqp", "Problem.solve", cvxpy_solver(reference, osqp_settings), steps)
         )
-    widened = _widened_mask(reference, run, min(peer_steps, steps))
+    widened = np.zeros(0, dtype=bool)
     if "dompc" in peers:
         count = min(peer_steps, steps)
+        widened = _widened_mask(reference, run, count)
         replays.append(("do-mpc+ipopt", "MPC.make_step", dompc_solver(reference), count))
     for solver, timed, factory, count in replays:
         progress(f"{name}: replay {solver} ({count} QPs)")
@@ -181,13 +182,15 @@ def controller_rows(
         firsts = result.first_moves
         extra: dict[str, object] = {}
         if solver == "osqp":
-            # The recording is faithful if OSQP, replayed from a fresh setup, repeats the run.
-            same = np.array_equal(firsts, run.applied_du[:count])
-            extra["replay_identical"] = "yes" if same else "no"
+            # The recording is faithful if OSQP, replayed from a fresh setup, repeats the run
+            # bit for bit (after a solve the loop did not accept, the warm starts part ways).
+            differs = np.any(firsts != run.applied_du[:count], axis=1) & run.accepted[:count]
+            extra["replay_identical"] = "yes" if not differs.any() else "no"
+            extra["replay_differing_samples"] = int(np.sum(differs))
         if solver.startswith("do-mpc"):
             extra["widened_samples_left_out"] = int(np.sum(widened))
             firsts = firsts.copy()
-            firsts[widened[:count]] = np.nan
+            firsts[widened] = np.nan
         rows.append(
             Row(
                 kind="qp_replay",
