@@ -176,6 +176,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if bad:
         print(f"autopilot-bench: unknown peer {bad[0]!r} (known: cvxpy, dompc)", file=sys.stderr)
         return 2
+    if importlib.util.find_spec("daqp") is None:
+        print(
+            "autopilot-bench: needs daqp for the exact reference: pip install -e '.[bench]'",
+            file=sys.stderr,
+        )
+        return 2
     peers, notes = _peers_available(wanted)
     steps, peer_steps = (
         (QUICK_STEPS, QUICK_PEER_STEPS) if args.quick else (DEFAULT_STEPS, DEFAULT_PEER_STEPS)

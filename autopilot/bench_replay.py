@@ -5,8 +5,8 @@ set-point r(k), the applied move Δu(k) and u(k). The observer (19) is determini
 estimates x̂(k) the controller planned from are rebuilt exactly: x̂(0) = [0; y(0)],
 x̂(k+1) = update(x̂(k), y(k), Δu(k)); u(k−1) is the previous sample's u (0 at the start from
 rest). From (x̂(k), r(k), u(k−1)) every solver gets the identical QP. Replaying the OSQP backend
-in the same order from a fresh setup reproduces the logged moves bit for bit, which
-:func:`replay` reports as a check that the recording is faithful.
+in the same order from a fresh setup reproduces the logged moves bit for bit, which the bench
+reports as a check that the recording is faithful.
 
 The exact reference is DAQP (an active-set solver, exact up to its 1e-6 primal tolerance) solved
 cold on every problem, the same oracle as ``tests/test_mpc.py``.
