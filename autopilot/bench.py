@@ -80,6 +80,11 @@ def controller_section(config: VehicleConfig, options: Options) -> SectionResult
     notes = [
         f"goal at Np={g['np']}: {g['what']} = {g['value']:.4g} "
         f"(target {g['direction']} {g['target']:g}): {g['met']}".replace("_", " ")
+        + (
+            f" (against our QP solve alone: {g['value_vs_our_qp']:.4g})"
+            if "value_vs_our_qp" in g
+            else ""
+        )
         for g in goals
     ]
     figures = [(r.kind, r.fields()) for r in rows] + [("goal", g) for g in goals]

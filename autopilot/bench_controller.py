@@ -169,6 +169,7 @@ def controller_rows(
         count = min(peer_steps, steps)
         widened = _widened_mask(reference, run, count)
         replays.append(("do-mpc+ipopt", "MPC.make_step", dompc_solver(reference), count))
+    our_qp_us: NDArray[np.float64] | None = None
     for solver, timed, factory, count in replays:
         progress(f"{name}: replay {solver} ({count} QPs)")
         problems = run.problems[:count]
@@ -181,6 +182,11 @@ def controller_rows(
         )
         firsts = result.first_moves
         extra: dict[str, object] = {}
+        if our_qp_us is not None:
+            # The same call on both sides: our MpcProblem.solve against the peer's solve.
+            extra["ratio_vs_our_qp"] = float(np.median(result.wall_us)) / float(
+                np.median(our_qp_us[:count])
+            )
         if solver == "osqp":
             # The recording is faithful if OSQP, replayed from a fresh setup, repeats the run
             # bit for bit (after a solve the loop did not accept, the warm starts part ways).
@@ -208,6 +214,8 @@ def controller_rows(
                 extra=extra,
             )
         )
+        if solver == "osqp":
+            our_qp_us = result.wall_us
     return rows
 
 
@@ -240,6 +248,10 @@ def goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
         "dompc_ratio": by_solver["do-mpc+ipopt"].ratio if "do-mpc+ipopt" in by_solver else None,
         "cvxpy_ratio": by_solver["cvxpy+osqp"].ratio if "cvxpy+osqp" in by_solver else None,
     }
+    beside = {
+        "dompc_ratio": by_solver.get("do-mpc+ipopt"),
+        "cvxpy_ratio": by_solver.get("cvxpy+osqp"),
+    }
     lines = []
     for key, words, target, larger_better in GOALS:
         value = values[key]
@@ -249,17 +261,19 @@ def goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
             met = "yes" if value >= target else "no"
         else:
             met = "yes" if value <= target else "no"
-        lines.append(
-            {
-                "np": GOAL_NP,
-                "name": key,
-                "value": float("nan") if value is None else value,
-                "target": target,
-                "direction": ">=" if larger_better else "<=",
-                "met": met,
-                "what": words.replace(" ", "_"),
-            }
-        )
+        line: dict[str, object] = {
+            "np": GOAL_NP,
+            "name": key,
+            "value": float("nan") if value is None else value,
+            "target": target,
+            "direction": ">=" if larger_better else "<=",
+            "met": met,
+            "what": words.replace(" ", "_"),
+        }
+        peer = beside.get(key)
+        if peer is not None and "ratio_vs_our_qp" in peer.extra:
+            line["value_vs_our_qp"] = peer.extra["ratio_vs_our_qp"]
+        lines.append(line)
     return lines
 
 
