@@ -31,12 +31,13 @@ def free_udp_port() -> int:
 def test_mavproxy_loads_tunes_arms_and_flies_the_tank_test(tmp_path: Path) -> None:
     gcs_port = free_udp_port()
     saved = tmp_path / "saved.waypoints"
-    with (
-        running_sitl(tmp_path) as (sitl, board_port),
-        running_daemon(board_port, gcs_port, tmp_path) as daemon,
-    ):
-        mavproxy = MAVProxy(gcs_port, tmp_path / "mavproxy.log")
-        try:
+    # MAVProxy first, so that it is listening before the autopilot's first STATUSTEXT.
+    mavproxy = MAVProxy(gcs_port, tmp_path / "mavproxy.log")
+    try:
+        with (
+            running_sitl(tmp_path) as (sitl, board_port),
+            running_daemon(board_port, gcs_port, tmp_path) as daemon,
+        ):
             mavproxy.expect(r"online system 1", 30.0)
             mavproxy.expect(r"AP: surface pressure", 30.0)
             mavproxy.expect(r"Received \d+ parameters", 30.0)  # MAVProxy fetches them itself
@@ -63,10 +64,10 @@ def test_mavproxy_loads_tunes_arms_and_flies_the_tank_test(tmp_path: Path) -> No
             mavproxy.expect(r"AP: mission complete", 30.0, since=mark)
             mark = mavproxy.send("disarm")
             mavproxy.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", since=mark)
-        finally:
-            mavproxy.close()
-        stop_cleanly(daemon)
-        stop_cleanly(sitl)
+            stop_cleanly(daemon)
+            stop_cleanly(sitl)
+    finally:
+        mavproxy.close()
     assert load_waypoints(saved) == load_waypoints(WAYPOINTS), (
         "wp save reads back what wp load sent"
     )
