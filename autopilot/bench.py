@@ -11,8 +11,10 @@ machine-readable line per figure::
 Sections, each a function of the config and the options that returns table lines and figures:
 
 * ``controller`` — items 1–3 of issue 7 (:mod:`autopilot.bench_controller`);
-* items 4–6 (end to end over MAVLink, the loop under load, footprint) need the onboard daemon
-  and are not here yet; they are meant to be further entries of :data:`SECTIONS`.
+* ``e2e`` — item 4: the tank test over MAVLink, lockstep SITL and daemon as processes
+  (:mod:`autopilot.bench_e2e`);
+* ``load`` — item 5: the daemon at 10 Hz wall clock under a datagram flood and a CPU hog;
+* ``footprint`` — item 6: start to READY, RSS and CPU share at 10 Hz.
 
 Not part of the tests, which assert behaviour and not speed: timings depend on the machine and
 its load (the ``loadavg`` fields say how busy it was). Run it more than once.
@@ -31,6 +33,7 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
+from autopilot import bench_e2e
 from autopilot.bench_controller import (
     HEADER,
     LEGEND,
@@ -91,8 +94,34 @@ def controller_section(config: VehicleConfig, options: Options) -> SectionResult
     return SectionResult([HEADER, *(table_line(r) for r in rows)], figures, [*LEGEND, *notes])
 
 
+def e2e_section(config: VehicleConfig, options: Options) -> SectionResult:
+    """Issue 7, item 4: the tank test over MAVLink with the lockstep SITL and the daemon."""
+    _progress("end to end: the lockstep tank test over MAVLink, 3 runs")
+    fields = bench_e2e.lockstep_mission(runs=3)
+    line = (
+        f"end to end, lockstep tank test over UDP: {fields['sim_s']} s simulated in "
+        f"{fields['wall_s']} s wall = {fields['median_sim_per_wall']}x real time "
+        f"(median of {fields['runs']}, best {fields['best_sim_per_wall']}x; goal >= 200x)"
+    )
+    return SectionResult([line], [("e2e_lockstep", fields)], [])
+
+
+def footprint_section(config: VehicleConfig, options: Options) -> SectionResult:
+    """Issue 7, item 6: start to READY, RSS and CPU share flying at 10 Hz wall clock."""
+    _progress("footprint: the daemon at 10 Hz against the real-time SITL, 30 s")
+    fields = bench_e2e.footprint(window_s=30.0)
+    line = (
+        f"footprint: READY=1 {fields['ready_s']} s after exec; flying depth hold at 10 Hz: "
+        f"RSS {fields['rss_mb']} MB (goal <= 150), CPU {fields['cpu_percent_of_one_core']} % "
+        "of one core (goal <= 5)"
+    )
+    return SectionResult([line], [("footprint", fields)], [])
+
+
 SECTIONS: dict[str, Callable[[VehicleConfig, Options], SectionResult]] = {
     "controller": controller_section,
+    "e2e": e2e_section,
+    "footprint": footprint_section,
 }
 
 
