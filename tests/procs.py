@@ -23,8 +23,8 @@ START_TIMEOUT_S = 30.0
 STOP_TIMEOUT_S = 15.0
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
+def _env(extra: dict[str, str] | None = None) -> dict[str, str]:
+    env = dict(os.environ, **(extra or {}))
     env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
     env["PYTHONUNBUFFERED"] = "1"
     return env
@@ -33,12 +33,14 @@ def _env() -> dict[str, str]:
 class Process:
     """A child process whose stderr is collected in the background."""
 
-    def __init__(self, args: Sequence[str], log_path: Path) -> None:
+    def __init__(
+        self, args: Sequence[str], log_path: Path, env: dict[str, str] | None = None
+    ) -> None:
         self.args = list(args)
         self.log_path = log_path
         self._log = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed in stop()
         self.proc = subprocess.Popen(
-            self.args, stdout=subprocess.PIPE, stderr=self._log, text=True, env=_env(), cwd=ROOT
+            self.args, stdout=subprocess.PIPE, stderr=self._log, text=True, env=_env(env), cwd=ROOT
         )
         self.stdout_lines: list[str] = []
         self._reader: threading.Thread | None = None

@@ -187,6 +187,8 @@ class Autopilot:
             await self.vehicle_link.open()
             for link in self.gcs_links:
                 await link.open()
+            if self.logs.problem is not None:
+                self.statustext(mavlink2.MAV_SEVERITY_ERROR, f"logging off: {self.logs.problem}")
             svc = self.config.service
             await serve_until(
                 stop,
@@ -553,6 +555,7 @@ class Autopilot:
             max_thrust_n=max(self.config.limits.u_max_n),
             sensors_healthy=self.sensors.pressure_ms is not None
             and Fault.SENSOR not in self.failsafes.present,
+            logging_ok=self.logs.problem is None,
         )
 
     def _send_heartbeats(self) -> None:

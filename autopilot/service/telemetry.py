@@ -33,6 +33,7 @@ class Snapshot:
     thrust_n: tuple[float, float]
     max_thrust_n: float
     sensors_healthy: bool
+    logging_ok: bool = True
 
 
 def heartbeat(s: Snapshot) -> mavlink2.MAVLink_heartbeat_message:
@@ -79,8 +80,16 @@ def sys_status(s: Snapshot, load_permille: int = 0) -> mavlink2.MAVLink_sys_stat
         mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
         | mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
         | mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+        | mavlink2.MAV_SYS_STATUS_LOGGING
     )
-    health = sensors if s.sensors_healthy else mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    health = sensors
+    if not s.sensors_healthy:
+        health &= ~(
+            mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+            | mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+        )
+    if not s.logging_ok:
+        health &= ~mavlink2.MAV_SYS_STATUS_LOGGING
     # No geofence here, so none is breached: ground stations that assume a fence (MAVProxy's
     # fence module) otherwise announce a "fence breach" on the first SYS_STATUS.
     health |= mavlink2.MAV_SYS_STATUS_GEOFENCE

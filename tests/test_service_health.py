@@ -1,0 +1,98 @@
+"""The service as a system service: logs that cannot be written, and the systemd notify/watchdog
+protocol against a real AF_UNIX datagram socket, including a stalled loop that stops the pings."""
+
+from __future__ import annotations
+
+import itertools
+import signal
+import socket
+import time
+from pathlib import Path
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.gcs import GroundStation
+from tests.procs import Process, daemon_args, running_sitl, stop_cleanly
+
+WATCHDOG_USEC = 2_000_000
+"""2 s, as the shipped unit: the daemon pings every 1 s (half of it)."""
+
+
+def test_an_unwritable_log_directory_is_reported_and_control_goes_on(tmp_path: Path) -> None:
+    blocker = tmp_path / "not-a-directory"
+    blocker.write_text("a file where the log directory should be\n")
+    gcs = GroundStation()
+    try:
+        with running_sitl(tmp_path) as (sitl, port):
+            args = daemon_args(port, gcs.port, tmp_path)
+            args[args.index("--log-dir") + 1] = str(blocker / "logs")
+            daemon = Process(args, tmp_path / "daemon.log")
+            daemon.drain_stdout()
+            gcs.wait_heartbeat(30.0)
+            status = gcs.wait(
+                "SYS_STATUS", 30.0,
+                lambda m: not m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_LOGGING,
+            )  # fmt: skip
+            assert status is not None, "SYS_STATUS shows logging unhealthy"
+            ready = gcs.wait(
+                "HEARTBEAT", 30.0, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY
+            )
+            assert ready is not None, "control runs without logs"
+            assert gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
+            assert gcs.set_mode(2) == mavlink2.MAV_RESULT_ACCEPTED
+            assert (
+                gcs.command(mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE, -1.0)
+                == mavlink2.MAV_RESULT_ACCEPTED
+            )
+            reached = gcs.wait("GLOBAL_POSITION_INT", 60.0, lambda m: m.relative_alt < -800)
+            assert reached is not None, "the vehicle flies without its logs"
+            assert any("logging off" in t for t in gcs.statustexts)
+            stop_cleanly(daemon)
+            assert "run log" in daemon.log() and "Traceback" not in daemon.log()
+            stop_cleanly(sitl)
+    finally:
+        gcs.close()
+
+
+def _notifications(sock: socket.socket, seconds: float) -> list[tuple[float, bytes]]:
+    got = []
+    deadline = time.monotonic() + seconds
+    while (left := deadline - time.monotonic()) > 0:
+        sock.settimeout(left)
+        try:
+            got.append((time.monotonic(), sock.recv(4096)))
+        except TimeoutError:
+            break
+    return got
+
+
+def test_ready_then_watchdog_pings_that_stop_when_the_loop_stalls(tmp_path: Path) -> None:
+    path = tmp_path / "notify.sock"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(path))
+    gcs = GroundStation()
+    env = {"NOTIFY_SOCKET": str(path), "WATCHDOG_USEC": str(WATCHDOG_USEC)}
+    try:
+        with running_sitl(tmp_path, lockstep=False) as (sitl, port):
+            daemon = Process(daemon_args(port, gcs.port, tmp_path), tmp_path / "daemon.log", env)
+            daemon.drain_stdout()
+            first = _notifications(sock, 10.0)
+            texts = [data for _, data in first]
+            assert any(b"READY=1" in d for d in texts), texts
+            ready_at = next(t for t, d in first if b"READY=1" in d)
+            pings = [t for t, d in first if b"WATCHDOG=1" in d and t > ready_at]
+            assert len(pings) >= 4, "pinged about every half of WatchdogSec while healthy"
+            gaps = [b - a for a, b in itertools.pairwise(pings)]
+            assert max(gaps) < WATCHDOG_USEC / 1e6, "systemd never goes WatchdogSec without a ping"
+            daemon.proc.send_signal(signal.SIGSTOP)  # the whole loop stalls
+            stalled = _notifications(sock, 3.0)
+            assert not [d for _, d in stalled if b"WATCHDOG=1" in d], "a stalled loop does not ping"
+            daemon.proc.send_signal(signal.SIGCONT)
+            resumed = _notifications(sock, 3.0)
+            assert [d for _, d in resumed if b"WATCHDOG=1" in d], "pings resume with the loop"
+            stop_cleanly(daemon)
+            assert any(b"STOPPING=1" in d for _, d in _notifications(sock, 1.0))
+            stop_cleanly(sitl)
+    finally:
+        gcs.close()
+        sock.close()
