@@ -23,12 +23,13 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import logging
 import math
 import signal
+import statistics
 import sys
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -93,6 +94,38 @@ class SensorFault:
     time_s: float
 
 
+@dataclass
+class CommandTiming:
+    """How the autopilot kept up, seen from the board: what a bench needs to judge a run.
+
+    Lockstep: a sample whose command did not come within the timeout is advanced anyway and
+    counted. Real time: the wall time from publishing a sample to the command that answers it,
+    and the samples that got no answer before the next one was due.
+    """
+
+    lockstep_timeouts: int = 0
+    first_timeout_s: float | None = None
+    """Simulated time of the first sample that timed out."""
+    latencies_s: list[float] = field(default_factory=list)
+    unanswered: int = 0
+    published_at: float | None = None
+    answered: bool = True
+
+    def summary(self) -> str:
+        text = f"{self.lockstep_timeouts} lockstep timeouts"
+        if self.first_timeout_s is not None:
+            text += f" (first at t={self.first_timeout_s:.1f} s)"
+        if self.latencies_s:
+            ms = sorted(1000.0 * x for x in self.latencies_s)
+            p99 = ms[min(len(ms) - 1, round(0.99 * (len(ms) - 1)))]
+            text += (
+                f"; command latency over {len(ms)} answered samples: "
+                f"p50 {statistics.median(ms):.2f} ms, p99 {p99:.2f} ms, max {ms[-1]:.2f} ms; "
+                f"{self.unanswered} unanswered"
+            )
+        return text
+
+
 def sensor_fault(text: str) -> SensorFault:
     """``KIND:T`` on the command line, e.g. ``depth-stop:30``."""
     kind, sep, time_text = text.partition(":")
@@ -136,6 +169,7 @@ class SitlBoard:
         self._peer_seen = asyncio.Event()
         self.commands_received = 0
         self.faults: tuple[SensorFault, ...] = ()
+        self.timing = CommandTiming()
 
     @property
     def stamp_ms(self) -> int:
@@ -155,11 +189,20 @@ class SitlBoard:
         self.commands_received += 1
         if msg.time_usec == 0 or msg.time_usec >= self.stamp_ms * 1000:
             self._commanded.set()
+            timing = self.timing
+            if not timing.answered and timing.published_at is not None:
+                timing.answered = True
+                timing.latencies_s.append(time.monotonic() - timing.published_at)
 
     def _faulty(self, kind: str) -> bool:
         return any(f.kind == kind and self.state.t_s >= f.time_s - 1e-9 for f in self.faults)
 
     def publish(self) -> None:
+        if not self.lockstep:
+            if not self.timing.answered and self.timing.latencies_s:
+                self.timing.unanswered += 1  # counted once the autopilot has answered at all
+            self.timing.published_at = time.monotonic()
+            self.timing.answered = False
         reading = self.sensors.read(self.state)
         t_ms = reading.time_boot_ms
         link = self.link
@@ -209,8 +252,12 @@ class SitlBoard:
         while True:
             self._commanded.clear()
             self.publish()
-            with contextlib.suppress(TimeoutError):
+            try:
                 await asyncio.wait_for(self._commanded.wait(), self.lockstep_timeout_s)
+            except TimeoutError:
+                self.timing.lockstep_timeouts += 1
+                if self.timing.first_timeout_s is None:
+                    self.timing.first_timeout_s = self.state.t_s
             self.advance()
 
     async def run_realtime(self) -> None:
@@ -278,4 +325,9 @@ async def _main(board: SitlBoard) -> None:
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
     await board.run(stop)
-    log.info("stopped after %d samples (%.1f s simulated)", board.samples, board.state.t_s)
+    log.info(
+        "stopped after %d samples (%.1f s simulated); %s",
+        board.samples,
+        board.state.t_s,
+        board.timing.summary(),
+    )
