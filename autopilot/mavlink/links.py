@@ -36,6 +36,11 @@ Message = Any
 PEER_EXPIRY_S = 30.0
 """A UDP peer not heard from for this long is forgotten (the udpout target never is)."""
 MAX_PEERS = 16
+MAX_DATAGRAM_BYTES = 2048
+"""A datagram carries whole frames of at most 280 bytes; a bigger one is not MAVLink traffic,
+and parsing 64 KiB of noise would hold the event loop for tens of milliseconds."""
+UNLOGGED = frozenset({mavlink2.MAVLINK_MSG_ID_SETUP_SIGNING})
+"""Never written to a telemetry log: SETUP_SIGNING carries a secret key (the signing spec)."""
 
 
 @dataclass
@@ -52,7 +57,7 @@ class LinkStats:
     rx_bytes: int = 0
     rx_messages: int = 0
     rx_dropped: int = 0
-    """Datagrams or chunks dropped by the rate limit or the peer limit."""
+    """Datagrams or chunks dropped by the rate limit, the peer limit or the size limit."""
     rx_errors: int = 0
     """Frames that failed to parse (bad CRC, bad length, unknown id, bad signature…)."""
     tx_messages: int = 0
@@ -186,6 +191,13 @@ class Link:
 
     async def aclose(self) -> None:
         """Close the sockets and stop reconnecting; safe to call twice."""
+        if not self._closed:
+            st = self.stats
+            log.info(
+                "%s link closed: in %d messages (%d bytes), %d dropped, %d bad; out %d messages",
+                self.name, st.rx_messages, st.rx_bytes, st.rx_dropped, st.rx_errors,
+                st.tx_messages,
+            )  # fmt: skip
         self._closed = True
         if self._transport is not None:
             self._transport.close()
@@ -242,9 +254,7 @@ class Link:
             messages = peer.decoder.parse_buffer(data) or []
         except Exception:  # pymavlink raises a variety of errors on hostile input
             self.stats.rx_errors += 1
-            peer.decoder.buf = bytearray()
-            peer.decoder.buf_index = 0
-            peer.decoder.expected_length = mavlink2.HEADER_LEN_V1 + 2
+            _reset(peer.decoder)
             return
         for msg in messages:
             if msg.get_type() == "BAD_DATA":
@@ -253,7 +263,7 @@ class Link:
             self.stats.rx_messages += 1
             peer.system_id = msg.get_srcSystem()
             peer.component_id = msg.get_srcComponent()
-            if self.tlog is not None:
+            if self.tlog is not None and msg.get_msgId() not in UNLOGGED:
                 self.tlog.write(msg.get_msgbuf())
             try:
                 self.on_message(self, peer, msg)
@@ -297,15 +307,27 @@ class Link:
         return bool(self.peers)
 
 
+def _reset(decoder: mavlink2.MAVLink) -> None:
+    """Forget a partial frame: the parser starts afresh on the next byte."""
+    decoder.buf = bytearray()
+    decoder.buf_index = 0
+    decoder.expected_length = mavlink2.HEADER_LEN_V1 + 2
+    decoder.have_prefix_error = False
+
+
 class _DatagramProtocol(asyncio.DatagramProtocol):
     def __init__(self, link: Link) -> None:
         self.link = link
 
     def datagram_received(self, data: bytes, addr: Any) -> None:
         peer = self.link._peer(addr)
-        if peer is None:
+        if peer is None or len(data) > MAX_DATAGRAM_BYTES:
             self.link.stats.rx_dropped += 1
             return
+        # A datagram holds whole frames. Parsing each from a clean state means a truncated
+        # frame (or a forged length byte) cannot swallow the start of the peer's next datagram,
+        # which on the board link would lose a sensor sample.
+        _reset(peer.decoder)
         self.link.feed(peer, data)
 
     def error_received(self, exc: Exception) -> None:
