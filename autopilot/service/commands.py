@@ -40,7 +40,11 @@ class CommandHandler:
 
     def on_command(self, link: Link, peer: Peer, msg: Message) -> None:
         command = int(msg.command)
-        params = [float(getattr(msg, f"param{i}")) for i in range(1, 8)]
+        if msg.get_type() == "COMMAND_INT":  # x, y (int32) and z stand where param5..7 would
+            params = [float(msg.param1), float(msg.param2), float(msg.param3)]
+            params += [float(msg.param4), float(msg.x), float(msg.y), float(msg.z)]
+        else:
+            params = [float(getattr(msg, f"param{i}")) for i in range(1, 8)]
         v = self.vehicle
         if command == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
             if params[0] not in (0.0, 1.0):

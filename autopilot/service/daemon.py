@@ -66,6 +66,7 @@ MISSION_POLL_S = 0.05
 WATCH_PERIOD_S = 0.1
 SATURATION_TOL_N = 1e-6
 SAFE_STOP_REPEATS = 3
+BOARD_DATA = frozenset({"SCALED_PRESSURE2", "ATTITUDE", "ESC_STATUS", "SIM_STATE"})
 
 
 @dataclass
@@ -155,6 +156,8 @@ class Autopilot:
         self.last_result: StepResult | None = None
         self.u_applied = np.zeros(2)
         self.board: Peer | None = None
+        self._board_source: tuple[object, int, int] | None = None
+        self._board_heard = -math.inf
         self.boot = time.monotonic()
         self._statustext_id = 0
         self.ready = asyncio.Event()
@@ -237,8 +240,27 @@ class Autopilot:
             self._send_command(self.sensors.pressure_ms or 0, np.zeros(2))
 
     # ---- board -------------------------------------------------------------------------
+    def _from_board(self, peer: Peer, msg: Message) -> bool:
+        """Sensor data is believed from one source: the first to send it, by address and ids.
+
+        Another source takes over only once the board has been silent for the sensor timeout
+        (a board restarted on a new port), so stray or forged frames on the link are ignored.
+        """
+        source = (peer.address, msg.get_srcSystem(), msg.get_srcComponent())
+        now = time.monotonic()
+        if source != self._board_source:
+            if now - self._board_heard <= self.resolved.failsafe.sensor_timeout_s:
+                return False
+            if self._board_source is not None:
+                log.warning("board data now from %s (was %s)", source, self._board_source)
+            self._board_source = source
+        self._board_heard = now
+        return True
+
     def _on_vehicle_message(self, link: Link, peer: Peer, msg: Message) -> None:
         kind = msg.get_type()
+        if kind in BOARD_DATA and not self._from_board(peer, msg):
+            return
         if kind == "SCALED_PRESSURE2":
             self.board = peer
             self._on_pressure(int(msg.time_boot_ms), float(msg.press_abs))

@@ -16,6 +16,7 @@ from autopilot.core.modes import Mode
 
 STATUSTEXT_LEN = 50
 UINT16_MAX = 65535
+INT32_MAX = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,8 @@ def attitude(s: Snapshot) -> mavlink2.MAVLink_attitude_message:
 
 
 def global_position(s: Snapshot) -> mavlink2.MAVLink_global_position_int_message:
-    alt_mm = round(-s.depth_m * 1000.0)
+    # A broken pressure sensor can report any finite depth; the field is an int32 of mm.
+    alt_mm = round(max(-INT32_MAX, min(INT32_MAX, -s.depth_m * 1000.0)))
     vz_cm_s = round(max(-32767.0, min(32767.0, s.heave_m_s * 100.0)))
     return mavlink2.MAVLink_global_position_int_message(
         s.time_boot_ms, 0, 0, alt_mm, alt_mm, 0, 0, vz_cm_s, UINT16_MAX
