@@ -146,6 +146,15 @@ def relayed_flight(tmp_path: Path) -> Iterator[Rig]:
         gcs.close()
 
 
+def drain(sock: socket.socket) -> None:
+    """Discard what a non-blocking socket holds."""
+    while True:
+        try:
+            sock.recv(65536)
+        except BlockingIOError:
+            return
+
+
 class Pacer:
     def __init__(self, period_s: float) -> None:
         self.period_s = period_s
@@ -246,6 +255,9 @@ def test_fuzz_both_links_while_flying(tmp_path: Path) -> None:
             fuzz("board noise", mavfuzz.noise(), 120, to_board_link, board_data, alive),
         ]  # fmt: skip
         stranger.close()
+        # The ground station did not read during the fuzz: its socket buffer is full of
+        # telemetry and replies, and would drop the answers to the checks below.
+        drain(gcs.conn.port)
         assert gcs.download() == items, "the stored mission is intact"
         assert gcs.params() == params, "every parameter is intact"
         f.stop()
