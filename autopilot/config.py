@@ -210,6 +210,9 @@ class SimulatorParams:
             raise Invalid("buoyancy_steps", "steps must be in time order")
 
 
+SIGNING_MODES = ("unsigned", "required")
+
+
 @dataclass(frozen=True)
 class ServiceParams:
     """The onboard service: MAVLink identity and links, depth sensing, telemetry rates."""
@@ -231,6 +234,10 @@ class ServiceParams:
     gcs_max_datagrams_per_s: float = field(metadata=POSITIVE)
     """What one ground-station peer may make the service parse; the rest is dropped."""
     gcs_max_bytes_per_s: float = field(metadata=POSITIVE)
+    gcs_signing: str = field(metadata={"choices": SIGNING_MODES})
+    """``required``: MAVLink 2 signing on every ground-station link, keyed by the state
+    directory's ``signing.key``, and no start without it; ``unsigned``: none. The vehicle link
+    is never signed (docs/security.md)."""
 
     def validate(self) -> None:
         for key, url in [("vehicle_link", self.vehicle_link)] + [

@@ -93,6 +93,7 @@ service:                     # the onboard daemon, `autopilot`
   position_hz: 4.0           # GLOBAL_POSITION_INT and VFR_HUD to ground stations
   gcs_max_datagrams_per_s: 500.0   # per ground-station peer; a flood beyond is dropped
   gcs_max_bytes_per_s: 100000.0
+  gcs_signing: unsigned      # or required: sign ground-station links with STATE_DIR/signing.key
 
 failsafe:                    # each is also a MAVLink parameter (FS_*); see docs/safety.md
   sensor_timeout_s: 0.5      # depth or attitude older than this: safe command and surface

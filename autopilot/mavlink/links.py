@@ -9,7 +9,9 @@ Each peer (UDP source address or TCP connection) gets its own pymavlink parser, 
 one cannot corrupt another's framing. Received bytes are fed to ``parse_buffer`` from the
 transport callbacks: there is no blocking receive and no polling. A link may bound what one
 peer can make it parse (``RateLimit``), so that a flood costs a counter, not control time.
-Every frame sent and received can be recorded in a telemetry log (:mod:`autopilot.mavlink.tlog`).
+Every frame sent and received can be recorded in a telemetry log (:mod:`autopilot.mavlink.tlog`),
+signatures removed. A link given a :class:`~autopilot.mavlink.signing.SigningState` signs what it
+sends and hands on only frames that state accepts (see :mod:`autopilot.mavlink.signing`).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,6 +29,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.errors import LinkError
 from autopilot.linkurl import LinkUrl, parse_url
 from autopilot.mavlink import dialect  # noqa: F401 - registers messages pymavlink lacks
+from autopilot.mavlink.signing import SigningState, Verdict, strip_signature
 from autopilot.mavlink.tlog import TlogWriter
 
 log = logging.getLogger(__name__)
@@ -59,7 +63,9 @@ class LinkStats:
     rx_dropped: int = 0
     """Datagrams or chunks dropped by the rate limit, the peer limit or the size limit."""
     rx_errors: int = 0
-    """Frames that failed to parse (bad CRC, bad length, unknown id, bad signature…)."""
+    """Frames that failed to parse (bad CRC, bad length, unknown id…)."""
+    rx_rejected: int = 0
+    """Well-formed frames a signed link refused (unsigned, badly signed, replayed)."""
     tx_messages: int = 0
     tx_errors: int = 0
 
@@ -114,6 +120,8 @@ class Link:
         tlog: TlogWriter | None = None,
         rate_limit: RateLimit | None = None,
         clock: Callable[[], float] | None = None,
+        signing: SigningState | None = None,
+        link_id: int = 0,
     ) -> None:
         self.name = name
         self.url = url if isinstance(url, LinkUrl) else parse_url(url)
@@ -124,6 +132,12 @@ class Link:
         self.rate_limit = rate_limit
         self.stats = LinkStats()
         self.encoder = mavlink2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.signing = signing
+        self._rejections_noted: set[tuple[Any, Verdict]] = set()
+        if signing is not None:
+            self.encoder.signing.secret_key = signing.key
+            self.encoder.signing.sign_outgoing = True
+            self.encoder.signing.link_id = link_id
         self.peers: dict[Any, Peer] = {}
         self._clock = clock
         self._transport: asyncio.DatagramTransport | None = None
@@ -194,9 +208,10 @@ class Link:
         if not self._closed:
             st = self.stats
             log.info(
-                "%s link closed: in %d messages (%d bytes), %d dropped, %d bad; out %d messages",
+                "%s link closed: in %d messages (%d bytes), %d dropped, %d bad, %d refused; "
+                "out %d messages",
                 self.name, st.rx_messages, st.rx_bytes, st.rx_dropped, st.rx_errors,
-                st.tx_messages,
+                st.rx_rejected, st.tx_messages,
             )  # fmt: skip
         self._closed = True
         if self._transport is not None:
@@ -260,18 +275,37 @@ class Link:
             if msg.get_type() == "BAD_DATA":
                 self.stats.rx_errors += 1
                 continue
+            if self.signing is not None:
+                verdict = self.signing.verify(msg.get_msgbuf(), msg.get_msgId())
+                if not verdict.passes:
+                    self._refuse(peer, msg, verdict)
+                    continue
             self.stats.rx_messages += 1
             peer.system_id = msg.get_srcSystem()
             peer.component_id = msg.get_srcComponent()
             if self.tlog is not None and msg.get_msgId() not in UNLOGGED:
-                self.tlog.write(msg.get_msgbuf())
+                self.tlog.write(strip_signature(msg.get_msgbuf()))
             try:
                 self.on_message(self, peer, msg)
             except Exception:
                 log.exception("%s link: handler failed on %s", self.name, msg.get_type())
 
+    def _refuse(self, peer: Peer, msg: Message, verdict: Verdict) -> None:
+        self.stats.rx_rejected += 1
+        if (peer.address, verdict) in self._rejections_noted:
+            return
+        if len(self._rejections_noted) < 4 * MAX_PEERS:
+            self._rejections_noted.add((peer.address, verdict))
+        log.warning(
+            "%s link: refusing %s frames from %s (first: %s from %d/%d); counting the rest",
+            self.name, verdict.value, peer.address, msg.get_type(), msg.get_srcSystem(),
+            msg.get_srcComponent(),
+        )  # fmt: skip
+
     # ---- send ---------------------------------------------------------------------------
     def encode(self, msg: Message) -> bytes:
+        if self.signing is not None:
+            self.encoder.signing.timestamp = self.signing.next_timestamp(time.time())
         buf: bytes = msg.pack(self.encoder)
         self.encoder.seq = (self.encoder.seq + 1) % 256
         self.encoder.total_packets_sent += 1
@@ -287,7 +321,7 @@ class Link:
             log.exception("%s link: cannot encode %s", self.name, msg.get_type())
             return
         if self.tlog is not None:
-            self.tlog.write(buf)
+            self.tlog.write(strip_signature(buf) if self.signing is not None else buf)
         targets = [peer] if peer is not None else list(self.peers.values())
         for target in targets:
             self._write(target, buf)

@@ -49,6 +49,7 @@ from autopilot.core.sensing import depth_from_pressure
 from autopilot.mavlink import messages as mission_messages
 from autopilot.mavlink.links import Link, Message, Peer, RateLimit
 from autopilot.mavlink.mission_server import BROADCAST, CurrentStatus, MissionServer
+from autopilot.mavlink.signing import SigningStore, keep_saved
 from autopilot.mission_store import MissionStore
 from autopilot.runlog import Sample
 from autopilot.sdnotify import Notifier, WatchdogPolicy
@@ -98,9 +99,12 @@ class Autopilot:
         gcs_urls: tuple[str, ...] | None = None,
         log_dir: Path | None = None,
         state_dir: Path = Path("runs/state"),
+        gcs_signing: str | None = None,
     ) -> None:
         self.config = config
         svc = config.service
+        self.signing_store = SigningStore(state_dir)
+        self.signing = self.signing_store.open(gcs_signing or svc.gcs_signing, time.time())
         self.system_id = svc.system_id
         self.component_id = svc.component_id
         self.vehicle_link = Link(
@@ -116,6 +120,8 @@ class Autopilot:
                 svc.component_id,
                 self._on_gcs_message,
                 rate_limit=limit,
+                signing=self.signing,
+                link_id=i,
             )
             for i, url in enumerate(gcs_urls if gcs_urls is not None else svc.gcs_links)
         ]
@@ -203,8 +209,10 @@ class Autopilot:
                     self._samples_flowing, self._install_pending, self._broadcast
                 ),
                 self._watch_links(),
+                *([keep_saved(self.signing_store, self.signing)] if self.signing else []),
             )
         finally:
+            self.signing_store.close(self.signing)
             self.notifier.stopping("stopping: thrusters off, logs flushed")
             self._safe_stop()
             self.logs.close()

@@ -1,10 +1,11 @@
 """``autopilot``: start the onboard service.
 
     autopilot --config configs/delphin2.yaml [--vehicle URL] [--gcs URL ...]
-              [--log-dir DIR] [--state-dir DIR]
+              [--log-dir DIR] [--state-dir DIR] [--gcs-signing unsigned|required]
 
-A bad config stops the program before any link opens, naming file, line, key and reason
-(exit status 2). SIGTERM or SIGINT stops the thrusters, flushes the logs and exits 0.
+A bad config, link URL or signing key stops the program before any link opens, naming file,
+line, key and reason (exit status 2). SIGTERM or SIGINT stops the thrusters, flushes the logs
+and exits 0.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from autopilot.config import DEFAULT_CONFIG, load_config
+from autopilot.config import DEFAULT_CONFIG, SIGNING_MODES, load_config
 from autopilot.errors import AutopilotError, ConfigError, LinkError
 from autopilot.linkurl import parse_url
 from autopilot.service.daemon import Autopilot
@@ -36,6 +37,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--log-dir", default="runs/logs", help="run log and tlog directory")
     parser.add_argument("--state-dir", default="runs/state", help="mission and parameter store")
+    parser.add_argument(
+        "--gcs-signing",
+        choices=SIGNING_MODES,
+        help="MAVLink 2 signing on ground-station links (default: service.gcs_signing)",
+    )
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     return parser
 
@@ -58,13 +64,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except LinkError as exc:
         print(f"autopilot: {exc}", file=sys.stderr)
         return 2
-    service = Autopilot(
-        config,
-        vehicle_url=args.vehicle,
-        gcs_urls=tuple(args.gcs) if args.gcs else None,
-        log_dir=Path(args.log_dir),
-        state_dir=Path(args.state_dir),
-    )
+    try:
+        service = Autopilot(
+            config,
+            vehicle_url=args.vehicle,
+            gcs_urls=tuple(args.gcs) if args.gcs else None,
+            log_dir=Path(args.log_dir),
+            state_dir=Path(args.state_dir),
+            gcs_signing=args.gcs_signing,
+        )
+    except LinkError as exc:  # the signing key: missing, unreadable, malformed, too open
+        print(f"autopilot: {exc}", file=sys.stderr)
+        return 2
     try:
         asyncio.run(_serve(service))
     except AutopilotError as exc:

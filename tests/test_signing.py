@@ -1,0 +1,331 @@
+"""MAVLink 2 signing on ground-station links: the verifier alone, then the real daemon (issue 6.2).
+
+End to end, a pymavlink ground station holding the key (``setup_signing``) flies against the
+daemon and the lockstep SITL, and a second socket plays the attacker: unsigned, wrongly keyed,
+forged far-future and replayed frames. Each attacker frame goes first and a genuine signed
+command after it over the same daemon socket, so when the genuine answer is in, the attacker's
+frame has already been judged: no waiting for a silence.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.errors import LinkError
+from autopilot.mavlink.signing import (
+    KEY_FILE,
+    NEW_STREAM_WINDOW,
+    TIMESTAMP_FILE,
+    TIMESTAMP_MAX,
+    SigningState,
+    SigningStore,
+    Verdict,
+    clock_timestamp,
+    load_key,
+    signature_of,
+    strip_signature,
+    write_key,
+)
+from autopilot.missionfile import load_mission
+from tests.conftest import CONFIG_PATH, ROOT
+from tests.flight import Flight, flight
+
+KEY = bytes(range(32))
+WRONG_KEY = bytes(range(1, 33))
+GCS_LINK_ID = 7
+GCS_ID = (255, mavlink2.MAV_COMP_ID_MISSIONPLANNER)
+TANK_TEST = ROOT / "configs" / "missions" / "tank_test.yaml"
+SIGNED = ("--gcs-signing", "required")
+PERSIST_TIMEOUT_S = 20.0
+"""Longer than the daemon's 5 s save period, with room for a loaded machine."""
+
+
+def signed_frame(
+    msg: Any,
+    key: bytes,
+    timestamp: int,
+    link_id: int = GCS_LINK_ID,
+    source: tuple[int, int] = GCS_ID,
+) -> bytes:
+    encoder = mavlink2.MAVLink(None, srcSystem=source[0], srcComponent=source[1])
+    encoder.signing.secret_key = key
+    encoder.signing.sign_outgoing = True
+    encoder.signing.link_id = link_id
+    encoder.signing.timestamp = timestamp
+    return bytes(msg.pack(encoder))
+
+
+def unsigned_frame(msg: Any, source: tuple[int, int] = GCS_ID) -> bytes:
+    return bytes(msg.pack(mavlink2.MAVLink(None, srcSystem=source[0], srcComponent=source[1])))
+
+
+def arm_message() -> Any:
+    return mavlink2.MAVLink_command_long_message(
+        1, 1, mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0
+    )
+
+
+def now_stamp() -> int:
+    return clock_timestamp(time.time())
+
+
+# ---- the verifier ------------------------------------------------------------------------
+def test_good_signature_accepted_then_its_replay_refused() -> None:
+    state = SigningState(KEY, timestamp=now_stamp())
+    frame = signed_frame(arm_message(), KEY, now_stamp())
+    assert state.verify(frame, 76) is Verdict.ACCEPTED
+    assert state.verify(frame, 76) is Verdict.REPLAYED
+    newer = signed_frame(arm_message(), KEY, now_stamp() + 10)
+    assert state.verify(newer, 76) is Verdict.ACCEPTED
+
+
+def test_unsigned_wrong_key_and_stale_new_streams_refused() -> None:
+    state = SigningState(KEY, timestamp=now_stamp())
+    assert state.verify(unsigned_frame(arm_message()), 76) is Verdict.UNSIGNED
+    radio = mavlink2.MAVLink_radio_status_message(200, 190, 90, 80, 30, 0, 0)
+    assert state.verify(unsigned_frame(radio), radio.id) is Verdict.UNSIGNED_ALLOWED
+    assert state.verify(signed_frame(arm_message(), WRONG_KEY, now_stamp()), 76) is (
+        Verdict.BAD_SIGNATURE
+    )
+    old = now_stamp() - NEW_STREAM_WINDOW - 1000
+    assert state.verify(signed_frame(arm_message(), KEY, old), 76) is Verdict.STALE
+    assert state.streams == {}, "nothing refused leaves a stream behind"
+
+
+def test_a_forged_far_future_frame_does_not_lock_the_stream_out() -> None:
+    state = SigningState(KEY, timestamp=now_stamp())
+    forged = bytearray(signed_frame(arm_message(), KEY, TIMESTAMP_MAX - 1))
+    forged[-1] ^= 0xFF  # no key: the signature is garbage, the timestamp says year 2104
+    assert state.verify(forged, 76) is Verdict.BAD_SIGNATURE
+    assert state.timestamp < TIMESTAMP_MAX - 1 and state.streams == {}
+    genuine = signed_frame(arm_message(), KEY, now_stamp())
+    assert state.verify(genuine, 76) is Verdict.ACCEPTED
+
+
+def test_pymavlinks_own_check_is_locked_out_by_that_frame() -> None:
+    """Why the daemon does not use pymavlink's check_signature: the flaw, pinned."""
+    receiver = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    receiver.signing.secret_key = KEY
+    receiver.signing.timestamp = now_stamp()
+    forged = bytearray(signed_frame(arm_message(), KEY, TIMESTAMP_MAX - 1))
+    forged[-1] ^= 0xFF
+    with pytest.raises(mavlink2.MAVError):
+        receiver.decode(bytearray(forged))
+    genuine = bytearray(signed_frame(arm_message(), KEY, now_stamp()))
+    try:
+        receiver.decode(genuine)
+    except mavlink2.MAVError:
+        return  # locked out, as documented in autopilot/mavlink/signing.py
+    pytest.skip("this pymavlink no longer records a timestamp before checking the signature")
+
+
+def test_outgoing_timestamps_increase_and_follow_the_clock() -> None:
+    state = SigningState(KEY, timestamp=0)
+    first = state.next_timestamp(time.time())
+    assert abs(first - now_stamp()) < NEW_STREAM_WINDOW
+    assert state.next_timestamp(time.time() - 3600) == first + 1
+
+
+def test_stripped_frames_parse_as_unsigned_with_the_same_fields() -> None:
+    msg = arm_message()
+    frame = signed_frame(msg, KEY, now_stamp())
+    stripped = strip_signature(frame)
+    assert len(stripped) == len(frame) - 13
+    decoded = mavlink2.MAVLink(None).decode(bytearray(stripped))
+    assert decoded.to_dict() == msg.to_dict()
+    assert signature_of(KEY, frame) == frame[-6:]
+
+
+def test_timestamps_persist_and_start_no_earlier_than_stored(tmp_path: Path) -> None:
+    write_key(tmp_path / KEY_FILE, KEY)
+    store = SigningStore(tmp_path)
+    state = store.load(time.time())
+    future = now_stamp() + 100 * NEW_STREAM_WINDOW
+    assert state.verify(signed_frame(arm_message(), KEY, future), 76) is Verdict.ACCEPTED
+    store.save(state)
+    again = store.load(time.time())
+    assert again.timestamp >= future, "the stored timestamp, not the clock"
+    assert again.streams == {(GCS_LINK_ID, *GCS_ID): future}
+
+
+def test_key_file_forms_and_permissions(tmp_path: Path) -> None:
+    path = tmp_path / KEY_FILE
+    write_key(path, KEY)
+    assert load_key(path) == KEY
+    path.write_bytes(KEY)
+    assert load_key(path) == KEY
+    path.chmod(0o644)
+    with pytest.raises(LinkError, match="chmod 600"):
+        load_key(path)
+    path.chmod(0o600)
+    path.write_text("not a key\n")
+    with pytest.raises(LinkError, match="64 hex digits") as caught:
+        load_key(path)
+    assert "not a key" not in str(caught.value)
+
+
+def test_required_signing_without_a_key_stops_before_any_link_opens(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "autopilot", "--config", str(CONFIG_PATH),
+         "--state-dir", str(tmp_path), "--gcs-signing", "required"],
+        capture_output=True, text=True, timeout=60, cwd=ROOT, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert str(tmp_path / KEY_FILE) in proc.stderr and "Traceback" not in proc.stderr
+
+
+# ---- the real daemon ---------------------------------------------------------------------
+class Attacker:
+    """A second socket sending raw frames to the daemon's ground-station port."""
+
+    def __init__(self, f: Flight) -> None:
+        (address,) = f.gcs.conn.clients
+        self.daemon = (address[0], int(address[1]))
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.setblocking(False)
+
+    def send(self, frame: bytes) -> None:
+        self.sock.sendto(frame, self.daemon)
+
+    def heard(self) -> set[str]:
+        decoder = mavlink2.MAVLink(None)
+        kinds: set[str] = set()
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(65536)
+            except BlockingIOError:
+                return kinds
+            kinds |= {m.get_type() for m in decoder.parse_buffer(data) or []}
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def _keyed(tmp_path: Path) -> None:
+    write_key(tmp_path / "state" / KEY_FILE, KEY)
+
+
+def _sign_gcs(f: Flight) -> None:
+    f.gcs.conn.setup_signing(KEY, sign_outgoing=True, link_id=GCS_LINK_ID)
+
+
+def _answered_after(f: Flight) -> None:
+    """A genuine signed command after the attacker's frames: once acknowledged, they were judged."""
+    assert f.gcs.command(mavlink2.MAV_CMD_NAV_LAND) == mavlink2.MAV_RESULT_UNSUPPORTED
+
+
+def test_signed_accepted_unsigned_and_wrong_key_refused(tmp_path: Path) -> None:
+    _keyed(tmp_path)
+    items = load_mission(TANK_TEST)
+    with flight(tmp_path, daemon_extra=SIGNED) as f:
+        _sign_gcs(f)
+        gcs = f.gcs
+        assert gcs.upload(items) == mavlink2.MAV_MISSION_ACCEPTED
+        assert gcs.set_param("FS_GCS_TOUT", 7.0) == 7.0
+        params = gcs.params()
+        attacker = Attacker(f)
+        clear = mavlink2.MAVLink_mission_clear_all_message(1, 1, 0)
+        param = mavlink2.MAVLink_param_set_message(1, 1, b"FS_GCS_TOUT", 99.0, 9)
+        listing = mavlink2.MAVLink_param_request_list_message(1, 1)
+        for msg in (arm_message(), clear, param, listing):
+            attacker.send(unsigned_frame(msg, (254, 1)))
+            attacker.send(signed_frame(msg, WRONG_KEY, now_stamp(), link_id=3, source=(254, 1)))
+        _answered_after(f)
+        assert attacker.heard().isdisjoint({"COMMAND_ACK", "MISSION_ACK", "PARAM_VALUE"})
+        assert gcs.download() == items and gcs.params() == params
+        hb = f.wait_status(mavlink2.MAV_STATE_STANDBY)
+        assert not hb.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+        assert gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED, "the signed ground station still can"
+        assert gcs.arm(False) == mavlink2.MAV_RESULT_ACCEPTED
+        attacker.close()
+        f.stop()
+    log = f.daemon.log()
+    assert "refusing unsigned frames" in log and "refusing bad signature frames" in log
+    assert KEY.hex() not in log and "Traceback" not in log
+
+
+def test_forged_far_future_frame_does_not_lock_the_ground_station_out(tmp_path: Path) -> None:
+    _keyed(tmp_path)
+    with flight(tmp_path, daemon_extra=SIGNED) as f:
+        _sign_gcs(f)
+        attacker = Attacker(f)
+        forged = bytearray(signed_frame(arm_message(), KEY, TIMESTAMP_MAX - 1))
+        forged[-6:] = os.urandom(6)  # the genuine stream's (link, system, component), no key
+        attacker.send(bytes(forged))
+        _answered_after(f)
+        assert f.gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
+        assert f.gcs.arm(False) == mavlink2.MAV_RESULT_ACCEPTED
+        attacker.close()
+        f.stop()
+    stored = json.loads((tmp_path / "state" / TIMESTAMP_FILE).read_text())
+    assert stored["timestamp"] < TIMESTAMP_MAX - 1, "the forged timestamp was never adopted"
+
+
+def _stream_saved(tmp_path: Path, stamp: int) -> bool:
+    try:
+        stored = json.loads((tmp_path / "state" / TIMESTAMP_FILE).read_text())
+    except (OSError, ValueError):
+        return False
+    return [GCS_LINK_ID, *GCS_ID, stamp] in stored["streams"] or any(
+        s[:3] == [GCS_LINK_ID, *GCS_ID] and s[3] >= stamp for s in stored["streams"]
+    )
+
+
+@pytest.mark.parametrize("stop", ["sigterm", "sigkill"])
+def test_a_frame_captured_before_a_restart_is_refused_after_it(tmp_path: Path, stop: str) -> None:
+    _keyed(tmp_path)
+    request = mavlink2.MAVLink_command_long_message(
+        1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0,
+        float(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION), 0, 0, 0, 0, 0, 0,
+    )  # fmt: skip
+    with flight(tmp_path, daemon_extra=SIGNED) as f:
+        _sign_gcs(f)
+        captured = bytes(request.pack(f.gcs.mav))  # signed with the ground station's stream
+        stamp = int.from_bytes(captured[-12:-6], "little")
+        f.gcs.conn.write(captured)
+        assert f.gcs.wait("AUTOPILOT_VERSION", 5.0) is not None, "accepted the first time"
+        if stop == "sigkill":
+            deadline = time.monotonic() + PERSIST_TIMEOUT_S
+            while not _stream_saved(tmp_path, stamp) and time.monotonic() < deadline:
+                f.gcs.wait("HEARTBEAT", 1.0)  # the save is periodic; wait for it, bounded
+            assert _stream_saved(tmp_path, stamp), "timestamps saved while running"
+            f.daemon.stop(signal.SIGKILL)
+        f.stop() if stop == "sigterm" else f.sitl.stop()
+    with flight(tmp_path, daemon_extra=SIGNED) as f:
+        _sign_gcs(f)
+        heard: list[str] = []
+        f.gcs.on_message = lambda m: heard.append(m.get_type())
+        f.gcs.conn.write(captured)  # the replay, first
+        _answered_after(f)
+        assert "AUTOPILOT_VERSION" not in heard, "the replay was refused"
+        f.stop()
+    assert "refusing timestamp not newer than its stream's frames" in f.daemon.log()
+
+
+def test_outgoing_frames_are_signed_and_the_tlog_holds_none(tmp_path: Path) -> None:
+    _keyed(tmp_path)
+    with flight(tmp_path, daemon_extra=SIGNED) as f:
+        _sign_gcs(f)
+        hb = f.gcs.wait_heartbeat()
+        assert hb.get_signed(), "pymavlink checked our signature with the key"
+        f.stop()
+    data = f.tlog().read_bytes()
+    offset = signed = 0
+    while offset < len(data):
+        frame = data[offset + 8 :]
+        length = (12 + frame[1] + (13 if frame[2] & 1 else 0)) if frame[0] == 0xFD else 8 + frame[1]
+        signed += frame[0] == 0xFD and frame[2] & 1
+        offset += 8 + length
+    assert signed == 0, "signatures are removed before frames reach the tlog"
