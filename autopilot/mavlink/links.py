@@ -19,6 +19,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -43,13 +44,23 @@ MAX_PEERS = 16
 MAX_DATAGRAM_BYTES = 2048
 """A datagram carries whole frames of at most 280 bytes; a bigger one is not MAVLink traffic,
 and parsing 64 KiB of noise would hold the event loop for tens of milliseconds."""
+STREAM_READ_BYTES = 4096
+"""Bytes read from a stream (TCP, serial) per loop turn."""
+MAX_FEED_S = 0.002
+"""What one datagram (or stream chunk) from a rate-limited peer may cost the event loop."""
 UNLOGGED = frozenset({mavlink2.MAVLINK_MSG_ID_SETUP_SIGNING})
 """Never written to a telemetry log: SETUP_SIGNING carries a secret key (the signing spec)."""
 
 
 @dataclass
 class RateLimit:
-    """A token bucket per peer: at most ``datagrams_per_s`` and ``bytes_per_s`` sustained."""
+    """A token bucket per peer: at most ``datagrams_per_s`` and ``bytes_per_s`` sustained.
+
+    Every message after the first in a datagram costs a datagram token too, so frames packed
+    into one datagram buy no extra work. A link with a limit also stops handling one datagram's
+    messages after :data:`MAX_FEED_S`: a loop turn spent on one peer's input stays bounded
+    whatever its messages ask for (PARAM_REQUEST_LIST asks for a reply per parameter).
+    """
 
     datagrams_per_s: float
     bytes_per_s: float
@@ -101,6 +112,15 @@ class Peer:
             return False
         self.tokens_datagrams -= 1.0
         self.tokens_bytes -= size
+        return True
+
+    def charge_message(self, limit: RateLimit | None) -> bool:
+        """One more message in an admitted datagram: a datagram token, if one is left."""
+        if limit is None:
+            return True
+        if self.tokens_datagrams < 1.0:
+            return False
+        self.tokens_datagrams -= 1.0
         return True
 
 
@@ -271,7 +291,13 @@ class Link:
             self.stats.rx_errors += 1
             _reset(peer.decoder)
             return
-        for msg in messages:
+        deadline = time.perf_counter() + MAX_FEED_S if self.rate_limit is not None else math.inf
+        for index, msg in enumerate(messages):
+            if index and (
+                not peer.charge_message(self.rate_limit) or time.perf_counter() > deadline
+            ):
+                self.stats.rx_dropped += len(messages) - index
+                break
             if msg.get_type() == "BAD_DATA":
                 self.stats.rx_errors += 1
                 continue
@@ -369,11 +395,15 @@ class _DatagramProtocol(asyncio.DatagramProtocol):
         self.link.stats.tx_errors += 1
 
 
-class _StreamProtocol(asyncio.Protocol):
+class _StreamProtocol(asyncio.BufferedProtocol):
+    """A TCP peer, read into a small buffer: asyncio would hand over up to 256 KiB at a time,
+    and parsing that is a long loop turn; this bounds a turn to :data:`STREAM_READ_BYTES`."""
+
     def __init__(self, link: Link) -> None:
         self.link = link
         self.peer: Peer | None = None
         self.closed: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._buffer = bytearray(STREAM_READ_BYTES)
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         if not isinstance(transport, asyncio.Transport):
@@ -383,9 +413,12 @@ class _StreamProtocol(asyncio.Protocol):
         if self.peer is None:
             transport.close()
 
-    def data_received(self, data: bytes) -> None:
+    def get_buffer(self, sizehint: int) -> bytearray:
+        return self._buffer
+
+    def buffer_updated(self, nbytes: int) -> None:
         if self.peer is not None:
-            self.link.feed(self.peer, data)
+            self.link.feed(self.peer, bytes(self._buffer[:nbytes]))
 
     def connection_lost(self, exc: Exception | None) -> None:
         if self.peer is not None:
