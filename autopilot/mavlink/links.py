@@ -4,6 +4,8 @@
     udpout:HOST:PORT   send to HOST:PORT from an ephemeral port; also answer whoever replies
     tcp:HOST:PORT      connect to a TCP server, reconnecting while the link is open
     tcpin:HOST:PORT    accept TCP clients on HOST:PORT
+    serial:DEVICE:BAUD a serial port (the board's UART, a USB adapter), reopened when it
+                       comes back after being unplugged
 
 Each peer (UDP source address or TCP connection) gets its own pymavlink parser, so a stream from
 one cannot corrupt another's framing. Received bytes are fed to ``parse_buffer`` from the
@@ -20,11 +22,13 @@ import asyncio
 import contextlib
 import logging
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import serial
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.errors import LinkError
@@ -38,6 +42,10 @@ log = logging.getLogger(__name__)
 Message = Any
 """A pymavlink MAVLink_message (pymavlink ships no type information)."""
 
+SERIAL_RETRY_S = 1.0
+"""How often a serial device that is absent or was unplugged is tried again."""
+SERIAL_BACKLOG_BYTES = 16384
+"""Bytes queued for a serial port that cannot keep up; more is dropped, not buffered forever."""
 PEER_EXPIRY_S = 30.0
 """A UDP peer not heard from for this long is forgotten (the udpout target never is)."""
 MAX_PEERS = 16
@@ -164,6 +172,7 @@ class Link:
         self._server: asyncio.base_events.Server | None = None
         self._reconnect: asyncio.Task[None] | None = None
         self._target: tuple[str, int] | None = None
+        self._serial: _SerialPort | None = None
         self._closed = False
 
     # ---- set-up -------------------------------------------------------------------------
@@ -186,6 +195,12 @@ class Link:
                 )
                 self._transport = transport
                 self._peer(self._target)
+            elif url.kind == "serial":
+                self._serial = _SerialPort(self, url.device, url.baud)
+                self._peer(url.device)
+                self._reconnect = asyncio.create_task(
+                    self._keep_serial(self._serial), name=f"{self.name}-serial"
+                )
             elif url.kind == "tcpin":
                 self._server = await loop.create_server(
                     lambda: _StreamProtocol(self), url.host, url.port
@@ -213,6 +228,29 @@ class Link:
             if not self._closed:
                 await asyncio.sleep(0.5)
 
+    async def _keep_serial(self, port: _SerialPort) -> None:
+        """Open the device; when it goes (unplugged, board off), say so and try again."""
+        reported = False
+        while not self._closed:
+            try:
+                lost = port.open()
+            except (OSError, serial.SerialException) as exc:
+                if not reported:
+                    log.warning(
+                        "%s link: cannot open %s (%s); retrying", self.name, port.device, exc
+                    )
+                    reported = True
+                await asyncio.sleep(SERIAL_RETRY_S)
+                continue
+            reported = False
+            peer = self.peers.get(port.device)
+            if peer is not None:
+                _reset(peer.decoder)
+            log.info("%s link: %s open at %d baud", self.name, port.device, port.baud)
+            reason = await lost
+            log.warning("%s link: %s lost (%s); reopening", self.name, port.device, reason)
+            await asyncio.sleep(SERIAL_RETRY_S)
+
     @property
     def local_address(self) -> tuple[str, int] | None:
         if self._transport is not None:
@@ -238,6 +276,8 @@ class Link:
             self._transport.close()
         if self._server is not None:
             self._server.close()
+        if self._serial is not None:
+            self._serial.close("link closed")
         for peer in self.peers.values():
             if peer.stream is not None:
                 peer.stream.close()
@@ -357,6 +397,9 @@ class Link:
         try:
             if peer.stream is not None:
                 peer.stream.write(buf)
+            elif self._serial is not None:
+                if not self._serial.write(buf):
+                    self.stats.tx_errors += 1
             elif self._transport is not None:
                 self._transport.sendto(buf, peer.address)
         except OSError:
@@ -393,6 +436,92 @@ class _DatagramProtocol(asyncio.DatagramProtocol):
     def error_received(self, exc: Exception) -> None:
         # ICMP port unreachable when the other end is not up yet: harmless, keep going.
         self.link.stats.tx_errors += 1
+
+
+class _SerialPort:
+    """A serial device on the event loop: pyserial sets the line up (raw, the baud rate), then
+    the descriptor is read when readable and written when writable, never blocking."""
+
+    def __init__(self, link: Link, device: str, baud: int) -> None:
+        self.link = link
+        self.device = device
+        self.baud = baud
+        self._port: serial.Serial | None = None
+        self._fd = -1
+        self._lost: asyncio.Future[str] | None = None
+        self._backlog = bytearray()
+
+    def open(self) -> asyncio.Future[str]:
+        """Open the device; the future is set, with the reason, when it is lost."""
+        loop = asyncio.get_running_loop()
+        self._port = serial.Serial(self.device, self.baud, timeout=0, exclusive=True)
+        self._fd = self._port.fileno()
+        os.set_blocking(self._fd, False)
+        self._lost = loop.create_future()
+        self._backlog.clear()
+        loop.add_reader(self._fd, self._readable)
+        return self._lost
+
+    def _readable(self) -> None:
+        try:
+            data = os.read(self._fd, STREAM_READ_BYTES)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            self.close(os.strerror(exc.errno) if exc.errno else str(exc))
+            return
+        if not data:
+            self.close("end of file: the other end hung up")
+            return
+        peer = self.link.peers.get(self.device)
+        if peer is not None:
+            self.link.feed(peer, data)
+
+    def write(self, buf: bytes) -> bool:
+        """Send now, or queue behind what is waiting; False when it had to be dropped."""
+        if self._port is None:
+            return False
+        if self._backlog:
+            if len(self._backlog) + len(buf) > SERIAL_BACKLOG_BYTES:
+                return False
+            self._backlog += buf
+            return True
+        try:
+            sent = os.write(self._fd, buf)
+        except BlockingIOError:
+            sent = 0
+        except OSError as exc:
+            self.close(os.strerror(exc.errno) if exc.errno else str(exc))
+            return False
+        if sent < len(buf):
+            self._backlog += buf[sent:]
+            asyncio.get_running_loop().add_writer(self._fd, self._writable)
+        return True
+
+    def _writable(self) -> None:
+        try:
+            sent = os.write(self._fd, self._backlog)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            self.close(os.strerror(exc.errno) if exc.errno is not None else str(exc))
+            return
+        del self._backlog[:sent]
+        if not self._backlog:
+            asyncio.get_running_loop().remove_writer(self._fd)
+
+    def close(self, reason: str) -> None:
+        if self._port is None:
+            return
+        loop = asyncio.get_running_loop()
+        loop.remove_reader(self._fd)
+        loop.remove_writer(self._fd)
+        with contextlib.suppress(OSError, serial.SerialException):
+            self._port.close()
+        self._port, self._fd = None, -1
+        self._backlog.clear()
+        if self._lost is not None and not self._lost.done():
+            self._lost.set_result(reason)
 
 
 class _StreamProtocol(asyncio.BufferedProtocol):
