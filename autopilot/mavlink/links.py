@@ -248,6 +248,8 @@ class Link:
                 _reset(peer.decoder)
             log.info("%s link: %s open at %d baud", self.name, port.device, port.baud)
             reason = await lost
+            if self._closed:
+                return
             log.warning("%s link: %s lost (%s); reopening", self.name, port.device, reason)
             await asyncio.sleep(SERIAL_RETRY_S)
 
