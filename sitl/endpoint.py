@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import argparse
 import asyncio
-import contextlib
 import logging
 import math
 import signal
+import statistics
 import sys
-from dataclasses import dataclass, replace
+import time
+from dataclasses import dataclass, field, replace
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -106,6 +107,38 @@ ON_SIGNAL = "SIGUSR1"
 """A fault given as ``KIND:SIGUSR1`` starts when the process receives SIGUSR1 (a bench switch)."""
 
 
+@dataclass
+class CommandTiming:
+    """How the autopilot kept up, seen from the board: what a bench needs to judge a run.
+
+    Lockstep: a sample whose command did not come within the timeout is advanced anyway and
+    counted. Real time: the wall time from publishing a sample to the command that answers it,
+    and the samples that got no answer before the next one was due.
+    """
+
+    lockstep_timeouts: int = 0
+    first_timeout_s: float | None = None
+    """Simulated time of the first sample that timed out."""
+    latencies_s: list[float] = field(default_factory=list)
+    unanswered: int = 0
+    published_at: float | None = None
+    answered: bool = True
+
+    def summary(self) -> str:
+        text = f"{self.lockstep_timeouts} lockstep timeouts"
+        if self.first_timeout_s is not None:
+            text += f" (first at t={self.first_timeout_s:.1f} s)"
+        if self.latencies_s:
+            ms = sorted(1000.0 * x for x in self.latencies_s)
+            p99 = ms[min(len(ms) - 1, round(0.99 * (len(ms) - 1)))]
+            text += (
+                f"; command latency over {len(ms)} answered samples: "
+                f"p50 {statistics.median(ms):.2f} ms, p99 {p99:.2f} ms, max {ms[-1]:.2f} ms; "
+                f"{self.unanswered} unanswered"
+            )
+        return text
+
+
 def sensor_fault(text: str) -> SensorFault:
     """``KIND:T`` on the command line, e.g. ``depth-stop:30``, or ``KIND:SIGUSR1``."""
     kind, sep, time_text = text.partition(":")
@@ -155,6 +188,7 @@ class SitlBoard:
         self.faults: tuple[SensorFault, ...] = ()
         self.signal_steps: tuple[float, ...] = ()
         """Buoyancy changes (N) that SIGUSR1 applies."""
+        self.timing = CommandTiming()
 
     @property
     def stamp_ms(self) -> int:
@@ -174,6 +208,10 @@ class SitlBoard:
         self.commands_received += 1
         if msg.time_usec == 0 or msg.time_usec >= self.stamp_ms * 1000:
             self._commanded.set()
+            timing = self.timing
+            if not timing.answered and timing.published_at is not None:
+                timing.answered = True
+                timing.latencies_s.append(time.monotonic() - timing.published_at)
 
     def trigger_faults(self) -> None:
         """SIGUSR1: faults and buoyancy steps waiting for the signal start now."""
@@ -201,6 +239,11 @@ class SitlBoard:
         return any(f.kind == kind and self.state.t_s >= f.time_s - 1e-9 for f in self.faults)
 
     def publish(self) -> None:
+        if not self.lockstep:
+            if not self.timing.answered and self.timing.latencies_s:
+                self.timing.unanswered += 1  # counted once the autopilot has answered at all
+            self.timing.published_at = time.monotonic()
+            self.timing.answered = False
         reading = self.sensors.read(self.state)
         t_ms = reading.time_boot_ms
         link = self.link
@@ -250,8 +293,12 @@ class SitlBoard:
         while True:
             self._commanded.clear()
             self.publish()
-            with contextlib.suppress(TimeoutError):
+            try:
                 await asyncio.wait_for(self._commanded.wait(), self.lockstep_timeout_s)
+            except TimeoutError:
+                self.timing.lockstep_timeouts += 1
+                if self.timing.first_timeout_s is None:
+                    self.timing.first_timeout_s = self.state.t_s
             self.advance()
 
     async def run_realtime(self) -> None:
@@ -321,4 +368,9 @@ async def _main(board: SitlBoard) -> None:
         loop.add_signal_handler(sig, stop.set)
     loop.add_signal_handler(signal.SIGUSR1, board.trigger_faults)
     await board.run(stop)
-    log.info("stopped after %d samples (%.1f s simulated)", board.samples, board.state.t_s)
+    log.info(
+        "stopped after %d samples (%.1f s simulated); %s",
+        board.samples,
+        board.state.t_s,
+        board.timing.summary(),
+    )

@@ -49,6 +49,7 @@ from autopilot.core.sensing import depth_from_pressure
 from autopilot.mavlink import messages as mission_messages
 from autopilot.mavlink.links import Link, Message, Peer, RateLimit
 from autopilot.mavlink.mission_server import BROADCAST, CurrentStatus, MissionServer
+from autopilot.mavlink.signing import SigningStore, keep_saved
 from autopilot.mission_store import MissionStore
 from autopilot.runlog import Sample
 from autopilot.sdnotify import Notifier, WatchdogPolicy
@@ -66,6 +67,7 @@ MISSION_POLL_S = 0.05
 WATCH_PERIOD_S = 0.1
 SATURATION_TOL_N = 1e-6
 SAFE_STOP_REPEATS = 3
+BOARD_DATA = frozenset({"SCALED_PRESSURE2", "ATTITUDE", "ESC_STATUS", "SIM_STATE"})
 
 
 @dataclass
@@ -97,9 +99,12 @@ class Autopilot:
         gcs_urls: tuple[str, ...] | None = None,
         log_dir: Path | None = None,
         state_dir: Path = Path("runs/state"),
+        gcs_signing: str | None = None,
     ) -> None:
         self.config = config
         svc = config.service
+        self.signing_store = SigningStore(state_dir)
+        self.signing = self.signing_store.open(gcs_signing or svc.gcs_signing, time.time())
         self.system_id = svc.system_id
         self.component_id = svc.component_id
         self.vehicle_link = Link(
@@ -115,6 +120,8 @@ class Autopilot:
                 svc.component_id,
                 self._on_gcs_message,
                 rate_limit=limit,
+                signing=self.signing,
+                link_id=i,
             )
             for i, url in enumerate(gcs_urls if gcs_urls is not None else svc.gcs_links)
         ]
@@ -155,6 +162,8 @@ class Autopilot:
         self.last_result: StepResult | None = None
         self.u_applied = np.zeros(2)
         self.board: Peer | None = None
+        self._board_source: tuple[object, int, int] | None = None
+        self._board_heard = -math.inf
         self.boot = time.monotonic()
         self._statustext_id = 0
         self.ready = asyncio.Event()
@@ -202,8 +211,10 @@ class Autopilot:
                     self._samples_flowing, self._install_pending, self._broadcast
                 ),
                 self._watch_links(),
+                *([keep_saved(self.signing_store, self.signing)] if self.signing else []),
             )
         finally:
+            self.signing_store.close(self.signing)
             self.notifier.stopping("stopping: thrusters off, logs flushed")
             self._safe_stop()
             self.logs.close()
@@ -239,8 +250,27 @@ class Autopilot:
             self._send_command(self.sensors.pressure_ms or 0, np.zeros(2))
 
     # ---- board -------------------------------------------------------------------------
+    def _from_board(self, peer: Peer, msg: Message) -> bool:
+        """Sensor data is believed from one source: the first to send it, by address and ids.
+
+        Another source takes over only once the board has been silent for the sensor timeout
+        (a board restarted on a new port), so stray or forged frames on the link are ignored.
+        """
+        source = (peer.address, msg.get_srcSystem(), msg.get_srcComponent())
+        now = time.monotonic()
+        if source != self._board_source:
+            if now - self._board_heard <= self.resolved.failsafe.sensor_timeout_s:
+                return False
+            if self._board_source is not None:
+                log.warning("board data now from %s (was %s)", source, self._board_source)
+            self._board_source = source
+        self._board_heard = now
+        return True
+
     def _on_vehicle_message(self, link: Link, peer: Peer, msg: Message) -> None:
         kind = msg.get_type()
+        if kind in BOARD_DATA and not self._from_board(peer, msg):
+            return
         if kind == "SCALED_PRESSURE2":
             self.board = peer
             self._on_pressure(int(msg.time_boot_ms), float(msg.press_abs))
