@@ -38,7 +38,14 @@ def bench_lines(output: str) -> list[tuple[str, dict[str, str]]]:
 def test_the_bench_prints_a_table_and_one_line_per_figure(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    argv = ["--config", str(small_config(tmp_path)), "--tuning", "aggressive"]
+    argv = [
+        "--config",
+        str(small_config(tmp_path)),
+        "--tuning",
+        "aggressive",
+        "--section",
+        "controller",
+    ]
     assert bench.main([*argv, "--steps", "60", "--peer-steps", "8"]) == 0
     out = capsys.readouterr().out
     lines = bench_lines(out)
@@ -70,6 +77,7 @@ def test_without_peers_only_our_backends_run(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     argv = ["--config", str(small_config(tmp_path)), "--tuning", "aggressive", "--peers", ""]
+    argv += ["--section", "controller"]
     assert bench.main([*argv, "--steps", "30"]) == 0
     solvers = {f["solver"] for kind, f in bench_lines(capsys.readouterr().out) if kind != "machine"}
     assert solvers == {"osqp", "daqp"}
