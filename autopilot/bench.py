@@ -118,9 +118,26 @@ def footprint_section(config: VehicleConfig, options: Options) -> SectionResult:
     return SectionResult([line], [("footprint", fields)], [])
 
 
+def load_section(config: VehicleConfig, options: Options) -> SectionResult:
+    """Issue 7, item 5: 10 Hz wall clock, a 10 000 datagram/s flood and a CPU hog, 300 s."""
+    seconds = 30.0 if options.steps < DEFAULT_STEPS else 300.0
+    _progress(f"under load: {seconds:.0f} s flying with a flood and a CPU hog")
+    fields = bench_e2e.under_load(seconds=seconds)
+    line = (
+        f"under load ({fields['seconds']:.0f} s, {fields['samples']} samples, flood "
+        f"{fields['flood_datagrams_per_s']} datagrams/s, CPU hog, daemon pinned: {fields['pinned']}): "
+        f"board→command lateness p50 {fields['lateness_p50_ms']} ms, p99 "
+        f"{fields['lateness_p99_ms']} ms, max {fields['lateness_max_ms']} ms; "
+        f"{fields['missed']} missed, {fields['unanswered']} unanswered "
+        "(goal: none missed, p99 <= 5 ms)"
+    )
+    return SectionResult([line], [("under_load", fields)], [])
+
+
 SECTIONS: dict[str, Callable[[VehicleConfig, Options], SectionResult]] = {
     "controller": controller_section,
     "e2e": e2e_section,
+    "load": load_section,
     "footprint": footprint_section,
 }
 

@@ -21,6 +21,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import IO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -34,12 +35,16 @@ READY_LINE = re.compile(r"SITL ready: \w+:[\d.]+:(\d+)")
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 
 
-def _sitl(*extra: str) -> tuple[subprocess.Popen[str], int]:
+def _log(path: Path | None) -> IO[str] | int:
+    return open(path, "w", encoding="utf-8") if path is not None else subprocess.DEVNULL
+
+
+def _sitl(*extra: str, log: Path | None = None) -> tuple[subprocess.Popen[str], int]:
     args = [sys.executable, "-m", "sitl", "run", "--config", str(DEFAULT_CONFIG)]
     proc = subprocess.Popen(
         [*args, "--link", "udpin:127.0.0.1:0", *extra],
         stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
+        stderr=_log(log),
         text=True,
     )
     assert proc.stdout is not None
@@ -51,7 +56,11 @@ def _sitl(*extra: str) -> tuple[subprocess.Popen[str], int]:
 
 
 def _daemon(
-    board_port: int, gcs_port: int, work: Path, env: dict[str, str] | None = None
+    board_port: int,
+    gcs_port: int,
+    work: Path,
+    env: dict[str, str] | None = None,
+    log: Path | None = None,
 ) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [
@@ -59,7 +68,7 @@ def _daemon(
             "--vehicle", f"udpout:127.0.0.1:{board_port}", "--gcs", f"udpout:127.0.0.1:{gcs_port}",
             "--log-dir", str(work / "logs"), "--state-dir", str(work / "state"),
         ],
-        stderr=subprocess.DEVNULL, env=env,
+        stderr=_log(log), env=env,
     )  # fmt: skip
 
 
@@ -171,4 +180,74 @@ def footprint(window_s: float = 30.0) -> dict[str, object]:
         "window_s": window_s,
         "goal_cpu_percent": 5,
         "goal_rss_mb": 150,
+    }
+
+
+HOG = "while True: pass"
+
+
+def _pin(pid: int, cpu: int) -> bool:
+    try:
+        os.sched_setaffinity(pid, {cpu})
+    except (AttributeError, OSError):
+        return False
+    return True
+
+
+def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, object]:
+    """Item 5: flying depth hold at 10 Hz wall clock, a flood on the GCS port, a CPU hog.
+
+    The daemon is pinned to CPU 0 and a busy-loop process to CPU 1 (the "other core"); the
+    SITL and the flooder run where the kernel puts them. Lateness is what the board sees: the
+    wall time from publishing a sample to the command that answers it (the SITL's report);
+    missed samples are gaps in the daemon's run log; unanswered samples are those the board had
+    to advance without a command.
+    """
+    from autopilot import bench_flood  # noqa: PLC0415 - only this section needs it
+
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        sitl, port = _sitl("--realtime", log=work / "sitl.log")
+        gcs = GroundStation()
+        daemon = _daemon(port, gcs.port, work, log=work / "daemon.log")
+        hog = subprocess.Popen([sys.executable, "-c", HOG])
+        pinned = _pin(daemon.pid, 0) and _pin(hog.pid, 1)
+        try:
+            gcs.wait_heartbeat(30)
+            gcs.wait("HEARTBEAT", 30, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY)
+            gcs.arm(True)
+            gcs.set_mode(2)
+            gcs.command(mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE, -1.0)
+            address = next(iter(gcs.conn.clients))  # the daemon's ground-station socket
+            flooder = subprocess.run(
+                [sys.executable, "-m", "autopilot.bench_flood", "flood", "--target",
+                 f"{address[0]}:{address[1]}", "--rate", str(rate), "--seconds", str(seconds),
+                 "--sources", "64", "--kind", "param-list"],
+                capture_output=True, text=True, check=True,
+            )  # fmt: skip
+            report = flooder.stdout.strip()
+            kernel = bench_flood._kernel_drops(int(address[1]))
+        finally:
+            hog.kill()
+            hog.wait()
+            _stop(sitl)  # the board first: samples after that are not the daemon's to answer
+            _stop(daemon)
+            gcs.close()
+        figures = bench_flood.figures_from_logs("load", report, kernel, work)
+    lateness = dict(re.findall(r"(p50|p99|max) ([\d.]+) ms", figures.latency))
+    rate_match = re.search(r"\((\d+)/s\)", report)
+    return {
+        "seconds": seconds,
+        "flood_datagrams_per_s": int(rate_match.group(1)) if rate_match else -1,
+        "pinned": "yes" if pinned else "no",
+        "samples": figures.samples,
+        "missed": figures.missed,
+        "unanswered": figures.unanswered,
+        "lateness_p50_ms": float(lateness.get("p50", "nan")),
+        "lateness_p99_ms": float(lateness.get("p99", "nan")),
+        "lateness_max_ms": float(lateness.get("max", "nan")),
+        "parsed": figures.parsed,
+        "dropped": figures.dropped,
+        "kernel_drops": figures.kernel_drops,
+        "tracebacks": figures.tracebacks,
     }

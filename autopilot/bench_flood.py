@@ -207,7 +207,7 @@ def run_scenario(name: str, rate: float, seconds: float, workdir: Path) -> Figur
         _stop(sitl)  # the board first: samples after the daemon stops are not its to answer
         if daemon is not None:
             _stop(daemon)
-    return _figures(name, report, kernel, workdir)
+    return figures_from_logs(name, report, kernel, workdir)
 
 
 def _wait_flying(gcs: socket.socket) -> tuple[str, int]:
@@ -222,7 +222,7 @@ def _wait_flying(gcs: socket.socket) -> tuple[str, int]:
     raise RuntimeError("the daemon did not reach STANDBY")
 
 
-def _figures(name: str, report: str, kernel: int | None, workdir: Path) -> Figures:
+def figures_from_logs(name: str, report: str, kernel: int | None, workdir: Path) -> Figures:
     daemon_log = (workdir / "daemon.log").read_text(errors="replace")
     sitl_log = (workdir / "sitl.log").read_text(errors="replace")
     link = LINK_CLOSED.search(daemon_log)
