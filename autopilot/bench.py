@@ -125,7 +125,7 @@ def load_section(config: VehicleConfig, options: Options) -> SectionResult:
     fields = bench_e2e.under_load(seconds=seconds)
     line = (
         f"under load ({fields['seconds']:.0f} s, {fields['samples']} samples, flood "
-        f"{fields['flood_datagrams_per_s']} datagrams/s, CPU hog, daemon pinned: {fields['pinned']}): "
+        f"{fields['flood_datagrams_per_s']} datagrams/s, CPU hog, pinned {fields['pinned']}): "
         f"board→command lateness p50 {fields['lateness_p50_ms']} ms, p99 "
         f"{fields['lateness_p99_ms']} ms, max {fields['lateness_max_ms']} ms; "
         f"{fields['missed']} missed, {fields['unanswered']} unanswered "
