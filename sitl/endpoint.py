@@ -1,10 +1,10 @@
 """The SITL vehicle process: the nonlinear Delphin2 behind the MAVLink a real board speaks.
 
 Out (MAVLink 2, to every peer that has sent it anything):
-  HEARTBEAT at 1 Hz (wall clock); ATTITUDE, SCALED_PRESSURE2 (press_abs, hPa) and ESC_STATUS
-  (rpm) at ``simulator.sensors.rate_hz`` of simulated time, stamped with the simulated
-  ``time_boot_ms``; SIM_STATE with the simulator's truth (as ArduPilot's SITL sends SIMSTATE),
-  which an autopilot may log but must not control on.
+  HEARTBEAT at 1 Hz (wall clock); per sample, at ``simulator.sensors.rate_hz`` of simulated
+  time and in one datagram: ATTITUDE, ESC_STATUS (rpm), SIM_STATE with the simulator's truth
+  (as ArduPilot's SITL sends SIMSTATE; an autopilot may log it but must not control on it), and
+  SCALED_PRESSURE2 (press_abs, hPa) last, all stamped with the simulated ``time_boot_ms``.
 In: SET_ACTUATOR_CONTROL_TARGET, controls[0] = front, controls[1] = rear, each the signed rpm
   set-point divided by ``thrusters.max_rpm``; ``time_usec`` names the sample it answers.
 
@@ -249,26 +249,30 @@ class SitlBoard:
         link = self.link
         if self._faulty("board-silent"):
             return
+        # One sample is one datagram, the pressure last: an autopilot that runs its control
+        # sample on the pressure reading then has the attitude and rpm of the same instant.
+        messages = []
         pitch = math.nan if self._faulty("attitude-nan") else reading.pitch_rad
         if not self._faulty("attitude-stop"):
-            link.send(
+            messages.append(
                 mavlink2.MAVLink_attitude_message(
                     t_ms, 0.0, pitch, 0.0, 0.0, reading.pitch_rate_rad_s, 0.0
                 )
             )
-        pressure = math.nan if self._faulty("depth-nan") else reading.press_abs_hpa
-        if not self._faulty("depth-stop"):
-            link.send(mavlink2.MAVLink_scaled_pressure2_message(t_ms, pressure, 0.0, 1500))
         rpm = [round(reading.rpm[0]), round(reading.rpm[1]), 0, 0]
-        link.send(MAVLink_esc_status_message(0, t_ms * 1000, rpm, [0.0] * 4, [0.0] * 4))
+        messages.append(MAVLink_esc_status_message(0, t_ms * 1000, rpm, [0.0] * 4, [0.0] * 4))
         body = self.state.body
-        link.send(
+        messages.append(
             mavlink2.MAVLink_sim_state_message(
                 1.0, 0.0, 0.0, 0.0, 0.0, body.pitch_rad, 0.0,
                 0.0, 0.0, 0.0, 0.0, body.pitch_rate_rad_s, 0.0,
                 0.0, 0.0, -body.depth_m, 0.0, 0.0, 0.0, 0.0, body.heave_m_s,
             )
         )  # fmt: skip
+        pressure = math.nan if self._faulty("depth-nan") else reading.press_abs_hpa
+        if not self._faulty("depth-stop"):
+            messages.append(mavlink2.MAVLink_scaled_pressure2_message(t_ms, pressure, 0.0, 1500))
+        link.send_together(tuple(messages))
 
     def advance(self) -> None:
         self.state = self.vehicle.step(self.state, self.command, self.sample_s)

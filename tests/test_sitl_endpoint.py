@@ -56,14 +56,14 @@ class Client:
 
 
 def samples(client: Client):  # type: ignore[no-untyped-def]
-    """Yield (time_boot_ms, {type: message}) once per sensor sample (ending at SIM_STATE)."""
+    """Yield (time_boot_ms, {type: message}) once per sensor sample (ending at SCALED_PRESSURE2)."""
     group: dict[str, mavlink2.MAVLink_message] = {}
     for msg in client.messages():
         kind = msg.get_type()
         if kind in ("ATTITUDE", "SCALED_PRESSURE2", "ESC_STATUS", "SIM_STATE"):
             group[kind] = msg
-        if kind == "SIM_STATE":
-            yield group["SCALED_PRESSURE2"].time_boot_ms, group
+        if kind == "SCALED_PRESSURE2":
+            yield msg.time_boot_ms, group
             group = {}
 
 

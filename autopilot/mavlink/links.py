@@ -382,18 +382,28 @@ class Link:
 
     def send(self, msg: Message, peer: Peer | None = None) -> None:
         """Send to one peer, or to every known peer (and the udpout target) when None."""
-        try:
-            buf = self.encode(msg)
-        except Exception:
-            self.stats.tx_errors += 1
-            log.exception("%s link: cannot encode %s", self.name, msg.get_type())
+        self.send_together((msg,), peer)
+
+    def send_together(self, msgs: tuple[Message, ...], peer: Peer | None = None) -> None:
+        """Several messages in one write (one datagram on UDP), as a board sends one sample."""
+        frames = []
+        for msg in msgs:
+            try:
+                buf = self.encode(msg)
+            except Exception:
+                self.stats.tx_errors += 1
+                log.exception("%s link: cannot encode %s", self.name, msg.get_type())
+                continue
+            if self.tlog is not None:
+                self.tlog.write(strip_signature(buf) if self.signing is not None else buf)
+            frames.append(buf)
+        if not frames:
             return
-        if self.tlog is not None:
-            self.tlog.write(strip_signature(buf) if self.signing is not None else buf)
+        data = b"".join(frames)
         targets = [peer] if peer is not None else list(self.peers.values())
         for target in targets:
-            self._write(target, buf)
-        self.stats.tx_messages += 1
+            self._write(target, data)
+        self.stats.tx_messages += len(frames)
 
     def _write(self, peer: Peer, buf: bytes) -> None:
         try:
