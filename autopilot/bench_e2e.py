@@ -14,72 +14,22 @@ from __future__ import annotations
 
 import os
 import re
-import signal
 import socket
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import IO
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.config import DEFAULT_CONFIG
 from autopilot.gcs import GroundStation
 from autopilot.missionfile import load_mission
+from autopilot.processes import start_daemon, start_sitl, stop
 
 ROOT = Path(__file__).resolve().parent.parent
 TANK_TEST = ROOT / "configs" / "missions" / "tank_test.yaml"
-READY_LINE = re.compile(r"SITL ready: \w+:[\d.]+:(\d+)")
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
-
-
-def _log(path: Path | None) -> IO[str] | int:
-    return open(path, "w", encoding="utf-8") if path is not None else subprocess.DEVNULL
-
-
-def _sitl(*extra: str, log: Path | None = None) -> tuple[subprocess.Popen[str], int]:
-    args = [sys.executable, "-m", "sitl", "run", "--config", str(DEFAULT_CONFIG)]
-    proc = subprocess.Popen(
-        [*args, "--link", "udpin:127.0.0.1:0", *extra],
-        stdout=subprocess.PIPE,
-        stderr=_log(log),
-        text=True,
-    )
-    assert proc.stdout is not None
-    match = READY_LINE.search(proc.stdout.readline())
-    if match is None:
-        proc.kill()
-        raise RuntimeError("the SITL did not start")
-    return proc, int(match.group(1))
-
-
-def _daemon(
-    board_port: int,
-    gcs_port: int,
-    work: Path,
-    env: dict[str, str] | None = None,
-    log: Path | None = None,
-) -> subprocess.Popen[bytes]:
-    return subprocess.Popen(
-        [
-            sys.executable, "-m", "autopilot", "--config", str(DEFAULT_CONFIG),
-            "--vehicle", f"udpout:127.0.0.1:{board_port}", "--gcs", f"udpout:127.0.0.1:{gcs_port}",
-            "--log-dir", str(work / "logs"), "--state-dir", str(work / "state"),
-        ],
-        stderr=_log(log), env=env,
-    )  # fmt: skip
-
-
-def _stop(*procs: subprocess.Popen[str] | subprocess.Popen[bytes]) -> None:
-    for proc in procs:
-        proc.send_signal(signal.SIGTERM)
-    for proc in procs:
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
 
 
 def lockstep_mission(runs: int = 3) -> dict[str, object]:
@@ -88,9 +38,9 @@ def lockstep_mission(runs: int = 3) -> dict[str, object]:
     rates, walls, simulated = [], [], []
     for _ in range(runs):
         with tempfile.TemporaryDirectory() as tmp:
-            sitl, port = _sitl("--lockstep")
+            sitl, port = start_sitl("--lockstep")
             gcs = GroundStation()
-            daemon = _daemon(port, gcs.port, Path(tmp))
+            daemon = start_daemon(port, gcs.port, Path(tmp))
             try:
                 gcs.wait_heartbeat(30)
                 gcs.wait("HEARTBEAT", 30, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY)
@@ -110,7 +60,8 @@ def lockstep_mission(runs: int = 3) -> dict[str, object]:
                     raise RuntimeError("the mission did not complete")
                 sim_s = (end.time_boot_ms - start.time_boot_ms) / 1000.0
             finally:
-                _stop(daemon, sitl)
+                stop(daemon)
+                stop(sitl)
                 gcs.close()
         rates.append(sim_s / wall)
         walls.append(wall)
@@ -146,11 +97,12 @@ def footprint(window_s: float = 30.0) -> dict[str, object]:
         notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         notify.bind(str(work / "notify.sock"))
         notify.settimeout(30.0)
-        sitl, port = _sitl("--realtime")
+        sitl, port = start_sitl("--realtime")
         gcs = GroundStation()
-        env = dict(os.environ, NOTIFY_SOCKET=str(work / "notify.sock"))
         launched = time.perf_counter()
-        daemon = _daemon(port, gcs.port, work, env)
+        daemon = start_daemon(
+            port, gcs.port, work, env={"NOTIFY_SOCKET": str(work / "notify.sock")}
+        )
         try:
             ready_s = None
             while ready_s is None:
@@ -170,7 +122,8 @@ def footprint(window_s: float = 30.0) -> dict[str, object]:
                 peak_rss = max(peak_rss, _rss_mb(daemon.pid))
             cpu_share = (_cpu_s(daemon.pid) - cpu0) / (time.perf_counter() - t0)
         finally:
-            _stop(daemon, sitl)
+            stop(daemon)
+            stop(sitl)
             gcs.close()
             notify.close()
     return {
@@ -207,9 +160,9 @@ def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, obje
 
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        sitl, port = _sitl("--realtime", log=work / "sitl.log")
+        sitl, port = start_sitl("--realtime", log=work / "sitl.log")
         gcs = GroundStation()
-        daemon = _daemon(port, gcs.port, work, log=work / "daemon.log")
+        daemon = start_daemon(port, gcs.port, work, log=work / "daemon.log")
         hog = subprocess.Popen([sys.executable, "-c", HOG])
         pinned = _pin(daemon.pid, 0) and _pin(hog.pid, 1)
         try:
@@ -230,8 +183,8 @@ def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, obje
         finally:
             hog.kill()
             hog.wait()
-            _stop(sitl)  # the board first: samples after that are not the daemon's to answer
-            _stop(daemon)
+            stop(sitl)  # the board first: samples after that are not the daemon's to answer
+            stop(daemon)
             gcs.close()
         figures = bench_flood.figures_from_logs("load", report, kernel, work)
     lateness = dict(re.findall(r"(p50|p99|max) ([\d.]+) ms", figures.latency))

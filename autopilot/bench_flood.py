@@ -24,7 +24,6 @@ import argparse
 import itertools
 import os
 import re
-import signal
 import socket
 import subprocess
 import sys
@@ -36,7 +35,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from autopilot.config import DEFAULT_CONFIG
+from autopilot.processes import start_daemon, start_sitl, stop
 from autopilot.runlog import read_run_log
 
 KINDS = ("heartbeat", "param-list", "packed", "noise")
@@ -53,7 +52,6 @@ SAMPLE_S = 0.1
 STAMP_TOL_S = 1e-6
 SETTLE_TIMEOUT_S = 30.0
 BATCH = 64
-SITL_READY = re.compile(r"SITL ready: udpin:127\.0\.0\.1:(\d+)")
 SITL_TIMING = re.compile(
     r"command latency over (\d+) answered samples: p50 ([\d.]+) ms, p99 ([\d.]+) ms, "
     r"max ([\d.]+) ms; (\d+) unanswered"
@@ -148,47 +146,17 @@ def _kernel_drops(port: int) -> int | None:
     return None
 
 
-def _spawn(args: list[str], log: Path) -> subprocess.Popen[str]:
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    with open(log, "w", encoding="utf-8") as stream:
-        return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=stream, text=True, env=env)
-
-
-def _stop(proc: subprocess.Popen[str]) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-
-
 def run_scenario(name: str, rate: float, seconds: float, workdir: Path) -> Figures:
     kind, sources, share = SCENARIOS[name]
     workdir.mkdir(parents=True, exist_ok=True)
     python = sys.executable
-    sitl = _spawn(
-        [python, "-m", "sitl", "run", "--config", str(DEFAULT_CONFIG), "--link",
-         "udpin:127.0.0.1:0", "--realtime"],
-        workdir / "sitl.log",
-    )  # fmt: skip
+    sitl, port = start_sitl("--realtime", log=workdir / "sitl.log")
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
     gcs.settimeout(SETTLE_TIMEOUT_S)
     daemon = None
     try:
-        assert sitl.stdout is not None
-        match = SITL_READY.search(sitl.stdout.readline())
-        if match is None:
-            raise RuntimeError(f"SITL did not start; see {workdir / 'sitl.log'}")
-        daemon = _spawn(
-            [python, "-m", "autopilot", "--config", str(DEFAULT_CONFIG),
-             "--vehicle", f"udpout:127.0.0.1:{match.group(1)}",
-             "--gcs", f"udpout:127.0.0.1:{gcs.getsockname()[1]}",
-             "--log-dir", str(workdir / "logs"), "--state-dir", str(workdir / "state")],
-            workdir / "daemon.log",
-        )  # fmt: skip
+        daemon = start_daemon(port, gcs.getsockname()[1], workdir, log=workdir / "daemon.log")
         target = _wait_flying(gcs)
         report = "no flood"
         if share > 0:
@@ -204,9 +172,9 @@ def run_scenario(name: str, rate: float, seconds: float, workdir: Path) -> Figur
         kernel = _kernel_drops(target[1])
     finally:
         gcs.close()
-        _stop(sitl)  # the board first: samples after the daemon stops are not its to answer
+        stop(sitl)  # the board first: samples after the daemon stops are not its to answer
         if daemon is not None:
-            _stop(daemon)
+            stop(daemon)
     return figures_from_logs(name, report, kernel, workdir)
 
 

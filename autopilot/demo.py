@@ -11,17 +11,14 @@ everything is. Nothing to configure; the options only change what is flown.
 from __future__ import annotations
 
 import argparse
-import os
-import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -30,12 +27,12 @@ from autopilot.core.mission import MAV_MISSION_ACCEPTED, MissionItem, Setpoint, 
 from autopilot.errors import AutopilotError, ConfigError, MissionError
 from autopilot.gcs import GroundStation
 from autopilot.missionfile import load_mission
+from autopilot.processes import start_daemon, start_sitl, stop
 from autopilot.runlog import read_run_log
 from autopilot.summary import format_summary, summarise
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_MISSION = ROOT / "configs" / "missions" / "tank_test.yaml"
-READY = re.compile(r"SITL ready: \w+:[\d.]+:(\d+)")
 START_TIMEOUT_S = 60.0
 MISSION_TIMEOUT_S = 600.0
 PROGRESS_EVERY_S = 15.0
@@ -44,38 +41,6 @@ PROGRESS_EVERY_S = 15.0
 
 class DemoError(AutopilotError):
     pass
-
-
-def _start(args: list[str], log_path: Path) -> tuple[subprocess.Popen[str], IO[str]]:
-    log_file = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - closed by the caller
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=log_file, text=True, env=env)
-    return proc, log_file
-
-
-def _read_ready(proc: subprocess.Popen[str], timeout_s: float) -> int:
-    found: list[str] = []
-    reader = threading.Thread(
-        target=lambda: found.append(proc.stdout.readline() if proc.stdout else "")
-    )
-    reader.start()
-    reader.join(timeout_s)
-    match = READY.search(found[0]) if found else None
-    if match is None:
-        raise DemoError("the SITL did not start (see sitl.log)")
-    return int(match.group(1))
-
-
-def _stop(proc: subprocess.Popen[str], name: str) -> int:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15.0)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-            print(f"  {name} did not stop on SIGTERM and was killed")
-    return int(proc.returncode)
 
 
 class Progress:
@@ -121,36 +86,26 @@ class Processes:
     def __init__(self, config: Path, out: Path) -> None:
         self.config = config
         self.out = out
-        self.children: list[tuple[str, subprocess.Popen[str], IO[str]]] = []
+        self.children: list[tuple[str, subprocess.Popen[str]]] = []
 
     def start_sitl(self) -> int:
-        args = [sys.executable, "-m", "sitl", "run", "--config", str(self.config)]
-        proc = self._start("SITL", [*args, "--link", "udpin:127.0.0.1:0", "--lockstep"])
-        return _read_ready(proc, START_TIMEOUT_S)
+        proc, port = start_sitl("--lockstep", config=self.config, log=self.out / "sitl.log")
+        self.children.append(("SITL", proc))
+        return port
 
     def start_daemon(self, board_port: int, gcs_port: int) -> None:
-        self._start(
-            "autopilot",
-            [
-                sys.executable, "-m", "autopilot", "--config", str(self.config),
-                "--vehicle", f"udpout:127.0.0.1:{board_port}",
-                "--gcs", f"udpout:127.0.0.1:{gcs_port}",
-                "--log-dir", str(self.out / "logs"), "--state-dir", str(self.out / "state"),
-            ],
-        )  # fmt: skip
-
-    def _start(self, name: str, args: list[str]) -> subprocess.Popen[str]:
-        log_name = "sitl.log" if name == "SITL" else "daemon.log"
-        proc, log_file = _start(args, self.out / log_name)
-        self.children.append((name, proc, log_file))
-        return proc
+        proc = start_daemon(
+            board_port, gcs_port, self.out, config=self.config, log=self.out / "daemon.log"
+        )
+        self.children.append(("autopilot", proc))
 
     def stop(self) -> dict[str, int]:
         """SIGTERM, daemon first (it stops the thrusters), then the SITL."""
         codes = {}
-        for name, proc, log_file in reversed(self.children):
-            codes[name] = _stop(proc, name)
-            log_file.close()
+        for name, proc in reversed(self.children):
+            codes[name] = stop(proc)
+            if codes[name] == -signal.SIGKILL:
+                print(f"  {name} did not stop on SIGTERM and was killed")
         return codes
 
 
