@@ -7,17 +7,23 @@ No network, no threads: per control sample k (t = k·h) the pipeline is
 
 which is what the service and the MAVLink SITL do between them, with the same modules, so a
 tuning found here carries over. Deterministic for a given config and seed.
+
+The controller is the paper's MPC unless the caller passes another one with the same
+``start``/``step`` shape (:class:`SampleController`), such as the PID baseline of
+:mod:`autopilot.core.pid`. The vehicle is always built from ``config``: a caller that designs
+its controller on another config flies a model mismatch.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any, Protocol
 
 import numpy as np
 
 from autopilot.config import Limits, SolverSettings, Tuning, VehicleConfig
-from autopilot.core.controller import Controller
+from autopilot.core.controller import Controller, StepResult
 from autopilot.core.mission import MissionItem, Progress, advance, setpoints, target
 from autopilot.core.sensing import depth_from_pressure
 from autopilot.runlog import Sample
@@ -25,6 +31,14 @@ from sitl.sensors import Sensors
 from sitl.vehicle import Command, Delphin2
 
 DEFAULT_MAX_DURATION_S = 1800.0
+
+
+class SampleController(Protocol):
+    """What the loop needs of a controller: the shape of core.controller.Controller."""
+
+    def start(self, y0: np.ndarray) -> Any: ...
+
+    def step(self, state: Any, y: np.ndarray, reference: np.ndarray) -> tuple[StepResult, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -45,11 +59,15 @@ def closed_loop(
     max_duration_s: float = DEFAULT_MAX_DURATION_S,
     clock: Callable[[], float] | None = None,
     outcome: list[RunOutcome] | None = None,
+    controller: SampleController | None = None,
+    label: str | None = None,
 ) -> Iterator[Sample]:
     """Yield one run-log sample per control sample until the mission completes.
 
     ``clock`` (for example ``time.perf_counter``) times each controller step into ``step_us``;
     without it the run is fully deterministic. ``outcome``, if given, receives a RunOutcome.
+    ``controller``, if given, flies instead of the MPC built from ``tuning``, ``limits`` and
+    ``solver``; ``label`` names it in the run log's ``tuning`` column.
     """
     h = config.controller.sample_time_s
     plan = setpoints(mission)
@@ -57,9 +75,11 @@ def closed_loop(
         raise ValueError("the mission has no set-points to fly")
     vehicle = Delphin2(config.vehicle, config.thrusters, config.simulator)
     sensors = Sensors(config.simulator.sensors, config.vehicle.rho_kg_m3)
-    controller = Controller(config, tuning, limits, solver)
-    t = controller.tuning
-    label = f"Np={t.np} Nc={t.nc} r_w={t.r_w:g} r_o={t.r_o:g}"
+    if controller is None:
+        mpc = Controller(config, tuning, limits, solver)
+        t = mpc.tuning
+        label = label or f"Np={t.np} Nc={t.nc} r_w={t.r_w:g} r_o={t.r_o:g}"
+        controller = mpc
     surface_hpa = config.simulator.sensors.surface_pressure_hpa
     gravity = config.simulator.sensors.gravity_m_s2
     rho = config.vehicle.rho_kg_m3
@@ -103,7 +123,7 @@ def closed_loop(
             true_depth_m=state.body.depth_m,
             true_pitch_rad=state.body.pitch_rad,
             buoyancy_surplus_n=state.buoyancy_surplus_n,
-            tuning=label,
+            tuning=label or "",
         )
         command = Command((float(result.rpm[0]), float(result.rpm[1])), t_s)
         state = vehicle.step(state, command, h)
