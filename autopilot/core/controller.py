@@ -10,6 +10,9 @@ input applied at k−1:
 3. advance the observer, x̂(k+1) from x̂(k), y(k) and the Δu(k) actually applied;
 4. convert u(k) to thruster rpm by eq. (3).
 
+Optionally (off by default) a disturbance feedforward (:mod:`autopilot.core.disturbance`)
+adjusts the move of step 2 within the same limits before it is applied.
+
 Everything here is pure: time is the sample index, the caller owns the state.
 """
 
@@ -21,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.config import Limits, SolverSettings, Tuning, VehicleConfig
+from autopilot.core.disturbance import DisturbanceFeedforward, DisturbanceState
 from autopilot.core.model import StateSpace, design_model
 from autopilot.core.mpc import ConstrainedMPC, Plan
 from autopilot.core.observer import Observer, observer_gain
@@ -41,6 +45,8 @@ class ControllerState:
     """The remaining moves of the last good plan, for a failed solve."""
     fallback_count: int = 0
     """Consecutive samples run on the last good plan."""
+    disturbance: DisturbanceState | None = None
+    """The disturbance option's state, when it is on (None: it starts from the next y)."""
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,7 @@ class Controller:
         limits: Limits | None = None,
         solver: SolverSettings | None = None,
         max_fallback: int = 5,
+        disturbance: DisturbanceFeedforward | None = None,
     ) -> None:
         self.config = config
         self.tuning = tuning if tuning is not None else config.active_tuning()
@@ -83,6 +90,7 @@ class Controller:
         )
         self.thrust_map = ThrustMap.from_config(config.thrusters, config.vehicle.rho_kg_m3)
         self.max_fallback = max_fallback
+        self.disturbance = disturbance
 
     def start(self, y0: Vector, u0_n: Vector | None = None) -> ControllerState:
         """Initial state: x̂(0) = [0; y(0)] and u(−1) = the thrust already applied (0 at rest)."""
@@ -117,11 +125,14 @@ class Controller:
             remaining = None
             count = state.fallback_count + 1
             degraded = True
+        extra = state.disturbance
+        if self.disturbance is not None:
+            du, extra = self.disturbance.adjust(extra, y, state.u_n, du, self.mpc.clip_move)
         u = state.u_n + du
         estimate = self.observer.update(state.estimate, y, du)
         rpm = self.thrust_map.rpm_pair(u)
         result = StepResult(plan, du, u, rpm, fallback, degraded)
-        return result, ControllerState(estimate, u, remaining, count)
+        return result, ControllerState(estimate, u, remaining, count, extra)
 
     def applied(self, state: ControllerState, u_n: Vector, y: Vector) -> ControllerState:
         """Advance the observer when the caller applied ``u_n`` itself (safe command, manual)."""
