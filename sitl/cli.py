@@ -3,6 +3,7 @@
 autopilot-sitl [run] [options]        the MAVLink SITL vehicle (sitl/endpoint.py)
 autopilot-sitl simulate …             the offline closed loop (sitl/offline.py)
 autopilot-sitl plot RUN.csv …         Figs. 4–6 from a run log (sitl/offline.py)
+autopilot-sitl sweep CAMPAIGN.yaml …  a campaign of offline runs (sitl/campaign.py)
 """
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from sitl import endpoint, offline
+from sitl import campaign, endpoint, offline
 
-SUBCOMMANDS = ("run", "simulate", "plot")
+SUBCOMMANDS = ("run", "simulate", "plot", "sweep")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -22,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     endpoint.add_arguments(sub.add_parser("run", help="the MAVLink SITL vehicle (default)"))
     offline.add_simulate_arguments(sub.add_parser("simulate", help="offline closed loop"))
     offline.add_plot_arguments(sub.add_parser("plot", help="plot a run log"))
+    campaign.add_arguments(sub.add_parser("sweep", help="run a campaign of offline runs"))
     return parser
 
 
@@ -34,6 +36,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "run": endpoint.run,
         "simulate": offline.simulate,
         "plot": offline.plot,
+        "sweep": campaign.sweep,
     }
     return handlers[args.command](args)
 

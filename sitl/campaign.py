@@ -1,0 +1,382 @@
+"""``autopilot-sitl sweep``: a campaign on every local core or on a Dask cluster, resumable.
+
+    autopilot-sitl sweep CAMPAIGN.yaml [--out DIR] [--workers N] [--scheduler tcp://host:8786]
+                                       [--resume] [--retry-failed]
+
+Runs go to a process pool of ``--workers`` processes (default: every core) or, with
+``--scheduler``, to an existing Dask distributed cluster, whose workers must have this package
+installed. Each finished run is appended to ``DIR/results.csv`` at once, one row per run keyed
+by the hash of its parameters (:mod:`sitl.campaign_spec`). ``--resume`` skips every key already
+in the file, so an interrupted campaign picks up where it stopped; failed runs count as finished
+unless ``--retry-failed``. Progress (runs done of total, failures, ETA) goes to stderr; the
+summary (:mod:`sitl.report`) is printed and written beside the results when the runs are done.
+
+Exit status: 0 when every run has a row, 1 when some run failed (an exception: the summary
+lists them; a mission that did not complete is a measured outcome, not a failure), 2 for a bad
+campaign file or option, 130 when interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import logging
+import math
+import multiprocessing
+import os
+import platform
+import sys
+import time
+import uuid
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from autopilot.atomic import write_atomic
+from autopilot.errors import AutopilotError, ConfigError
+from sitl.campaign_spec import KNOBS, Campaign, RunSpec, load_campaign
+from sitl.metrics import metric_columns
+from sitl.runner import STATUS_ERROR, STATUS_INCOMPLETE, STATUS_OK, execute
+
+log = logging.getLogger(__name__)
+
+RESULTS_NAME = "results.csv"
+DEFAULT_OUT_ROOT = Path("runs") / "campaigns"
+IDENTITY_COLUMNS = (
+    "key",
+    "study",
+    "setting",
+    "scenario",
+    "condition",
+    "controller",
+    "status",
+    "error",
+    "elapsed_s",
+)
+FINISHED = (STATUS_OK, STATUS_INCOMPLETE, STATUS_ERROR)
+PROGRESS_INTERVAL_S = 10.0
+"""How often a progress line is printed when stderr is not a terminal."""
+EXIT_DONE, EXIT_FAILURES, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+Row = dict[str, Any]
+Engine = Callable[[Sequence[RunSpec]], Iterator[Row]]
+
+
+class CampaignError(AutopilotError):
+    """The campaign cannot go on (its results file is unusable, the pool broke)."""
+
+
+def columns(campaign: Campaign) -> tuple[str, ...]:
+    """The results file's columns for this campaign: identity, knobs, metrics."""
+    n_setpoints = max(len(m) for m in campaign.missions.values())
+    n_steps = max((len(r.plant.simulator.buoyancy_steps) for r in campaign.runs), default=0)
+    return (*IDENTITY_COLUMNS, "tuning", *KNOBS, *metric_columns(n_setpoints, n_steps))
+
+
+def _cell(value: Any) -> str:
+    if isinstance(value, float):
+        return "" if math.isnan(value) else repr(float(value))
+    return "" if value is None else str(value)
+
+
+def row_for(spec: RunSpec, result: Row) -> Row:
+    """A results row: the run's identity and knobs, then what the worker measured."""
+    row: Row = {
+        "key": spec.key,
+        "study": spec.study,
+        "setting": spec.setting,
+        "scenario": spec.scenario,
+        "condition": spec.condition,
+        "controller": spec.controller,
+    }
+    row |= dict(spec.knobs)
+    row |= result
+    return row
+
+
+class ResultsFile:
+    """``results.csv``: a header, then one row per finished run, appended and flushed."""
+
+    def __init__(self, path: Path, header: Sequence[str]) -> None:
+        self.path = path
+        self.header = tuple(header)
+        self._stream: IO[str] | None = None
+        self._writer: csv.DictWriter[str] | None = None
+
+    def read(self) -> dict[str, Row]:
+        """The finished rows by key; a partial last line (an interrupted write) is left out."""
+        rows: dict[str, Row] = {}
+        with open(self.path, encoding="utf-8", newline="") as stream:
+            for row in csv.DictReader(stream):
+                if row.get("key") and row.get("status") in FINISHED and row.get("elapsed_s"):
+                    rows[row["key"]] = row
+        return rows
+
+    def rewrite(self, rows: Iterable[Row]) -> None:
+        """Replace the file atomically with this header and these rows (others' cells dropped)."""
+        text = io.StringIO()
+        writer = csv.DictWriter(text, self.header, extrasaction="ignore", lineterminator="\n")
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: _cell(v) for k, v in row.items()})
+        write_atomic(self.path, text.getvalue().encode("utf-8"))
+
+    def __enter__(self) -> ResultsFile:
+        if not self.path.exists():
+            self.rewrite([])
+        self._stream = open(self.path, "a", encoding="utf-8", newline="")
+        self._writer = csv.DictWriter(
+            self._stream, self.header, extrasaction="ignore", lineterminator="\n"
+        )
+        return self
+
+    def append(self, row: Row) -> None:
+        if self._writer is None or self._stream is None:
+            raise CampaignError("results file is not open")
+        self._writer.writerow({k: _cell(v) for k, v in row.items()})
+        self._stream.flush()
+
+    def __exit__(self, *exc: object) -> None:
+        if self._stream is not None:
+            self._stream.close()
+        self._stream = self._writer = None
+
+
+class Progress:
+    """Runs done of total, failures and an ETA from this session's rate, on one line."""
+
+    def __init__(
+        self,
+        total: int,
+        already: int,
+        stream: IO[str],
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.total, self.already = total, already
+        self.done = self.failed = self.incomplete = 0
+        self.stream, self.clock = stream, clock
+        self.started = self.printed = clock()
+        self.tty = bool(getattr(stream, "isatty", lambda: False)())
+
+    def line(self) -> str:
+        elapsed = self.clock() - self.started
+        finished = self.already + self.done
+        remaining = self.total - finished
+        eta = elapsed / self.done * remaining if self.done else math.nan
+        return (
+            f"sweep: {finished}/{self.total} runs ({self.done} this session), "
+            f"{self.failed} failed, {self.incomplete} incomplete, "
+            f"elapsed {_clock(elapsed)}, ETA {_clock(eta)}"
+        )
+
+    def update(self, row: Row) -> None:
+        self.done += 1
+        self.failed += row.get("status") == STATUS_ERROR
+        self.incomplete += row.get("status") == STATUS_INCOMPLETE
+        now = self.clock()
+        last = self.done + self.already == self.total
+        if self.tty:
+            self.stream.write("\r" + self.line() + ("\n" if last else ""))
+        elif last or now - self.printed >= PROGRESS_INTERVAL_S:
+            self.stream.write(self.line() + "\n")
+            self.printed = now
+        self.stream.flush()
+
+
+def _clock(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "--:--"
+    minutes, secs = divmod(round(seconds), 60)
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours}:{minutes:02d}:{secs:02d}" if hours else f"{minutes}:{secs:02d}"
+
+
+def _infrastructure_error(spec: RunSpec, exc: BaseException) -> Row:
+    return {
+        "key": spec.key,
+        "status": STATUS_ERROR,
+        "error": f"worker failed: {type(exc).__name__}: {exc}"[:300],
+        "elapsed_s": math.nan,
+    }
+
+
+def local_engine(workers: int) -> Engine:
+    """A process pool of ``workers`` fresh (spawned) interpreters."""
+
+    def run(specs: Sequence[RunSpec]) -> Iterator[Row]:
+        context = multiprocessing.get_context("spawn")
+        pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
+        try:
+            futures = {pool.submit(execute, spec): spec for spec in specs}
+            for future in as_completed(futures):
+                try:
+                    yield future.result()
+                except BrokenProcessPool as exc:
+                    raise CampaignError(f"the process pool broke: {exc}") from exc
+        finally:
+            pool.shutdown(wait=True, cancel_futures=True)
+
+    return run
+
+
+def dask_engine(address: str) -> Engine:
+    """An existing Dask distributed cluster at ``address`` (its workers run :func:`execute`)."""
+
+    def run(specs: Sequence[RunSpec]) -> Iterator[Row]:
+        from distributed import Client  # noqa: PLC0415 - the campaign extra
+        from distributed import as_completed as dask_completed  # noqa: PLC0415
+
+        session = uuid.uuid4().hex[:8]
+        with Client(address) as client:  # type: ignore[no-untyped-call]
+            keys = [f"sweep-{session}-{spec.key}" for spec in specs]
+            by_key = dict(zip(keys, specs, strict=True))
+            futures = client.map(execute, specs, key=keys, pure=False)
+            try:
+                for future in dask_completed(futures):  # type: ignore[no-untyped-call]
+                    try:
+                        yield future.result()
+                    except Exception as exc:  # a killed worker; the run itself never raises
+                        yield _infrastructure_error(by_key[future.key], exc)
+            finally:
+                client.cancel(futures)
+
+    return run
+
+
+@dataclass(frozen=True)
+class CampaignRun:
+    """What a session did: every finished row, and how this session's runs went."""
+
+    rows: dict[str, Row]
+    ran: int
+    failed: int
+    incomplete: int
+    wall_s: float
+    engine: str
+
+
+def run_campaign(
+    campaign: Campaign,
+    out_dir: Path,
+    engine: Engine,
+    engine_name: str,
+    resume: bool = False,
+    retry_failed: bool = False,
+    stream: IO[str] | None = None,
+) -> CampaignRun:
+    """Run every run of the campaign that has no row yet; rows are appended as they finish.
+
+    Progress goes to ``stream`` (default: stderr).
+    """
+    results = ResultsFile(out_dir / RESULTS_NAME, columns(campaign))
+    done: dict[str, Row] = {}
+    if results.path.exists():
+        if not resume:
+            raise CampaignError(
+                f"{results.path} exists: pass --resume to continue it, or choose another --out"
+            )
+        done = results.read()
+        if retry_failed:
+            done = {k: r for k, r in done.items() if r["status"] != STATUS_ERROR}
+        results.rewrite(done.values())  # new header, and no partial or retried lines
+    unique = campaign.unique_runs
+    keys = {spec.key for spec in unique}
+    already = sum(1 for key in done if key in keys)
+    todo = [spec for spec in unique if spec.key not in done]
+    by_key = {spec.key: spec for spec in todo}
+    log.info("campaign %s: %d runs, %d to do", campaign.path, len(unique), len(todo))
+    progress = Progress(len(unique), already, stream if stream is not None else sys.stderr)
+    started = time.perf_counter()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with results:
+        for result in engine(todo) if todo else iter(()):
+            row = row_for(by_key[result["key"]], result)
+            results.append(row)
+            done[row["key"]] = row
+            progress.update(row)
+    return CampaignRun(
+        done,
+        progress.done,
+        progress.failed,
+        progress.incomplete,
+        time.perf_counter() - started,
+        engine_name,
+    )
+
+
+def machine() -> str:
+    """The machine a campaign ran on, for the summary."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as stream:
+            names = [
+                line.split(":", 1)[1].strip() for line in stream if line.startswith("model name")
+            ]
+        cpu = names[0] if names else cpu
+    except OSError:
+        pass
+    return (
+        f"{platform.system()} {platform.machine()}, {cpu}, {os.cpu_count()} logical cores, "
+        f"Python {platform.python_version()}"
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("campaign", metavar="CAMPAIGN.yaml", help="campaign file")
+    parser.add_argument("--out", help="results directory (default: runs/campaigns/<name>)")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        help=f"local worker processes (default: every core, {os.cpu_count()} here)",
+    )
+    parser.add_argument(
+        "--scheduler", metavar="tcp://host:8786", help="run on this Dask distributed cluster"
+    )
+    parser.add_argument("--resume", action="store_true", help="continue a campaign in --out")
+    parser.add_argument(
+        "--retry-failed", action="store_true", help="with --resume: run failed runs again"
+    )
+
+
+def _fail(message: object) -> int:
+    print(f"autopilot-sitl sweep: {message}", file=sys.stderr)
+    return EXIT_BAD_INPUT
+
+
+def sweep(args: argparse.Namespace) -> int:
+    """The ``sweep`` subcommand."""
+    try:
+        campaign = load_campaign(args.campaign)
+    except ConfigError as exc:
+        return _fail(exc)
+    if args.workers is not None and args.workers < 1:
+        return _fail(f"--workers must be at least 1, got {args.workers}")
+    if args.scheduler is not None and args.workers is not None:
+        return _fail("--workers is for the local pool; a Dask cluster has its own workers")
+    out = Path(args.out) if args.out else DEFAULT_OUT_ROOT / Path(args.campaign).stem
+    if args.scheduler is not None:
+        engine, name = dask_engine(args.scheduler), f"Dask cluster at {args.scheduler}"
+    else:
+        workers = args.workers or os.cpu_count() or 1
+        engine, name = local_engine(workers), f"{workers} local worker processes"
+    try:
+        result = run_campaign(campaign, out, engine, name, args.resume, args.retry_failed)
+    except KeyboardInterrupt:
+        print(
+            f"\nautopilot-sitl sweep: interrupted; finished runs are in {out / RESULTS_NAME}, "
+            "run again with --resume to continue",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    except (CampaignError, OSError) as exc:
+        return _fail(exc)
+    from sitl.report import write_report  # noqa: PLC0415 - matplotlib is the plot extra
+
+    text = write_report(campaign, result, out, machine())
+    print(text, end="")
+    statuses = [result.rows[s.key]["status"] for s in campaign.unique_runs]
+    return EXIT_FAILURES if STATUS_ERROR in statuses else EXIT_DONE

@@ -1,0 +1,385 @@
+"""A campaign's summary: the comparison, the best setting per objective, the Pareto front.
+
+Definitions (also in ``docs/campaigns.md``):
+
+* a **setting** is a study's controller with every knob that is not a scenario knob; a
+  **condition** is a scenario with its non-seed scenario knobs (noise, mismatch);
+* per setting and condition every metric is the **mean over seeds**; a setting's **rank value**
+  of a metric is its **worst case** (the largest) over the conditions of ``report.scenarios``;
+  a setting with an errored run in those conditions is not ranked;
+* **best per objective**: the ranked setting with the smallest rank value, among those that
+  completed every ranked mission;
+* **Pareto front**: the ranked settings that no other setting beats in both overshoot
+  (``overshoot_max_m``) and settling (``settle_total_s``) rank values;
+* a **comparison row** is the setting of its study with the smallest rank value of
+  ``minimise`` whose rank values meet ``subject_to``.
+
+Writes ``summary.md`` (returned as text), ``pareto.png`` and, for ``report.traces``,
+``traces_<scenario>.png`` (depth and rear thrust of each comparison row, first seed, flown
+again in-process: runs are deterministic but for their wall-clock timings).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from autopilot.atomic import write_atomic
+from autopilot.runlog import Sample
+from sitl.campaign import RESULTS_NAME, CampaignRun
+from sitl.campaign_spec import Campaign, CompareRow, RunSpec
+from sitl.metrics import SUMMARY_METRICS
+from sitl.runner import STATUS_ERROR, fly
+
+PARETO_X, PARETO_Y = "settle_total_s", "overshoot_max_m"
+OBJECTIVES = (
+    "overshoot_max_m",
+    "settle_total_s",
+    "ss_error_max_m",
+    "peak_u_n",
+    "rms_du_n",
+    "energy_n_rev",
+    "dist_peak_max_m",
+    "dist_recovery_max_s",
+)
+COMPARE_COLUMNS = (
+    ("overshoot_max_m", "overshoot m", 3),
+    ("settle_total_s", "settle Σ s", 1),
+    ("ss_error_max_m", "hold err mm", -3),
+    ("dist_peak_max_m", "dist peak m", 3),
+    ("dist_recovery_max_s", "recover s", 1),
+    ("peak_u_n", "peak u N", 2),
+    ("rms_du_n", "rms Δu N", 3),
+    ("energy_n_rev", "energy N·rev", 0),
+    ("limit_share", "on limit %", -2),
+    ("clip_max_share", "clip>max %", -2),
+    ("rate_share", "rate-lim %", -2),
+    ("violations", "violations", 0),
+    ("completed", "completed", 2),
+)
+"""(metric, heading, digits); negative digits: shown ×1000 (mm) or ×100 (%) with that many."""
+FIGURE_DPI = 120
+
+
+def _float(value: Any) -> float:
+    if value is None or value == "":
+        return math.nan
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+@dataclass(frozen=True)
+class Setting:
+    """One study's setting and its per-condition figures."""
+
+    study: str
+    label: str
+    by_condition: dict[str, dict[str, float]]
+    """Condition → metric → mean over seeds."""
+    errors: dict[str, int]
+    """Condition → errored runs."""
+    runs: dict[str, list[RunSpec]]
+    """Scenario name → its runs, in campaign order (for traces)."""
+
+    def rank(self, metric: str, conditions: Iterable[str]) -> float:
+        """Worst case over ``conditions`` of the seed mean; NaN when it does not apply."""
+        values = [self.by_condition[c][metric] for c in conditions if c in self.by_condition]
+        finite = [v for v in values if not math.isnan(v)]
+        return max(finite) if finite else math.nan
+
+    def ranked(self, conditions: Sequence[str]) -> bool:
+        return bool(conditions) and not any(self.errors.get(c, 0) for c in conditions)
+
+
+def settings(campaign: Campaign, rows: Mapping[str, Mapping[str, Any]]) -> list[Setting]:
+    """Every setting of the campaign with its rows, in campaign order."""
+    grouped: dict[tuple[str, str], dict[str, list[Mapping[str, Any]]]] = defaultdict(
+        lambda: defaultdict(list)
+    )
+    runs: dict[tuple[str, str], dict[str, list[RunSpec]]] = defaultdict(lambda: defaultdict(list))
+    for spec in campaign.runs:
+        ident = (spec.study, spec.setting)
+        runs[ident][spec.scenario].append(spec)
+        row = rows.get(spec.key)
+        if row is not None:
+            grouped[ident][spec.condition].append(row)
+    result = []
+    for ident, scenario_runs in runs.items():
+        by_condition: dict[str, dict[str, float]] = {}
+        errors: dict[str, int] = {}
+        for condition, group in grouped[ident].items():
+            good = [r for r in group if r.get("status") != STATUS_ERROR]
+            errors[condition] = len(group) - len(good)
+            by_condition[condition] = {
+                m: _mean([_float(r.get(m)) for r in good]) for m in SUMMARY_METRICS
+            }
+        result.append(Setting(ident[0], ident[1], by_condition, errors, dict(scenario_runs)))
+    return result
+
+
+def _mean(values: Sequence[float]) -> float:
+    values = [v for v in values if not math.isnan(v)]
+    return math.fsum(values) / len(values) if values else math.nan
+
+
+def conditions_of(campaign: Campaign) -> list[str]:
+    """The conditions of the report's scenarios, in campaign order."""
+    wanted = set(campaign.spec.report.scenarios)
+    seen: dict[str, None] = {}
+    for spec in campaign.runs:
+        if spec.scenario in wanted:
+            seen.setdefault(spec.condition)
+    return list(seen)
+
+
+def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
+    """Indices of the points no other point beats in both coordinates (smaller is better)."""
+    front = []
+    for i, (x, y) in enumerate(points):
+        if not (math.isfinite(x) and math.isfinite(y)):
+            continue
+        dominated = any(
+            (x2 <= x and y2 <= y) and (x2 < x or y2 < y)
+            for j, (x2, y2) in enumerate(points)
+            if j != i and math.isfinite(x2) and math.isfinite(y2)
+        )
+        if not dominated:
+            front.append(i)
+    return sorted(front, key=lambda i: points[i])
+
+
+def select(
+    row: CompareRow, candidates: Sequence[Setting], conditions: Sequence[str]
+) -> Setting | None:
+    """The comparison row's setting, or None when no setting meets its bounds."""
+    best: tuple[float, int] | None = None
+    for index, s in enumerate(candidates):
+        if s.study != row.study or (row.setting is not None and s.label != row.setting):
+            continue
+        if not s.ranked(conditions):
+            continue
+        if any(not s.rank(m, conditions) <= bound for m, bound in row.subject_to.items()):
+            continue
+        value = s.rank(row.minimise, conditions)
+        if math.isnan(value):
+            continue
+        if best is None or value < best[0]:
+            best = (value, index)
+    return candidates[best[1]] if best is not None else None
+
+
+def _fmt(value: float, digits: int) -> str:
+    if math.isnan(value):
+        return "—"
+    if math.isinf(value):
+        return "never" if value > 0 else "-inf"
+    if digits == -3:
+        return f"{value * 1e3:.1f}"
+    if digits == -2:
+        return f"{value * 1e2:.1f}"
+    return f"{value:.{digits}f}"
+
+
+def _table(header: Sequence[str], lines: Iterable[Sequence[str]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    out += ["| " + " | ".join(cells) + " |" for cells in lines]
+    return out
+
+
+def _completed_everywhere(s: Setting, conditions: Sequence[str]) -> bool:
+    return all(s.by_condition.get(c, {}).get("completed", 0.0) >= 1.0 for c in conditions)
+
+
+def summary_text(
+    campaign: Campaign, result: CampaignRun, all_settings: Sequence[Setting], machine: str
+) -> tuple[str, list[tuple[CompareRow, Setting | None]]]:
+    """The markdown summary, and the comparison rows' selected settings."""
+    conditions = conditions_of(campaign)
+    report = campaign.spec.report
+    unique = campaign.unique_runs
+    statuses = [result.rows.get(s.key, {}).get("status") for s in unique]
+    lines = [
+        f"# Campaign {campaign.path.name}",
+        "",
+        f"{len(unique)} runs: {statuses.count('ok')} completed the mission, "
+        f"{statuses.count('incomplete')} did not, {statuses.count(STATUS_ERROR)} failed. "
+        f"This session ran {result.ran} in {result.wall_s:.0f} s on {result.engine}.",
+        f"Machine: {machine}.",
+        "",
+        f"Settings are ranked by their worst case over {', '.join(conditions)} "
+        "(each the mean over its seeds).",
+        "",
+    ]
+    picks = [(row, select(row, all_settings, conditions)) for row in report.compare]
+    if picks:
+        lines += ["## Comparison", ""]
+        for row, pick in picks:
+            bounds = ", ".join(f"{m} ≤ {v:g}" for m, v in row.subject_to.items())
+            rule = f"least {row.minimise}" + (f" with {bounds}" if bounds else "")
+            found = pick.label if pick is not None else "no setting meets the bounds"
+            lines.append(f"- **{row.label}**: {row.study}, {rule}: `{found}`")
+        lines.append("")
+        header = ["row", "condition", *(h for _, h, _ in COMPARE_COLUMNS)]
+        cells = []
+        for row, pick in picks:
+            if pick is None:
+                continue
+            for condition in conditions:
+                figures = pick.by_condition.get(condition)
+                if figures is None:
+                    continue
+                cells.append(
+                    [row.label, condition] + [_fmt(figures[m], d) for m, _, d in COMPARE_COLUMNS]
+                )
+        lines += [*_table(header, cells), ""]
+    ranked = [s for s in all_settings if s.ranked(conditions)]
+    complete = [s for s in ranked if _completed_everywhere(s, conditions)]
+    lines += ["## Best setting per objective", ""]
+    best_cells = []
+    for objective in OBJECTIVES:
+        values = [(s.rank(objective, conditions), s) for s in complete]
+        values = [(v, s) for v, s in values if not math.isnan(v)]
+        if not values:
+            continue
+        value, s = min(values, key=lambda pair: pair[0])
+        best_cells.append([objective, _fmt(value, 3), s.study, f"`{s.label}`"])
+    lines += [*_table(["objective (worst case)", "value", "study", "setting"], best_cells), ""]
+    points = [(s.rank(PARETO_X, conditions), s.rank(PARETO_Y, conditions)) for s in ranked]
+    front = pareto_front(points)
+    lines += [
+        "## Pareto front: overshoot against settling time",
+        "",
+        f"{len(front)} of {len(ranked)} ranked settings.",
+        "",
+    ]
+    lines += _table(
+        ["settle Σ s", "overshoot m", "study", "setting"],
+        [
+            [_fmt(points[i][0], 1), _fmt(points[i][1], 3), ranked[i].study, f"`{ranked[i].label}`"]
+            for i in front
+        ],
+    )
+    failed = [
+        (s, result.rows[s.key])
+        for s in unique
+        if result.rows.get(s.key, {}).get("status") == STATUS_ERROR
+    ]
+    if failed:
+        lines += ["", "## Failed runs", ""]
+        lines += [
+            f"- `{s.setting}` on {s.condition} (key {s.key}): {row['error']}"
+            for s, row in failed[:20]
+        ]
+        if len(failed) > 20:
+            lines.append(f"- … and {len(failed) - 20} more (see {RESULTS_NAME})")
+    return "\n".join(lines) + "\n", picks
+
+
+def pareto_figure(
+    all_settings: Sequence[Setting],
+    conditions: Sequence[str],
+    picks: Sequence[tuple[CompareRow, Setting | None]],
+    path: Path,
+) -> None:
+    """Overshoot against settling of every ranked setting, by study, the front as a line."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
+    from matplotlib.figure import Figure  # noqa: PLC0415
+
+    ranked = [s for s in all_settings if s.ranked(conditions)]
+    points = [(s.rank(PARETO_X, conditions), s.rank(PARETO_Y, conditions)) for s in ranked]
+    fig = Figure(figsize=(9.0, 6.0), dpi=FIGURE_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    studies = list(dict.fromkeys(s.study for s in ranked))
+    for study in studies:
+        xy = np.array(
+            [
+                p
+                for p, s in zip(points, ranked, strict=True)
+                if s.study == study and all(map(math.isfinite, p))
+            ]
+        )
+        if len(xy):
+            ax.scatter(xy[:, 0], xy[:, 1], s=18, alpha=0.7, label=study)
+    front = pareto_front(points)
+    if front:
+        xy = np.array([points[i] for i in front])
+        ax.step(xy[:, 0], xy[:, 1], where="post", color="black", lw=1.0, label="Pareto front")
+    for row, pick in picks:
+        if pick is None or pick not in ranked:
+            continue
+        x, y = points[ranked.index(pick)]
+        if math.isfinite(x) and math.isfinite(y):
+            ax.annotate(row.label, (x, y), xytext=(6, 6), textcoords="offset points", fontsize=8)
+            ax.scatter([x], [y], s=60, facecolors="none", edgecolors="black")
+    ax.set_xlabel("settling time, sum over set-points, worst case (s)")
+    ax.set_ylabel("overshoot, largest over set-points, worst case (m)")
+    ax.grid(True, color="0.9")
+    ax.legend(fontsize="small")
+    fig.savefig(path, format="png")
+
+
+def traces_figure(
+    picks: Sequence[tuple[CompareRow, Setting | None]], scenario: str, path: Path
+) -> None:
+    """Depth and rear thrust of each comparison row on one scenario, first seed."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
+    from matplotlib.figure import Figure  # noqa: PLC0415
+
+    flown: list[tuple[str, list[Sample], RunSpec]] = []
+    for row, pick in picks:
+        if pick is None or not pick.runs.get(scenario):
+            continue
+        spec = pick.runs[scenario][0]
+        samples, _ = fly(spec)
+        flown.append((row.label, samples, spec))
+    if not flown:
+        return
+    fig = Figure(figsize=(10.0, 8.0), dpi=FIGURE_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    depth_ax, u_ax, du_ax = fig.subplots(3, 1, sharex=True)
+    for label, samples, _ in flown:
+        t = np.array([s.t_s for s in samples])
+        depth_ax.plot(t, [s.true_depth_m for s in samples], lw=1.0, label=label)
+        u_ax.plot(t, [s.u_rear_n for s in samples], lw=0.8, label=label)
+        du_ax.plot(t, [s.du_rear_n for s in samples], lw=0.6, label=label)
+    samples, spec = flown[0][1], flown[0][2]
+    t = np.array([s.t_s for s in samples])
+    depth_ax.step(t, [s.depth_ref_m for s in samples], where="post", color="black", ls="--", lw=1.0)
+    lim = spec.design.limits
+    for value in (*lim.u_min_n[1:], *lim.u_max_n[1:]):
+        u_ax.axhline(value, color="0.35", ls="--", lw=1.0)
+    for value in (*lim.du_min_n[1:], *lim.du_max_n[1:]):
+        du_ax.axhline(value, color="0.35", ls="--", lw=1.0)
+    for step in spec.plant.simulator.buoyancy_steps:
+        for ax in (depth_ax, u_ax, du_ax):
+            ax.axvline(step.time_s, color="tab:red", lw=0.8, alpha=0.6)
+    depth_ax.invert_yaxis()
+    depth_ax.set_ylabel("true depth (m, down +)")
+    u_ax.set_ylabel("rear thrust u (N)")
+    du_ax.set_ylabel("rear Δu (N per sample)")
+    du_ax.set_xlabel("time (s)")
+    depth_ax.legend(fontsize="small", ncols=2)
+    for ax in (depth_ax, u_ax, du_ax):
+        ax.grid(True, color="0.9")
+    fig.suptitle(f"{scenario}: comparison rows (first seed); red lines: buoyancy steps")
+    fig.savefig(path, format="png")
+
+
+def write_report(campaign: Campaign, result: CampaignRun, out_dir: Path, machine: str) -> str:
+    """Write summary.md, pareto.png and the trace figures; returns the summary text."""
+    all_settings = settings(campaign, result.rows)
+    text, picks = summary_text(campaign, result, all_settings, machine)
+    write_atomic(out_dir / "summary.md", text.encode("utf-8"))
+    pareto_figure(all_settings, conditions_of(campaign), picks, out_dir / "pareto.png")
+    for scenario in campaign.spec.report.traces:
+        traces_figure(picks, scenario, out_dir / f"traces_{scenario}.png")
+    return text

@@ -1,0 +1,220 @@
+"""The campaign runner: rows, a failed run, resume, the process pool, Dask, the report."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import pytest
+
+from autopilot.config import BuoyancyStep, Limits
+from autopilot.core.mission import Setpoint
+from autopilot.runlog import Sample
+from sitl import cli
+from sitl.campaign import (
+    RESULTS_NAME,
+    CampaignError,
+    Engine,
+    Progress,
+    Row,
+    dask_engine,
+    run_campaign,
+)
+from sitl.campaign_spec import CompareRow, RunSpec, load_campaign
+from sitl.metrics import disturbance_metrics, limit_metrics, run_metrics
+from sitl.report import Setting, pareto_front, select
+from sitl.runner import STATUS_ERROR, STATUS_OK, execute
+from tests.test_campaign_spec import TINY_RUNS, write_campaign
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+SUMMARY_FIELDS = ("overshoot_max_m", "settle_total_s", "peak_u_n", "energy_n_rev", "violations")
+
+
+class Serial:
+    """An in-process engine that records which runs it was given."""
+
+    def __init__(self, stop_after: int | None = None) -> None:
+        self.keys: list[str] = []
+        self.stop_after = stop_after
+
+    def __call__(self, specs: Sequence[RunSpec]) -> Iterator[Row]:
+        for spec in specs:
+            if self.stop_after is not None and len(self.keys) == self.stop_after:
+                raise KeyboardInterrupt
+            self.keys.append(spec.key)
+            yield execute(spec)
+
+
+def _run(tmp_path: Path, engine: Engine, resume: bool = False, **kwargs: bool) -> tuple:
+    campaign = load_campaign(write_campaign(tmp_path))
+    out = tmp_path / "out"
+    result = run_campaign(campaign, out, engine, "test", resume, stream=io.StringIO(), **kwargs)
+    return campaign, result, out
+
+
+def _rows(out: Path) -> list[dict[str, str]]:
+    with open(out / RESULTS_NAME, encoding="utf-8", newline="") as stream:
+        return list(csv.DictReader(stream))
+
+
+def test_every_run_gets_a_row_and_a_failing_run_is_recorded_not_fatal(tmp_path: Path) -> None:
+    _, result, out = _run(tmp_path, Serial())
+    rows = _rows(out)
+    assert len(rows) == TINY_RUNS == result.ran
+    by_study = {r["study"]: r for r in rows}
+    broken = by_study["broken"]
+    assert broken["status"] == STATUS_ERROR
+    assert "Nc=8 exceeds prediction horizon Np=4" in broken["error"]
+    assert broken["overshoot_max_m"] == ""
+    good = [r for r in rows if r["study"] != "broken"]
+    assert all(r["status"] == STATUS_OK and r["error"] == "" for r in good)
+    assert all(float(r["violations"]) == 0.0 for r in good), "both controllers hold the limits"
+    assert {r["controller"] for r in good} == {"mpc", "pid"}
+    assert result.failed == 1
+    lighter = next(r for r in rows if r["scenario"] == "dive_lighter")
+    assert math.isfinite(float(lighter["dist_peak_m_0"])), "the step hit the 1 m hold"
+
+
+def test_resume_runs_only_what_is_missing_and_drops_a_partial_line(tmp_path: Path) -> None:
+    interrupted = Serial(stop_after=2)
+    with pytest.raises(KeyboardInterrupt):
+        _run(tmp_path, interrupted)
+    assert len(_rows(tmp_path / "out")) == 2, "rows are appended as runs finish"
+    with open(tmp_path / "out" / RESULTS_NAME, "a", encoding="utf-8") as stream:
+        stream.write("deadbeefdeadbeef,paper,aggr")  # killed in the middle of a write
+    with pytest.raises(CampaignError, match="--resume"):
+        _run(tmp_path, Serial())
+    resumed = Serial()
+    campaign, result, out = _run(tmp_path, resumed, resume=True)
+    assert not set(resumed.keys) & set(interrupted.keys), "finished runs are not redone"
+    assert len(resumed.keys) == TINY_RUNS - 2 == result.ran
+    rows = _rows(out)
+    assert sorted(r["key"] for r in rows) == sorted(s.key for s in campaign.unique_runs)
+    again = Serial()
+    _run(tmp_path, again, resume=True)
+    assert again.keys == [], "a finished campaign resumes to nothing"
+    retried = Serial()
+    _run(tmp_path, retried, resume=True, retry_failed=True)
+    assert len(retried.keys) == 1, "only the failed run"
+    assert len(_rows(out)) == TINY_RUNS
+
+
+def test_progress_says_done_of_total_failures_and_eta() -> None:
+    now = [0.0]
+    stream = io.StringIO()
+    progress = Progress(10, 4, stream, clock=lambda: now[0])
+    now[0] = 30.0
+    progress.update({"status": STATUS_OK})
+    now[0] = 60.0
+    progress.update({"status": STATUS_ERROR})
+    assert progress.line() == (
+        "sweep: 6/10 runs (2 this session), 1 failed, 0 incomplete, elapsed 1:00, ETA 2:00"
+    )
+    assert "6/10" in stream.getvalue()
+
+
+def test_the_cli_runs_a_campaign_on_a_local_process_pool(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write_campaign(tmp_path)
+    out = tmp_path / "out"
+    status = cli.main(["sweep", str(path), "--out", str(out), "--workers", "2"])
+    assert status == 1, "one run failed, and the exit status says so"
+    captured = capsys.readouterr()
+    assert "Pareto front" in captured.out and "Failed runs" in captured.out
+    assert f"{TINY_RUNS}/{TINY_RUNS} runs" in captured.err
+    assert len(_rows(out)) == TINY_RUNS
+    assert (out / "pareto.png").read_bytes().startswith(PNG_SIGNATURE)
+    assert (out / "summary.md").read_text(encoding="utf-8") == captured.out
+    assert cli.main(["sweep", str(path), "--out", str(out)]) == 2, "exists: needs --resume"
+    assert cli.main(["sweep", str(path), "--out", str(out), "--resume"]) == 1
+    assert "(0 this session)" not in capsys.readouterr().err, "nothing left, no progress lines"
+
+
+def test_a_dask_local_cluster_runs_the_campaign_end_to_end(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        _, result, out = _run(tmp_path, dask_engine(cluster.scheduler_address))
+    assert result.ran == TINY_RUNS
+    dask_rows = {r["key"]: r for r in _rows(out)}
+    serial_dir = tmp_path / "serial"
+    serial_dir.mkdir()
+    _, _, serial_out = _run(serial_dir, Serial())
+    for row in _rows(serial_out):
+        for name in ("status", *SUMMARY_FIELDS):
+            assert dask_rows[row["key"]][name] == row[name], name
+    assert sum(r["status"] == STATUS_ERROR for r in dask_rows.values()) == 1
+
+
+def test_pareto_front_keeps_the_points_nothing_beats_in_both() -> None:
+    points = [(10.0, 0.5), (20.0, 0.2), (15.0, 0.6), (30.0, 0.2), (40.0, 0.1), (math.inf, 0.0)]
+    assert pareto_front(points) == [0, 1, 4]
+
+
+def test_a_comparison_row_takes_the_best_setting_within_its_bounds() -> None:
+    def setting(label: str, settle: float, clip: float) -> Setting:
+        figures = {"settle_total_s": settle, "clip_max_share": clip}
+        return Setting("pid", label, {"tank": figures}, {"tank": 0}, {})
+
+    candidates = [setting("fast", 20.0, 0.1), setting("gentle", 40.0, 0.0)]
+    assert select(CompareRow("any", "pid"), candidates, ["tank"]) is candidates[0]
+    bounded = CompareRow("within", "pid", subject_to={"clip_max_share": 0.0})
+    assert select(bounded, candidates, ["tank"]) is candidates[1]
+    assert select(CompareRow("x", "mpc"), candidates, ["tank"]) is None
+
+
+def _samples(depths: Sequence[float], u: float = 2.0, rpm: float = 600.0) -> list[Sample]:
+    return [
+        Sample(
+            t_s=0.1 * k,
+            depth_m=z,
+            pitch_rad=0.0,
+            depth_ref_m=1.0,
+            pitch_ref_rad=0.0,
+            u_front_n=u,
+            u_rear_n=u,
+            du_front_n=0.0,
+            du_rear_n=0.0,
+            rpm_front=rpm,
+            rpm_rear=rpm,
+            solve_us=10.0,
+            solver_status="solved",
+            mission_seq=0,
+            true_depth_m=z,
+        )
+        for k, z in enumerate(depths)
+    ]
+
+
+def test_disturbance_figures_are_peak_and_time_back_into_the_band_for_good() -> None:
+    depths = [1.0] * 10 + [1.1, 1.3, 1.25, 1.1, 1.0, 1.3, 1.15, 1.0, 1.0]
+    row = disturbance_metrics(_samples(depths), [BuoyancyStep(1.0, -5.0)], {0: 0.2})
+    assert row["dist_peak_m_0"] == pytest.approx(0.3)
+    assert row["dist_recovery_s_0"] == pytest.approx(0.6), "back at 1.6 s, the step at 1.0 s"
+    assert row["dist_held_0"] == 1.0
+    never = disturbance_metrics(_samples([1.0] * 10 + [1.5] * 5), [BuoyancyStep(1.0, -5.0)], {})
+    assert never["dist_recovery_s_0"] == math.inf
+
+
+def test_thrust_energy_is_the_integral_of_thrust_times_speed() -> None:
+    limits = Limits((0.7, 0.7), (10.0, 10.0), (-2.0, -2.0), (2.0, 2.0))
+    samples = _samples([1.0] * 101, u=3.0, rpm=1200.0)
+    row = limit_metrics(samples, limits)
+    # Two thrusters, 3 N at 20 rev/s, for 101 samples of 0.1 s.
+    assert row["energy_n_rev"] == pytest.approx(2 * 3.0 * 20.0 * 101 * 0.1)
+    assert row["violations"] == 0.0 and row["rms_u_n"] == pytest.approx(3.0)
+    beyond = _samples([1.0] * 3, u=10.5)
+    assert limit_metrics(beyond, limits)["violations"] == 3.0
+
+
+def test_an_incomplete_run_never_settles_in_the_totals() -> None:
+    limits = Limits((0.7, 0.7), (10.0, 10.0), (-2.0, -2.0), (2.0, 2.0))
+    plan = [Setpoint(0, 1.0, 60.0, 0.2)]
+    row = run_metrics(_samples([0.0] * 50 + [1.0] * 50), plan, limits, [], False, 10.0)
+    assert row["settle_total_s"] == math.inf and row["completed"] == 0.0
+    assert math.isnan(row["dist_peak_max_m"]), "no steps: does not apply"

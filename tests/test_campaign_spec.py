@@ -1,0 +1,221 @@
+"""Campaign files: grid expansion, seeded random samples, run keys, and errors with lines.
+
+Also the tiny campaign the other campaign tests fly (``TINY``, ``write_campaign``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from autopilot.errors import ConfigError
+from sitl import cli
+from sitl.campaign_spec import load_campaign
+from tests.conftest import CONFIG_PATH
+
+SHORT_MISSION = "setpoints:\n  - {depth_m: 1.0, hold_s: 5.0, band_m: 0.2}\n"
+
+TINY = f"""\
+config: {CONFIG_PATH}
+max_duration_s: 40.0
+scenarios:
+  dive:
+    mission: short.yaml
+  dive_lighter:
+    mission: short.yaml
+    buoyancy_steps: [{{time_s: 12.0, change_n: 3.0}}]
+studies:
+  - name: paper
+    controller: mpc
+    tunings: [aggressive, conservative]
+    scenarios: [dive, dive_lighter]
+  - name: broken
+    controller: mpc
+    tunings: [aggressive]
+    scenarios: [dive]
+    grid: {{np: [4], nc: [8]}}
+  - name: pid
+    controller: pid
+    scenarios: [dive]
+    grid:
+      kp_depth: [20.0]
+      ki_depth: [1.0]
+      kd_depth: [150.0]
+      zone_depth_m: [0.3]
+      kp_pitch: [60.0]
+      ki_pitch: [5.0]
+      kd_pitch: [60.0]
+      zone_pitch_rad: [0.05]
+      d_filter_s: [1.0]
+report:
+  scenarios: [dive]
+  compare:
+    - {{label: aggressive, study: paper, setting: aggressive}}
+    - {{label: PID, study: pid}}
+"""
+TINY_RUNS = 6
+"""2 tunings × 2 scenarios, the broken one, the PID."""
+
+
+def write_campaign(directory: Path, text: str = TINY, name: str = "tiny.yaml") -> Path:
+    """The campaign file and its mission in ``directory``; returns the campaign's path."""
+    (directory / "short.yaml").write_text(SHORT_MISSION, encoding="utf-8")
+    path = directory / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+MPC_STUDY = "  - {name: s, controller: mpc, tunings: [aggressive], scenarios: [a],"
+HEAD = f"""\
+config: {CONFIG_PATH}
+max_duration_s: 40.0
+scenarios:
+  a: {{mission: short.yaml}}
+  b: {{mission: short.yaml, buoyancy_steps: [{{time_s: 10.0, change_n: 2.0}}]}}
+report: {{scenarios: [a]}}
+studies:
+"""
+
+
+def _load(tmp_path: Path, studies: str) -> object:
+    return load_campaign(write_campaign(tmp_path, HEAD + studies))
+
+
+def test_a_grid_is_the_cross_product_of_tunings_knobs_and_scenarios(tmp_path: Path) -> None:
+    campaign = load_campaign(
+        write_campaign(
+            tmp_path,
+            HEAD
+            + """\
+  - name: s
+    controller: mpc
+    tunings: [aggressive, conservative]
+    scenarios: [a, b]
+    grid: {r_w: [1.0, 2.0, 3.0], seed: [1, 2]}
+""",
+        )
+    )
+    runs = campaign.runs
+    assert len(runs) == 2 * 3 * 2 * 2
+    assert len({r.key for r in runs}) == len(runs)
+    # Seeds are scenario knobs: 2 tunings × 3 weights are the settings.
+    assert len({r.setting for r in runs}) == 6
+    assert {r.condition for r in runs} == {"a", "b"}
+    first = runs[0]
+    assert first.setting == "aggressive r_w=1" and first.scenario == "a"
+    assert first.tuning is not None and first.tuning.r_w == 1.0 and first.tuning.np == 60
+    assert first.plant.simulator.sensors.seed == 1
+    assert dict(first.knobs)["np"] == 60, "the results row names every knob as flown"
+    lighter = next(r for r in runs if r.scenario == "b")
+    assert [s.change_n for s in lighter.plant.simulator.buoyancy_steps] == [2.0]
+    assert lighter.design.simulator.buoyancy_steps == (), "the controller does not know"
+
+
+def test_random_points_are_seeded_within_their_ranges_and_crossed_with_the_grid(
+    tmp_path: Path,
+) -> None:
+    study = """\
+  - name: r
+    controller: mpc
+    tunings: [aggressive]
+    scenarios: [a]
+    grid: {{seed: [1, 2]}}
+    random:
+      count: 5
+      seed: {seed}
+      ranges: {{np: {{low: 20, high: 150}}, r_w: {{low: 0.1, high: 10.0, log: true}}}}
+"""
+
+    def points(seed: int, directory: Path) -> list[tuple[int, float]]:
+        directory.mkdir()
+        campaign = load_campaign(write_campaign(directory, HEAD + study.format(seed=seed)))
+        assert len(campaign.runs) == 5 * 2
+        return [(r.tuning.np, r.tuning.r_w) for r in campaign.runs if r.tuning is not None]
+
+    first, again = points(7, tmp_path / "one"), points(7, tmp_path / "two")
+    assert first == again
+    assert points(8, tmp_path / "three") != first
+    assert all(isinstance(n, int) and 20 <= n <= 150 for n, _ in first)
+    assert all(0.1 <= r_w <= 10.0 for _, r_w in first)
+    assert len({p for p in first}) == 5, "each random point flies with both seeds"
+
+
+def test_keys_hash_what_decides_a_run_and_not_what_names_it(tmp_path: Path) -> None:
+    one = tmp_path / "one"
+    one.mkdir()
+    campaign = load_campaign(write_campaign(one))
+    renamed = tmp_path / "two"
+    renamed.mkdir()
+    other = load_campaign(write_campaign(renamed, TINY.replace("paper", "tables")))
+    assert [r.key for r in campaign.runs] == [r.key for r in other.runs]
+    assert len(campaign.unique_runs) == TINY_RUNS
+    changed = tmp_path / "three"
+    changed.mkdir()
+    longer = load_campaign(
+        write_campaign(changed, TINY.replace("max_duration_s: 40.0", "max_duration_s: 41.0"))
+    )
+    assert not {r.key for r in campaign.runs} & {r.key for r in longer.runs}
+
+
+@pytest.mark.parametrize(
+    ("study", "key", "reason"),
+    [
+        (
+            f"{MPC_STUDY} grid: {{kp: [1]}}}}\n",
+            "studies.0.grid.kp",
+            "unknown knob",
+        ),
+        (
+            "  - {name: s, controller: pid, scenarios: [a], grid: {r_w: [1.0]}}\n",
+            "studies.0.grid.r_w",
+            "r_w is a mpc knob, this is a pid study",
+        ),
+        (
+            "  - {name: s, controller: pid, scenarios: [a], grid: {kp_depth: [1.0]}}\n",
+            "studies.0.grid",
+            "a pid study must set ki_depth",
+        ),
+        (
+            "  - {name: s, controller: mpc, tunings: [aggressive], scenarios: [a, c]}\n",
+            "studies.0.scenarios.1",
+            "unknown name 'c'",
+        ),
+        (
+            "  - {name: s, controller: mpc, tunings: [agressive], scenarios: [a]}\n",
+            "studies.0.tunings.0",
+            "unknown tuning 'agressive'",
+        ),
+        (
+            f"{MPC_STUDY} grid: {{np: [2.5]}}}}\n",
+            "studies.0.grid.np.0",
+            "np must be an integer",
+        ),
+        (
+            "  - {name: s, controller: lqr, scenarios: [a]}\n",
+            "studies.0.controller",
+            "'lqr' is not one of mpc, pid",
+        ),
+    ],
+)
+def test_a_bad_campaign_names_file_line_key_and_reason(
+    tmp_path: Path, study: str, key: str, reason: str
+) -> None:
+    path = write_campaign(tmp_path, HEAD + study)
+    line = HEAD.count("\n") + 1
+    with pytest.raises(ConfigError) as raised:
+        load_campaign(path)
+    assert f"{path}:{line}: {key}: " in str(raised.value)
+    assert reason in str(raised.value)
+
+
+def test_a_missing_mission_is_named_and_the_cli_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = write_campaign(tmp_path, TINY.replace("mission: short.yaml", "mission: nowhere.yaml", 1))
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}:5: scenarios.dive.mission: the mission is bad" in err
+    assert "nowhere.yaml" in err and "Traceback" not in err
+    assert not out.exists(), "nothing runs on a bad campaign"
