@@ -19,13 +19,16 @@ campaign file or option, 130 when interrupted.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
+import fcntl
 import io
 import logging
 import math
 import multiprocessing
 import os
 import platform
+import signal
 import sys
 import time
 import uuid
@@ -45,6 +48,7 @@ from sitl.runner import STATUS_ERROR, STATUS_INCOMPLETE, STATUS_OK, execute
 log = logging.getLogger(__name__)
 
 RESULTS_NAME = "results.csv"
+LOCK_NAME = ".sweep.lock"
 DEFAULT_OUT_ROOT = Path("runs") / "campaigns"
 IDENTITY_COLUMNS = (
     "key",
@@ -247,6 +251,21 @@ def dask_engine(address: str) -> Engine:
     return run
 
 
+@contextlib.contextmanager
+def _exclusive(out_dir: Path) -> Iterator[None]:
+    """Hold the results directory's lock: two sweeps appending to one file would mix rows."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with open(out_dir / LOCK_NAME, "w", encoding="utf-8") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise CampaignError(f"another sweep is writing {out_dir}") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
 @dataclass(frozen=True)
 class CampaignRun:
     """What a session did: every finished row, and how this session's runs went."""
@@ -272,6 +291,19 @@ def run_campaign(
 
     Progress goes to ``stream`` (default: stderr).
     """
+    with _exclusive(out_dir):
+        return _run_locked(campaign, out_dir, engine, engine_name, resume, retry_failed, stream)
+
+
+def _run_locked(
+    campaign: Campaign,
+    out_dir: Path,
+    engine: Engine,
+    engine_name: str,
+    resume: bool,
+    retry_failed: bool,
+    stream: IO[str] | None,
+) -> CampaignRun:
     results = ResultsFile(out_dir / RESULTS_NAME, columns(campaign))
     done: dict[str, Row] = {}
     if results.path.exists():
@@ -291,7 +323,6 @@ def run_campaign(
     log.info("campaign %s: %d runs, %d to do", campaign.path, len(unique), len(todo))
     progress = Progress(len(unique), already, stream if stream is not None else sys.stderr)
     started = time.perf_counter()
-    out_dir.mkdir(parents=True, exist_ok=True)
     with results:
         for result in engine(todo) if todo else iter(()):
             row = row_for(by_key[result["key"]], result)
@@ -347,6 +378,10 @@ def _fail(message: object) -> int:
     return EXIT_BAD_INPUT
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def sweep(args: argparse.Namespace) -> int:
     """The ``sweep`` subcommand."""
     try:
@@ -363,6 +398,8 @@ def sweep(args: argparse.Namespace) -> int:
     else:
         workers = args.workers or os.cpu_count() or 1
         engine, name = local_engine(workers), f"{workers} local worker processes"
+    # A sweep stopped by kill or systemd cleans up like Ctrl-C: pool shut down, rows kept.
+    previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
         result = run_campaign(campaign, out, engine, name, args.resume, args.retry_failed)
     except KeyboardInterrupt:
@@ -374,6 +411,8 @@ def sweep(args: argparse.Namespace) -> int:
         return EXIT_INTERRUPTED
     except (CampaignError, OSError) as exc:
         return _fail(exc)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     from sitl.report import write_report  # noqa: PLC0415 - matplotlib is the plot extra
 
     text = write_report(campaign, result, out, machine())

@@ -233,7 +233,7 @@ class CompareRow:
     """Only the setting of this label (for example a named tuning)."""
     minimise: str = field(default="settle_total_s", metadata={"choices": METRIC_CHOICES})
     subject_to: dict[str, float] = field(default_factory=dict, metadata={"allow_empty": True})
-    """Metric → largest allowed value (every metric at its worst over the ranked scenarios)."""
+    """Metric → largest allowed value, in every scenario the setting flew."""
 
     def validate(self) -> None:
         for name in self.subject_to:
@@ -250,6 +250,8 @@ class Report:
     compare: tuple[CompareRow, ...] = field(default=(), metadata={"allow_empty": True})
     traces: tuple[str, ...] = field(default=(), metadata={"allow_empty": True})
     """Scenarios whose time series are drawn for each comparison row (first seed)."""
+    require_complete: bool = True
+    """Rank only settings that completed every mission (off where no setting can)."""
 
 
 @dataclass(frozen=True)
@@ -259,6 +261,10 @@ class CampaignFile:
     config: str
     """The vehicle config, relative to the campaign file."""
     max_duration_s: float = field(metadata={"gt": 0.0})
+    solver_time_limit_s: float = field(metadata={"gt": 0.0, "le": 1.0})
+    """OSQP's wall-clock cap per solve in the campaign's runs. The vehicle's (0.02 s) would make
+    a run's outcome depend on the machine's load; solves slower than the vehicle's budget are
+    counted in ``slow_solves`` instead."""
     scenarios: dict[str, Scenario]
     studies: tuple[Study, ...]
     report: Report
@@ -304,6 +310,8 @@ class RunSpec:
     dob: DisturbanceParams | None
     mission: tuple[MissionItem, ...]
     max_duration_s: float
+    solve_budget_s: float
+    """The vehicle's own solver time limit: a slower solve would have failed on board."""
 
 
 @dataclass(frozen=True)
@@ -375,7 +383,9 @@ def _fmt(value: float | str) -> str:
     return value if isinstance(value, str) else f"{value:.4g}"
 
 
-def _design(config: VehicleConfig, knobs: Mapping[str, float]) -> VehicleConfig:
+def _design(
+    config: VehicleConfig, knobs: Mapping[str, float], time_limit_s: float
+) -> VehicleConfig:
     """The config the controller is designed on: the vehicle config with the limit knobs."""
     lim = config.limits
     if "u_min_n" in knobs:
@@ -384,7 +394,8 @@ def _design(config: VehicleConfig, knobs: Mapping[str, float]) -> VehicleConfig:
         lim = replace(lim, u_max_n=(knobs["u_max_n"],) * 2)
     if "du_max_n" in knobs:
         lim = replace(lim, du_min_n=(-knobs["du_max_n"],) * 2, du_max_n=(knobs["du_max_n"],) * 2)
-    return replace(config, limits=lim)
+    solver = replace(config.controller.solver, time_limit_s=time_limit_s)
+    return replace(config, limits=lim, controller=replace(config.controller, solver=solver))
 
 
 def _plant(design: VehicleConfig, knobs: Mapping[str, float], scenario: Scenario) -> VehicleConfig:
@@ -496,7 +507,7 @@ def _runs(
         for point, tuning_name, scenario_name in itertools.product(
             expand_points(study), tunings, study.scenarios
         ):
-            design = _design(config, point)
+            design = _design(config, point, spec.solver_time_limit_s)
             plant = _plant(design, point, spec.scenarios[scenario_name])
             tuning = _tuning(config, tuning_name, point) if tuning_name is not None else None
             dob_noise = point.get("dob_force_noise_n", 0.0)
@@ -540,6 +551,7 @@ def _runs(
                 dob=dob,
                 mission=missions[scenario_name],
                 max_duration_s=spec.max_duration_s,
+                solve_budget_s=config.controller.solver.time_limit_s,
             )
 
 

@@ -35,7 +35,11 @@ Failsafe-like events: ``completed`` (1 when the mission finished in time), ``fai
 failsafe would have latched: the thrust on its floor while too deep, or on its ceiling while
 too shallow, for ``saturation_timeout_s`` without the error shrinking, as in
 ``autopilot/service/daemon.py``), and ``solve_us_max``/``step_us_max``, the worst OSQP solve
-and the worst whole controller step (wall clock, so machine and load dependent).
+and the worst whole controller step, with ``slow_solves``, the samples whose solve took longer
+than the vehicle's budget (its config's ``solver.time_limit_s``). These three are wall-clock
+figures of the machine that ran the campaign and of its load, not of the run's parameters;
+campaigns give the solver a longer cap than the vehicle (``solver_time_limit_s``), so that a
+slow solve is counted here instead of changing the flight.
 
 Disturbance rejection, per buoyancy step j at t_j, over the window from t_j to the end of the
 set-point being flown at t_j, against the simulator's true depth (no sensor noise):
@@ -89,6 +93,7 @@ SUMMARY_METRICS = (
     "saturation_events",
     "solve_us_max",
     "step_us_max",
+    "slow_solves",
     "dist_peak_max_m",
     "dist_recovery_max_s",
 )
@@ -113,7 +118,9 @@ def _beyond(values: np.ndarray, low: np.ndarray, high: np.ndarray) -> np.ndarray
     return np.asarray(np.any(outside, axis=1))
 
 
-def limit_metrics(samples: Sequence[Sample], limits: Limits) -> Row:
+def limit_metrics(
+    samples: Sequence[Sample], limits: Limits, solve_budget_s: float = math.inf
+) -> Row:
     """Thrust, limit and clipping figures of a whole run."""
     u = np.array([(s.u_front_n, s.u_rear_n) for s in samples], dtype=float)
     du = np.array([(s.du_front_n, s.du_rear_n) for s in samples], dtype=float)
@@ -136,6 +143,7 @@ def limit_metrics(samples: Sequence[Sample], limits: Limits) -> Row:
         "rate_share": float(np.mean([RATE in s for s in status])),
         "failed_solves": float(sum(1 for s in status if s != SOLVED and not s.startswith("pid"))),
         "solve_us_max": float(max(s.solve_us for s in samples)),
+        "slow_solves": float(sum(1 for s in samples if s.solve_us > solve_budget_s * 1e6)),
         "step_us_max": max(step_us) if step_us else math.nan,
     }
 
@@ -204,6 +212,7 @@ def run_metrics(
     steps: Sequence[BuoyancyStep],
     completed: bool,
     saturation_timeout_s: float,
+    solve_budget_s: float = math.inf,
 ) -> Row:
     """Every metric of one run (the columns of :func:`metric_columns`, for this mission)."""
     if not samples:
@@ -225,7 +234,7 @@ def run_metrics(
     row["settle_total_s"] = math.fsum(settles) if completed else math.inf
     errors = [abs(row[f"hold_error_m_{i}"]) for i in range(len(plan))]
     row["ss_error_max_m"] = _max(errors)
-    row |= limit_metrics(samples, limits)
+    row |= limit_metrics(samples, limits, solve_budget_s)
     row["saturation_events"] = float(
         saturation_events(samples, limits, saturation_timeout_s, bands)
     )

@@ -4,15 +4,19 @@ Definitions (also in ``docs/campaigns.md``):
 
 * a **setting** is a study's controller with every knob that is not a scenario knob; a
   **condition** is a scenario with its non-seed scenario knobs (noise, mismatch);
-* per setting and condition every metric is the **mean over seeds**; a setting's **rank value**
-  of a metric is its **worst case** (the largest) over the conditions of ``report.scenarios``;
-  a setting with an errored run in those conditions is not ranked;
-* **best per objective**: the ranked setting with the smallest rank value, among those that
-  completed every ranked mission;
-* **Pareto front**: the ranked settings that no other setting beats in both overshoot
+* per setting and condition every metric is the **mean over seeds**;
+* a setting's **rank value** of a metric is its **worst case** (the largest) over a set of
+  conditions that depends on the metric: for the step response (``overshoot_max_m``,
+  ``settle_total_s``) the conditions of ``report.scenarios`` (a buoyancy step in a hold would
+  count as overshoot or late settling); for the disturbance metrics (``dist_*``) every condition
+  with buoyancy steps (they do not apply elsewhere); for every other metric every condition;
+* a setting is **eligible** when none of its runs failed and, if ``report.require_complete``,
+  every one of its runs completed its mission;
+* **best per objective**: the eligible setting with the smallest rank value;
+* **Pareto front**: the eligible settings that no other beats in both overshoot
   (``overshoot_max_m``) and settling (``settle_total_s``) rank values;
-* a **comparison row** is the setting of its study with the smallest rank value of
-  ``minimise`` whose rank values meet ``subject_to``.
+* a **comparison row** is the eligible setting of its study (and ``setting``, if given) with the
+  smallest rank value of ``minimise`` whose rank values meet the ``subject_to`` bounds.
 
 Writes ``summary.md`` (returned as text), ``pareto.png`` and, for ``report.traces``,
 ``traces_<scenario>.png`` (depth and rear thrust of each comparison row, first seed, flown
@@ -38,6 +42,7 @@ from sitl.metrics import SUMMARY_METRICS
 from sitl.runner import STATUS_ERROR, fly
 
 PARETO_X, PARETO_Y = "settle_total_s", "overshoot_max_m"
+STEP_RESPONSE = (PARETO_X, PARETO_Y)
 OBJECTIVES = (
     "overshoot_max_m",
     "settle_total_s",
@@ -61,6 +66,7 @@ COMPARE_COLUMNS = (
     ("clip_max_share", "clip>max %", -2),
     ("rate_share", "rate-lim %", -2),
     ("violations", "violations", 0),
+    ("slow_solves", "slow solves", 1),
     ("completed", "completed", 2),
 )
 """(metric, heading, digits); negative digits: shown ×1000 (mm) or ×100 (%) with that many."""
@@ -89,14 +95,42 @@ class Setting:
     runs: dict[str, list[RunSpec]]
     """Scenario name → its runs, in campaign order (for traces)."""
 
-    def rank(self, metric: str, conditions: Iterable[str]) -> float:
+    def worst(self, metric: str, conditions: Iterable[str]) -> float:
         """Worst case over ``conditions`` of the seed mean; NaN when it does not apply."""
         values = [self.by_condition[c][metric] for c in conditions if c in self.by_condition]
         finite = [v for v in values if not math.isnan(v)]
         return max(finite) if finite else math.nan
 
-    def ranked(self, conditions: Sequence[str]) -> bool:
-        return bool(conditions) and not any(self.errors.get(c, 0) for c in conditions)
+
+@dataclass(frozen=True)
+class Ranking:
+    """Which conditions rank which metric, and which settings take part."""
+
+    ranked: tuple[str, ...]
+    """The conditions of ``report.scenarios``: they rank the step response."""
+    disturbed: tuple[str, ...]
+    """Every condition with buoyancy steps."""
+    every: tuple[str, ...]
+    require_complete: bool
+
+    def conditions(self, metric: str) -> tuple[str, ...]:
+        """The conditions whose worst case is the metric's rank value."""
+        if metric.startswith("dist_"):
+            return self.disturbed
+        return self.ranked if metric in STEP_RESPONSE else self.every
+
+    def value(self, s: Setting, metric: str) -> float:
+        return s.worst(metric, self.conditions(metric))
+
+    def eligible(self, s: Setting) -> bool:
+        if any(s.errors.get(c, 0) for c in self.every) or not s.by_condition:
+            return False
+        if not self.require_complete:
+            return True
+        return all(f["completed"] >= 1.0 for f in s.by_condition.values())
+
+    def meets(self, s: Setting, bounds: Mapping[str, float]) -> bool:
+        return all(self.value(s, m) <= bound for m, bound in bounds.items())
 
 
 def settings(campaign: Campaign, rows: Mapping[str, Mapping[str, Any]]) -> list[Setting]:
@@ -130,14 +164,21 @@ def _mean(values: Sequence[float]) -> float:
     return math.fsum(values) / len(values) if values else math.nan
 
 
-def conditions_of(campaign: Campaign) -> list[str]:
-    """The conditions of the report's scenarios, in campaign order."""
+def ranking(campaign: Campaign) -> Ranking:
+    """The conditions of the campaign, in campaign order, sorted into what ranks what."""
     wanted = set(campaign.spec.report.scenarios)
-    seen: dict[str, None] = {}
+    every: dict[str, None] = {}
+    ranked: dict[str, None] = {}
+    disturbed: dict[str, None] = {}
     for spec in campaign.runs:
+        every.setdefault(spec.condition)
         if spec.scenario in wanted:
-            seen.setdefault(spec.condition)
-    return list(seen)
+            ranked.setdefault(spec.condition)
+        if spec.plant.simulator.buoyancy_steps:
+            disturbed.setdefault(spec.condition)
+    return Ranking(
+        tuple(ranked), tuple(disturbed), tuple(every), campaign.spec.report.require_complete
+    )
 
 
 def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
@@ -156,19 +197,15 @@ def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
     return sorted(front, key=lambda i: points[i])
 
 
-def select(
-    row: CompareRow, candidates: Sequence[Setting], conditions: Sequence[str]
-) -> Setting | None:
-    """The comparison row's setting, or None when no setting meets its bounds."""
+def select(row: CompareRow, candidates: Sequence[Setting], rank: Ranking) -> Setting | None:
+    """The comparison row's setting, or None when no eligible setting meets its bounds."""
     best: tuple[float, int] | None = None
     for index, s in enumerate(candidates):
         if s.study != row.study or (row.setting is not None and s.label != row.setting):
             continue
-        if not s.ranked(conditions):
+        if not rank.eligible(s) or not rank.meets(s, row.subject_to):
             continue
-        if any(not s.rank(m, conditions) <= bound for m, bound in row.subject_to.items()):
-            continue
-        value = s.rank(row.minimise, conditions)
+        value = rank.value(s, row.minimise)
         if math.isnan(value):
             continue
         if best is None or value < best[0]:
@@ -194,18 +231,15 @@ def _table(header: Sequence[str], lines: Iterable[Sequence[str]]) -> list[str]:
     return out
 
 
-def _completed_everywhere(s: Setting, conditions: Sequence[str]) -> bool:
-    return all(s.by_condition.get(c, {}).get("completed", 0.0) >= 1.0 for c in conditions)
-
-
 def summary_text(
     campaign: Campaign, result: CampaignRun, all_settings: Sequence[Setting], machine: str
 ) -> tuple[str, list[tuple[CompareRow, Setting | None]]]:
     """The markdown summary, and the comparison rows' selected settings."""
-    conditions = conditions_of(campaign)
+    rank = ranking(campaign)
     report = campaign.spec.report
     unique = campaign.unique_runs
     statuses = [result.rows.get(s.key, {}).get("status") for s in unique]
+    complete = "completed every mission and " if rank.require_complete else ""
     lines = [
         f"# Campaign {campaign.path.name}",
         "",
@@ -214,56 +248,61 @@ def summary_text(
         f"This session ran {result.ran} in {result.wall_s:.0f} s on {result.engine}.",
         f"Machine: {machine}.",
         "",
-        f"Settings are ranked by their worst case over {', '.join(conditions)} "
-        "(each the mean over its seeds).",
+        "Each metric is the mean over seeds; a setting's value is its worst case: overshoot "
+        f"and settling over {', '.join(rank.ranked)}; disturbance peak and recovery over "
+        f"{', '.join(rank.disturbed) or 'no scenario'}; everything else over every scenario. "
+        f"Only settings that {complete}had no failed run take part.",
         "",
     ]
-    picks = [(row, select(row, all_settings, conditions)) for row in report.compare]
+    picks = [(row, select(row, all_settings, rank)) for row in report.compare]
     if picks:
         lines += ["## Comparison", ""]
         for row, pick in picks:
             bounds = ", ".join(f"{m} ≤ {v:g}" for m, v in row.subject_to.items())
             rule = f"least {row.minimise}" + (f" with {bounds}" if bounds else "")
             found = pick.label if pick is not None else "no setting meets the bounds"
-            lines.append(f"- **{row.label}**: {row.study}, {rule}: `{found}`")
+            lines.append(f"- **{row.label}** ({row.study}, {rule}): `{found}`")
         lines.append("")
-        header = ["row", "condition", *(h for _, h, _ in COMPARE_COLUMNS)]
+        header = ["row", "scenario", *(h for _, h, _ in COMPARE_COLUMNS)]
         cells = []
         for row, pick in picks:
             if pick is None:
                 continue
-            for condition in conditions:
+            for condition in rank.every:
                 figures = pick.by_condition.get(condition)
-                if figures is None:
-                    continue
-                cells.append(
-                    [row.label, condition] + [_fmt(figures[m], d) for m, _, d in COMPARE_COLUMNS]
-                )
+                if figures is not None:
+                    cells.append(
+                        [row.label, condition]
+                        + [_fmt(figures[m], d) for m, _, d in COMPARE_COLUMNS]
+                    )
         lines += [*_table(header, cells), ""]
-    ranked = [s for s in all_settings if s.ranked(conditions)]
-    complete = [s for s in ranked if _completed_everywhere(s, conditions)]
+    eligible = [s for s in all_settings if rank.eligible(s)]
     lines += ["## Best setting per objective", ""]
     best_cells = []
     for objective in OBJECTIVES:
-        values = [(s.rank(objective, conditions), s) for s in complete]
+        values = [(rank.value(s, objective), s) for s in eligible]
         values = [(v, s) for v, s in values if not math.isnan(v)]
-        if not values:
-            continue
-        value, s = min(values, key=lambda pair: pair[0])
-        best_cells.append([objective, _fmt(value, 3), s.study, f"`{s.label}`"])
+        if values:
+            value, s = min(values, key=lambda pair: pair[0])
+            best_cells.append([objective, _fmt(value, 3), s.study, f"`{s.label}`"])
     lines += [*_table(["objective (worst case)", "value", "study", "setting"], best_cells), ""]
-    points = [(s.rank(PARETO_X, conditions), s.rank(PARETO_Y, conditions)) for s in ranked]
+    points = [(rank.value(s, PARETO_X), rank.value(s, PARETO_Y)) for s in eligible]
     front = pareto_front(points)
     lines += [
         "## Pareto front: overshoot against settling time",
         "",
-        f"{len(front)} of {len(ranked)} ranked settings.",
+        f"{len(front)} of {len(eligible)} eligible settings ({len(all_settings)} in all).",
         "",
     ]
     lines += _table(
         ["settle Σ s", "overshoot m", "study", "setting"],
         [
-            [_fmt(points[i][0], 1), _fmt(points[i][1], 3), ranked[i].study, f"`{ranked[i].label}`"]
+            [
+                _fmt(points[i][0], 1),
+                _fmt(points[i][1], 3),
+                eligible[i].study,
+                f"`{eligible[i].label}`",
+            ]
             for i in front
         ],
     )
@@ -285,25 +324,24 @@ def summary_text(
 
 def pareto_figure(
     all_settings: Sequence[Setting],
-    conditions: Sequence[str],
+    rank: Ranking,
     picks: Sequence[tuple[CompareRow, Setting | None]],
     path: Path,
 ) -> None:
-    """Overshoot against settling of every ranked setting, by study, the front as a line."""
+    """Overshoot against settling of every eligible setting, by study, the front as a line."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
     from matplotlib.figure import Figure  # noqa: PLC0415
 
-    ranked = [s for s in all_settings if s.ranked(conditions)]
-    points = [(s.rank(PARETO_X, conditions), s.rank(PARETO_Y, conditions)) for s in ranked]
+    eligible = [s for s in all_settings if rank.eligible(s)]
+    points = [(rank.value(s, PARETO_X), rank.value(s, PARETO_Y)) for s in eligible]
     fig = Figure(figsize=(9.0, 6.0), dpi=FIGURE_DPI, layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    studies = list(dict.fromkeys(s.study for s in ranked))
-    for study in studies:
+    for study in dict.fromkeys(s.study for s in eligible):
         xy = np.array(
             [
                 p
-                for p, s in zip(points, ranked, strict=True)
+                for p, s in zip(points, eligible, strict=True)
                 if s.study == study and all(map(math.isfinite, p))
             ]
         )
@@ -314,14 +352,15 @@ def pareto_figure(
         xy = np.array([points[i] for i in front])
         ax.step(xy[:, 0], xy[:, 1], where="post", color="black", lw=1.0, label="Pareto front")
     for row, pick in picks:
-        if pick is None or pick not in ranked:
+        if pick is None or pick not in eligible:
             continue
-        x, y = points[ranked.index(pick)]
+        x, y = points[eligible.index(pick)]
         if math.isfinite(x) and math.isfinite(y):
             ax.annotate(row.label, (x, y), xytext=(6, 6), textcoords="offset points", fontsize=8)
             ax.scatter([x], [y], s=60, facecolors="none", edgecolors="black")
-    ax.set_xlabel("settling time, sum over set-points, worst case (s)")
-    ax.set_ylabel("overshoot, largest over set-points, worst case (m)")
+    where = ", ".join(rank.ranked)
+    ax.set_xlabel(f"settling time, sum over set-points, worst of {where} (s)")
+    ax.set_ylabel(f"overshoot, largest over set-points, worst of {where} (m)")
     ax.grid(True, color="0.9")
     ax.legend(fontsize="small")
     fig.savefig(path, format="png")
@@ -379,7 +418,7 @@ def write_report(campaign: Campaign, result: CampaignRun, out_dir: Path, machine
     all_settings = settings(campaign, result.rows)
     text, picks = summary_text(campaign, result, all_settings, machine)
     write_atomic(out_dir / "summary.md", text.encode("utf-8"))
-    pareto_figure(all_settings, conditions_of(campaign), picks, out_dir / "pareto.png")
+    pareto_figure(all_settings, ranking(campaign), picks, out_dir / "pareto.png")
     for scenario in campaign.spec.report.traces:
         traces_figure(picks, scenario, out_dir / f"traces_{scenario}.png")
     return text

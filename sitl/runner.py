@@ -53,7 +53,9 @@ def build_controller(spec: RunSpec) -> tuple[SampleController, str]:
         if spec.dob is not None
         else None
     )
-    mpc = Controller(spec.design, tuning, spec.design.limits, disturbance=dob)
+    mpc = Controller(
+        spec.design, tuning, spec.design.limits, spec.design.controller.solver, disturbance=dob
+    )
     label = f"Np={tuning.np} Nc={tuning.nc} r_w={tuning.r_w:g} r_o={tuning.r_o:g}"
     if spec.dob is not None:
         label += f" dob={spec.dob.force_noise_n:g}"
@@ -91,6 +93,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
             spec.plant.simulator.buoyancy_steps,
             outcome.complete,
             spec.design.failsafe.saturation_timeout_s,
+            spec.solve_budget_s,
         )
         row |= metrics
         row["status"] = STATUS_OK if outcome.complete else STATUS_INCOMPLETE

@@ -20,12 +20,13 @@ from sitl.campaign import (
     Engine,
     Progress,
     Row,
+    _exclusive,
     dask_engine,
     run_campaign,
 )
 from sitl.campaign_spec import CompareRow, RunSpec, load_campaign
 from sitl.metrics import disturbance_metrics, limit_metrics, run_metrics
-from sitl.report import Setting, pareto_front, select
+from sitl.report import Ranking, Setting, pareto_front, select
 from sitl.runner import STATUS_ERROR, STATUS_OK, execute
 from tests.test_campaign_spec import TINY_RUNS, write_campaign
 
@@ -87,6 +88,8 @@ def test_resume_runs_only_what_is_missing_and_drops_a_partial_line(tmp_path: Pat
         stream.write("deadbeefdeadbeef,paper,aggr")  # killed in the middle of a write
     with pytest.raises(CampaignError, match="--resume"):
         _run(tmp_path, Serial())
+    with _exclusive(tmp_path / "out"), pytest.raises(CampaignError, match="another sweep"):
+        _run(tmp_path, Serial(), resume=True)
     resumed = Serial()
     campaign, result, out = _run(tmp_path, resumed, resume=True)
     assert not set(resumed.keys) & set(interrupted.keys), "finished runs are not redone"
@@ -157,15 +160,22 @@ def test_pareto_front_keeps_the_points_nothing_beats_in_both() -> None:
 
 
 def test_a_comparison_row_takes_the_best_setting_within_its_bounds() -> None:
-    def setting(label: str, settle: float, clip: float) -> Setting:
-        figures = {"settle_total_s": settle, "clip_max_share": clip}
-        return Setting("pid", label, {"tank": figures}, {"tank": 0}, {})
+    def setting(label: str, settle: float, clip: float, clip_lighter: float) -> Setting:
+        tank = {"settle_total_s": settle, "clip_max_share": clip, "completed": 1.0}
+        lighter = {"settle_total_s": math.nan, "clip_max_share": clip_lighter, "completed": 1.0}
+        return Setting("pid", label, {"tank": tank, "lighter": lighter}, {}, {})
 
-    candidates = [setting("fast", 20.0, 0.1), setting("gentle", 40.0, 0.0)]
-    assert select(CompareRow("any", "pid"), candidates, ["tank"]) is candidates[0]
+    candidates = [
+        setting("fast", 20.0, 0.1, 0.1),
+        setting("gentle", 40.0, 0.0, 0.0),
+        setting("clips when lighter", 30.0, 0.0, 0.2),
+    ]
+    rank = Ranking(("tank",), ("lighter",), ("tank", "lighter"), require_complete=True)
+    assert select(CompareRow("any", "pid"), candidates, rank) is candidates[0]
     bounded = CompareRow("within", "pid", subject_to={"clip_max_share": 0.0})
-    assert select(bounded, candidates, ["tank"]) is candidates[1]
-    assert select(CompareRow("x", "mpc"), candidates, ["tank"]) is None
+    # clip_max_share is ranked over every scenario, settling over the undisturbed one only.
+    assert select(bounded, candidates, rank) is candidates[1]
+    assert select(CompareRow("x", "mpc"), candidates, rank) is None
 
 
 def _samples(depths: Sequence[float], u: float = 2.0, rpm: float = 600.0) -> list[Sample]:

@@ -19,6 +19,7 @@ SHORT_MISSION = "setpoints:\n  - {depth_m: 1.0, hold_s: 5.0, band_m: 0.2}\n"
 TINY = f"""\
 config: {CONFIG_PATH}
 max_duration_s: 40.0
+solver_time_limit_s: 1.0
 scenarios:
   dive:
     mission: short.yaml
@@ -70,6 +71,7 @@ MPC_STUDY = "  - {name: s, controller: mpc, tunings: [aggressive], scenarios: [a
 HEAD = f"""\
 config: {CONFIG_PATH}
 max_duration_s: 40.0
+solver_time_limit_s: 1.0
 scenarios:
   a: {{mission: short.yaml}}
   b: {{mission: short.yaml, buoyancy_steps: [{{time_s: 10.0, change_n: 2.0}}]}}
@@ -216,6 +218,6 @@ def test_a_missing_mission_is_named_and_the_cli_exits_2(
     out = tmp_path / "out"
     assert cli.main(["sweep", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert f"{path}:5: scenarios.dive.mission: the mission is bad" in err
+    assert f"{path}:6: scenarios.dive.mission: the mission is bad" in err
     assert "nowhere.yaml" in err and "Traceback" not in err
     assert not out.exists(), "nothing runs on a bad campaign"
