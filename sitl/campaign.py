@@ -43,7 +43,7 @@ from autopilot.atomic import write_atomic
 from autopilot.errors import AutopilotError, ConfigError
 from sitl.campaign_spec import KNOBS, Campaign, RunSpec, load_campaign
 from sitl.metrics import metric_columns
-from sitl.runner import STATUS_ERROR, STATUS_INCOMPLETE, STATUS_OK, execute
+from sitl.runner import STATUS_ERROR, STATUS_INCOMPLETE, STATUS_OK, code_digest, execute
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +52,7 @@ LOCK_NAME = ".sweep.lock"
 DEFAULT_OUT_ROOT = Path("runs") / "campaigns"
 IDENTITY_COLUMNS = (
     "key",
+    "code",
     "study",
     "setting",
     "scenario",
@@ -324,7 +325,13 @@ def _run_locked(
     progress = Progress(len(unique), already, stream if stream is not None else sys.stderr)
     started = time.perf_counter()
     with results:
+        code = code_digest()
         for result in engine(todo) if todo else iter(()):
+            if result.get("code") not in ("", code):
+                raise CampaignError(
+                    f"a worker runs other code ({result['code']}, here {code}): install the "
+                    "same version of this package on every worker"
+                )
             row = row_for(by_key[result["key"]], result)
             results.append(row)
             done[row["key"]] = row

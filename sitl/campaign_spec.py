@@ -10,8 +10,9 @@ Every run is resolved here, in the parent process, into a :class:`RunSpec`: the 
 controller is designed on (the vehicle config, with the tuning and limit knobs) and the config
 the SITL vehicle flies (the same, plus noise, seed, mismatch and buoyancy steps). Its ``key`` is
 a hash of everything that decides the run's outcome — both configs, controller settings, mission,
-duration and :data:`sitl.metrics.METRICS_VERSION` — and of nothing else, so a renamed study or
-a reordered grid reuses finished runs, and an edited config does not.
+duration and the source of the modules that fly and measure it
+(:func:`sitl.runner.code_digest`) — and of nothing else, so a renamed study or a reordered grid
+reuses finished runs, and an edited config or controller does not.
 
 A bad file raises :class:`autopilot.errors.ConfigError` naming the file, line, key and reason.
 """
@@ -37,7 +38,6 @@ from autopilot.core.pid import PidGains, PidParams
 from autopilot.errors import ConfigError
 from autopilot.missionfile import load_yaml_mission
 from autopilot.typedyaml import Invalid, dump_dataclass, load_yaml_dataclass
-from sitl.metrics import METRICS_VERSION
 
 CONTROLLERS = ("mpc", "pid")
 KEY_HEX_DIGITS = 16
@@ -233,7 +233,10 @@ class CompareRow:
     """Only the setting of this label (for example a named tuning)."""
     minimise: str = field(default="settle_total_s", metadata={"choices": METRIC_CHOICES})
     subject_to: dict[str, float] = field(default_factory=dict, metadata={"allow_empty": True})
-    """Metric → largest allowed value, in every scenario the setting flew."""
+    """Metric → largest allowed value (of its rank value; see sitl/report.py)."""
+    judged_on: tuple[str, ...] = field(default=(), metadata={"allow_empty": True})
+    """Judge this row's bounds, completion and failures on these scenarios only (default: the
+    report's rules); the table still shows the chosen setting in every scenario."""
 
     def validate(self) -> None:
         for name in self.subject_to:
@@ -284,6 +287,10 @@ class CampaignFile:
         for j, row in enumerate(self.report.compare):
             if row.study not in names:
                 raise Invalid(f"report.compare.{j}.study", _unknown(row.study, names))
+            for k, scenario in enumerate(row.judged_on):
+                if scenario not in self.scenarios:
+                    where = f"report.compare.{j}.judged_on.{k}"
+                    raise Invalid(where, _unknown(scenario, self.scenarios))
 
 
 def _unknown(name: str, defined: Mapping[str, Any] | list[str]) -> str:
@@ -500,7 +507,10 @@ def run_key(parts: Mapping[str, Any]) -> str:
 
 
 def _runs(
-    spec: CampaignFile, config: VehicleConfig, missions: Mapping[str, tuple[MissionItem, ...]]
+    spec: CampaignFile,
+    config: VehicleConfig,
+    missions: Mapping[str, tuple[MissionItem, ...]],
+    code: str,
 ) -> Iterator[RunSpec]:
     for study in spec.studies:
         tunings: tuple[str | None, ...] = study.tunings or (None,)
@@ -525,7 +535,7 @@ def _runs(
             knobs = _resolved_knobs(tuning_name, tuning, pid, dob, plant, point)
             key = run_key(
                 {
-                    "metrics": METRICS_VERSION,
+                    "code": code,
                     "controller": study.controller,
                     "design": dump_dataclass(design),
                     "plant": dump_dataclass(plant),
@@ -590,4 +600,7 @@ def load_campaign(path: str | Path) -> Campaign:
                 where, f"item {index} rejected (MAV_MISSION_RESULT {result}), floor {floor_m} m"
             )
         missions[name] = items
-    return Campaign(file, spec, config, missions, tuple(_runs(spec, config, missions)))
+    from sitl.runner import code_digest  # noqa: PLC0415 - runner imports this module
+
+    runs = tuple(_runs(spec, config, missions, code_digest()))
+    return Campaign(file, spec, config, missions, runs)

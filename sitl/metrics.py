@@ -65,8 +65,6 @@ from autopilot.core.pid import CLIP_MAX, CLIP_MIN, RATE
 from autopilot.runlog import Sample
 from autopilot.summary import LIMIT_TOL_N, TIME_TOL_S, limit_share, summarise
 
-METRICS_VERSION = 1
-"""Part of every run key: a change to what a metric means must not reuse old rows."""
 VIOLATION_TOL_N = LIMIT_TOL_N
 SOLVED = "solved"
 SATURATION_TOL_N = 1e-6

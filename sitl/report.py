@@ -16,7 +16,8 @@ Definitions (also in ``docs/campaigns.md``):
 * **Pareto front**: the eligible settings that no other beats in both overshoot
   (``overshoot_max_m``) and settling (``settle_total_s``) rank values;
 * a **comparison row** is the eligible setting of its study (and ``setting``, if given) with the
-  smallest rank value of ``minimise`` whose rank values meet the ``subject_to`` bounds.
+  smallest rank value of ``minimise`` whose rank values meet the ``subject_to`` bounds; with
+  ``judged_on``, all of this (eligibility, bounds, ranking) on those scenarios only.
 
 Writes ``summary.md`` (returned as text), ``pareto.png`` and, for ``report.traces``,
 ``traces_<scenario>.png`` (depth and rear thrust of each comparison row, first seed, flown
@@ -112,6 +113,20 @@ class Ranking:
     """Every condition with buoyancy steps."""
     every: tuple[str, ...]
     require_complete: bool
+    scenario_of: dict[str, str]
+    """Condition → its scenario."""
+
+    def restrict(self, scenarios: Iterable[str]) -> Ranking:
+        """The same rules on the conditions of these scenarios only."""
+        keep = set(scenarios)
+
+        def only(conditions: tuple[str, ...]) -> tuple[str, ...]:
+            return tuple(c for c in conditions if self.scenario_of[c] in keep)
+
+        ranked = only(self.ranked) or only(self.every)
+        return Ranking(
+            ranked, only(self.disturbed), only(self.every), self.require_complete, self.scenario_of
+        )
 
     def conditions(self, metric: str) -> tuple[str, ...]:
         """The conditions whose worst case is the metric's rank value."""
@@ -123,11 +138,12 @@ class Ranking:
         return s.worst(metric, self.conditions(metric))
 
     def eligible(self, s: Setting) -> bool:
-        if any(s.errors.get(c, 0) for c in self.every) or not s.by_condition:
+        flown = [c for c in self.every if c in s.by_condition]
+        if not flown or any(s.errors.get(c, 0) for c in flown):
             return False
-        if not self.require_complete:
-            return True
-        return all(f["completed"] >= 1.0 for f in s.by_condition.values())
+        return not self.require_complete or all(
+            s.by_condition[c]["completed"] >= 1.0 for c in flown
+        )
 
     def meets(self, s: Setting, bounds: Mapping[str, float]) -> bool:
         return all(self.value(s, m) <= bound for m, bound in bounds.items())
@@ -170,14 +186,20 @@ def ranking(campaign: Campaign) -> Ranking:
     every: dict[str, None] = {}
     ranked: dict[str, None] = {}
     disturbed: dict[str, None] = {}
+    scenario_of: dict[str, str] = {}
     for spec in campaign.runs:
         every.setdefault(spec.condition)
+        scenario_of[spec.condition] = spec.scenario
         if spec.scenario in wanted:
             ranked.setdefault(spec.condition)
         if spec.plant.simulator.buoyancy_steps:
             disturbed.setdefault(spec.condition)
     return Ranking(
-        tuple(ranked), tuple(disturbed), tuple(every), campaign.spec.report.require_complete
+        tuple(ranked),
+        tuple(disturbed),
+        tuple(every),
+        campaign.spec.report.require_complete,
+        scenario_of,
     )
 
 
@@ -199,6 +221,8 @@ def pareto_front(points: Sequence[tuple[float, float]]) -> list[int]:
 
 def select(row: CompareRow, candidates: Sequence[Setting], rank: Ranking) -> Setting | None:
     """The comparison row's setting, or None when no eligible setting meets its bounds."""
+    if row.judged_on:
+        rank = rank.restrict(row.judged_on)
     best: tuple[float, int] | None = None
     for index, s in enumerate(candidates):
         if s.study != row.study or (row.setting is not None and s.label != row.setting):
@@ -260,6 +284,8 @@ def summary_text(
         for row, pick in picks:
             bounds = ", ".join(f"{m} ≤ {v:g}" for m, v in row.subject_to.items())
             rule = f"least {row.minimise}" + (f" with {bounds}" if bounds else "")
+            if row.judged_on:
+                rule += f", judged on {', '.join(row.judged_on)} only"
             found = pick.label if pick is not None else "no setting meets the bounds"
             lines.append(f"- **{row.label}** ({row.study}, {rule}): `{found}`")
         lines.append("")

@@ -5,14 +5,22 @@ that fails (a tuning with Nc > Np, a solver that cannot be set up, a bug) comes 
 with ``status`` ``error`` and the exception's type and message in ``error``, so one bad run
 does not stop a campaign. ``status`` is otherwise ``ok`` (the mission completed) or
 ``incomplete`` (it did not within the campaign's ``max_duration_s``).
+
+:func:`code_digest` hashes the source of every module that decides a run's outcome; it is
+part of each run's key, and each row says which code flew it, so that a resumed campaign never
+mixes rows of two versions of the controller, the simulator or the metrics, and a Dask worker
+with other code installed is caught.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import time
+from pathlib import Path
 from typing import Any
 
-from autopilot.config import Tuning
+from autopilot.config import Limits, Tuning
 from autopilot.core.controller import Controller
 from autopilot.core.disturbance import DisturbanceFeedforward
 from autopilot.core.mission import setpoints
@@ -28,18 +36,43 @@ STATUS_OK = "ok"
 STATUS_INCOMPLETE = "incomplete"
 STATUS_ERROR = "error"
 MAX_ERROR_CHARS = 300
+CODE_HEX_DIGITS = 12
+ROOT = Path(__file__).resolve().parent.parent
+RUN_MODULES = (
+    "autopilot/core/*.py",
+    "autopilot/config.py",
+    "autopilot/runlog.py",
+    "autopilot/summary.py",
+    "sitl/metrics.py",
+    "sitl/runner.py",
+    "sitl/sensors.py",
+    "sitl/simulate.py",
+    "sitl/vehicle.py",
+)
+"""The source that decides what a run does and what its row says (globs relative to ROOT)."""
 
 
-def _checked(tuning: Tuning) -> Tuning:
+@functools.cache
+def code_digest() -> str:
+    """SHA-256 over the paths and bytes of :data:`RUN_MODULES`, first 12 hex digits."""
+    digest = hashlib.sha256()
+    for path in sorted(p for pattern in RUN_MODULES for p in ROOT.glob(pattern)):
+        digest.update(path.relative_to(ROOT).as_posix().encode("utf-8") + b"\0")
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:CODE_HEX_DIGITS]
+
+
+def _checked(what: str, value: Tuning | Limits) -> None:
+    """The loader's cross-field checks, which a campaign's knobs bypass."""
     try:
-        tuning.validate()
+        value.validate()
     except Invalid as exc:
-        raise ModelError(f"tuning {exc.key}: {exc.reason}") from None
-    return tuning
+        raise ModelError(f"{what} {exc.key}: {exc.reason}") from None
 
 
 def build_controller(spec: RunSpec) -> tuple[SampleController, str]:
     """The controller of a run, designed on ``spec.design``, and its run-log label."""
+    _checked("limits", spec.design.limits)
     if spec.controller == "pid":
         if spec.pid is None:
             raise ModelError("a pid run needs PID settings")
@@ -47,7 +80,8 @@ def build_controller(spec: RunSpec) -> tuple[SampleController, str]:
         return pid, pid.label
     if spec.tuning is None:
         raise ModelError("an mpc run needs a tuning")
-    tuning = _checked(spec.tuning)
+    tuning = spec.tuning
+    _checked("tuning", tuning)
     dob = (
         DisturbanceFeedforward(spec.design.vehicle, spec.design.controller.sample_time_s, spec.dob)
         if spec.dob is not None
@@ -83,8 +117,9 @@ def fly(spec: RunSpec, timed: bool = False) -> tuple[list[Sample], RunOutcome]:
 def execute(spec: RunSpec) -> dict[str, Any]:
     """The results row of one run: identity, status, error text, wall time and metrics."""
     started = time.perf_counter()
-    row: dict[str, Any] = {"key": spec.key, "status": STATUS_ERROR, "error": ""}
+    row: dict[str, Any] = {"key": spec.key, "status": STATUS_ERROR, "error": "", "code": ""}
     try:
+        row["code"] = code_digest()
         samples, outcome = fly(spec, timed=True)
         metrics = run_metrics(
             samples,

@@ -170,12 +170,19 @@ def test_a_comparison_row_takes_the_best_setting_within_its_bounds() -> None:
         setting("gentle", 40.0, 0.0, 0.0),
         setting("clips when lighter", 30.0, 0.0, 0.2),
     ]
-    rank = Ranking(("tank",), ("lighter",), ("tank", "lighter"), require_complete=True)
+    scenario_of = {"tank": "tank", "lighter": "lighter"}
+    rank = Ranking(("tank",), ("lighter",), ("tank", "lighter"), True, scenario_of)
     assert select(CompareRow("any", "pid"), candidates, rank) is candidates[0]
     bounded = CompareRow("within", "pid", subject_to={"clip_max_share": 0.0})
     # clip_max_share is ranked over every scenario, settling over the undisturbed one only.
     assert select(bounded, candidates, rank) is candidates[1]
     assert select(CompareRow("x", "mpc"), candidates, rank) is None
+    on_tank = CompareRow(
+        "tank only", "pid", subject_to={"clip_max_share": 0.0}, judged_on=("tank",)
+    )
+    assert select(on_tank, candidates, rank) is candidates[2], (
+        "its clipping when lighter is ignored"
+    )
 
 
 def _samples(depths: Sequence[float], u: float = 2.0, rpm: float = 600.0) -> list[Sample]:

@@ -11,7 +11,7 @@ import pytest
 
 from autopilot.errors import ConfigError
 from sitl import cli
-from sitl.campaign_spec import load_campaign
+from sitl.campaign_spec import KNOBS, load_campaign
 from tests.conftest import CONFIG_PATH
 
 SHORT_MISSION = "setpoints:\n  - {depth_m: 1.0, hold_s: 5.0, band_m: 0.2}\n"
@@ -221,3 +221,8 @@ def test_a_missing_mission_is_named_and_the_cli_exits_2(
     assert f"{path}:6: scenarios.dive.mission: the mission is bad" in err
     assert "nowhere.yaml" in err and "Traceback" not in err
     assert not out.exists(), "nothing runs on a bad campaign"
+
+
+def test_every_knob_is_documented() -> None:
+    docs = (Path(__file__).resolve().parent.parent / "docs" / "campaigns.md").read_text("utf-8")
+    assert all(f"`{name}`" in docs for name in KNOBS)

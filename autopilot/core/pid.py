@@ -22,9 +22,10 @@ Per sample k, with e_z = z_ref − z and e_θ = θ_ref − θ:
 * anti-windup in the two classic ways (Åström and Hägglund): conditional integration, the
   integrator runs only while |e| ≤ ``integral_zone`` (a 2 m step would otherwise wind it up
   while the vehicle travels, unsaturated, and the hold after it would pay it back for a
-  minute), and back-calculation against the limits, I ← I + h·(k_i e + (v − w)/T_t), where w is
-  the demand and v what the applied thrusts achieve, with T_t = √(T_i T_d), or T_i when there is
-  no derivative term. With k_i = 0 the integrator stays at zero.
+  minute), and inside the zone back-calculation against the limits,
+  I ← I + h·(k_i e + (v − w)/T_t), where w is the demand and v what the applied thrusts achieve,
+  with T_t = √(T_i T_d), or T_i when there is no derivative term. Outside the zone I is frozen.
+  With k_i = 0 the integrator stays at zero.
 
 Each sample reports how it was limited in ``plan.status``: ``pid`` when the demand was applied
 as is, otherwise ``pid`` followed by ``+clip_max``, ``+clip_min`` and ``+rate`` for an
@@ -177,9 +178,11 @@ class PidController:
         if np.any(u != clipped):
             status += RATE
         achieved = self.unmix(u)
+        # Outside its zone the integrator is frozen, back-calculation included: left running
+        # there, it ratchets on the noise the lower limit clips and cancels the P term.
         inside = np.abs(error) <= self._zone
-        windup = self._back * (achieved - demand)
-        integral = state.integral + np.where(inside, self.h_s * self._ki * error, 0.0) + windup
+        change = self.h_s * self._ki * error + self._back * (achieved - demand)
+        integral = state.integral + np.where(inside, change, 0.0)
         du = u - state.u_n
         plan = Plan(True, status, du, None, 0, 0.0)
         result = StepResult(plan, du, u, self.thrust_map.rpm_pair(u), False, False)

@@ -1,25 +1,25 @@
 # The paper's three tunings (Table 2), the best tuning a random search finds, and the PID
 # baseline the Delphin2 flew before MPC, tuned by a grid, all on the paper's tank test
-# (section 4: 1 m, 3 m, 2 m, each held within +-0.2 m for 60 s) with and without buoyancy
-# steps during the first hold. Run it with
+# (section 4: 1 m, 3 m, 2 m, each held within +-0.2 m for 60 s) with and without a buoyancy
+# step during the first hold. Run it with
 #
 #   autopilot-sitl sweep configs/campaigns/paper_vs_pid.yaml
 #
-# Every setting flies every scenario with two noise seeds; settings are ranked by their worst
-# scenario (each the mean of its seeds). See docs/campaigns.md for what each key means.
+# Every setting flies every scenario with two noise seeds. See docs/campaigns.md for what each
+# key means and how the summary ranks; disturbance.yaml has the harder steps (-2 N, -10 N).
 config: ../delphin2.yaml
-max_duration_s: 900.0
-solver_time_limit_s: 1.0      # not the vehicle's 0.02 s: a run must not depend on the load (docs/campaigns.md)
+max_duration_s: 600.0          # the tank test takes 230-300 s when it goes well
+solver_time_limit_s: 1.0       # not the vehicle's 0.02 s: a run must not depend on the load
 
 scenarios:
   tank:                        # the paper's test, B - W = 4 N throughout
     mission: ../missions/tank_test.yaml
-  tank_lighter:                # 10 N lighter at 50 s (in the 1 m hold): B - W = 14 N,
-    mission: ../missions/tank_test.yaml           # still inside the 1.5-18.9 N hover range
+  tank_lighter:                # 10 N lighter at 50 s, in the 1 m hold: B - W = 14 N, inside
+    mission: ../missions/tank_test.yaml           # the 1.49-18.9 N a hover can hold
     buoyancy_steps: [{time_s: 50.0, change_n: 10.0}]
-  tank_heavier:                # 2 N heavier at 50 s: B - W = 2 N, hover thrust 0.94/1.06 N,
-    mission: ../missions/tank_test.yaml           # just above the 0.7 N floor
-    buoyancy_steps: [{time_s: 50.0, change_n: -2.0}]
+  tank_heavier:                # 1 N heavier at 50 s: B - W = 3 N, hover at 1.41/1.59 N
+    mission: ../missions/tank_test.yaml
+    buoyancy_steps: [{time_s: 50.0, change_n: -1.0}]
 
 studies:
   - name: paper                # Table 2 as printed (r_w = 8 for the conservative set)
@@ -35,7 +35,7 @@ studies:
     grid: {seed: [1, 2]}
     random:
       count: 48
-      seed: 2013               # the year of the paper; any fixed seed gives the same points
+      seed: 2013               # the year of the paper; the same seed gives the same points
       ranges:
         np: {low: 20, high: 150}
         nc: {low: 2, high: 16}
@@ -48,11 +48,11 @@ studies:
     scenarios: [tank, tank_lighter, tank_heavier]
     grid:
       kp_depth: [5.0, 10.0, 20.0, 40.0, 80.0]      # N/m
-      ki_depth: [0.0, 1.0]                         # N/(m s)
-      kd_depth: [50.0, 100.0, 200.0, 400.0]        # N s/m
-      zone_depth_m: [0.3]
-      d_filter_s: [0.5, 1.0]
-      kp_pitch: [60.0]                             # N m/rad: about 1 rad/s with z_g W
+      ki_depth: [0.0, 1.0, 3.0]                    # N/(m s)
+      kd_depth: [50.0, 100.0, 200.0]               # N s/m
+      zone_depth_m: [0.3, 1.0]                     # integrate only this close to the set-point
+      d_filter_s: [1.0]            # a first sweep had 0.5 s too: more rate limiting, no faster
+      kp_pitch: [60.0]             # N m/rad: about 1 rad/s with the z_g W restoring moment
       ki_pitch: [5.0]
       kd_pitch: [60.0]
       zone_pitch_rad: [0.05]
@@ -67,15 +67,13 @@ report:
     - {label: aggressive, study: paper, setting: aggressive}
     - {label: balanced, study: paper, setting: balanced}
     - {label: conservative, study: paper, setting: conservative}
-    - label: best MPC found    # fastest settling within 0.2 m overshoot and 5 cm hold error
+    - label: best MPC found    # fastest settling within 0.2 m overshoot and a 5 cm hold error
       study: search
-      minimise: settle_total_s
       subject_to: {overshoot_max_m: 0.2, ss_error_max_m: 0.05}
-    - label: PID fastest       # the same bounds, limits applied after the fact
+    - label: PID fastest       # the same bounds; its limits are applied after the fact
       study: pid
-      minimise: settle_total_s
       subject_to: {overshoot_max_m: 0.2, ss_error_max_m: 0.05}
-    - label: PID within limits # and never asks for more than 10 N, nor beyond ±2 N/sample
-      study: pid               # on more than 1 % of samples (the start-up slew from rest)
-      minimise: settle_total_s
-      subject_to: {overshoot_max_m: 0.2, ss_error_max_m: 0.05, clip_max_share: 0.0, rate_share: 0.01}
+    - label: PID within limits # tuned on the paper's test never to ask beyond 10 N, nor beyond
+      study: pid               # 2 N/sample on more than 1 % of samples (the slew up from rest)
+      subject_to: {clip_max_share: 0.0, rate_share: 0.01}
+      judged_on: [tank]
