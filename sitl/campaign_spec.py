@@ -245,6 +245,22 @@ class CompareRow:
 
 
 @dataclass(frozen=True)
+class Overlay:
+    """A before/after figure: pairs of comparison rows flying one scenario, over a window."""
+
+    name: str
+    scenario: str
+    pairs: tuple[tuple[str, str], ...]
+    """(before, after) labels of comparison rows; before dashed, after solid."""
+    start_s: float = field(metadata={"ge": 0.0})
+    end_s: float = field(metadata={"gt": 0.0})
+
+    def validate(self) -> None:
+        if self.end_s <= self.start_s:
+            raise Invalid("end_s", f"the window ends at {self.end_s} s, before it starts")
+
+
+@dataclass(frozen=True)
 class Report:
     """What the summary ranks and compares."""
 
@@ -254,7 +270,8 @@ class Report:
     traces: tuple[str, ...] = field(default=(), metadata={"allow_empty": True})
     """Scenarios whose time series are drawn for each comparison row (first seed)."""
     require_complete: bool = True
-    """Rank only settings that completed every mission (off where no setting can)."""
+    """Rank only settings that completed every counted mission (off where none can)."""
+    overlays: tuple[Overlay, ...] = field(default=(), metadata={"allow_empty": True})
 
 
 @dataclass(frozen=True)
@@ -291,6 +308,16 @@ class CampaignFile:
                 if scenario not in self.scenarios:
                     where = f"report.compare.{j}.judged_on.{k}"
                     raise Invalid(where, _unknown(scenario, self.scenarios))
+        labels = [row.label for row in self.report.compare]
+        for j, overlay in enumerate(self.report.overlays):
+            if overlay.scenario not in self.scenarios:
+                where = f"report.overlays.{j}.scenario"
+                raise Invalid(where, _unknown(overlay.scenario, self.scenarios))
+            for k, pair in enumerate(overlay.pairs):
+                for m, label in enumerate(pair):
+                    if label not in labels:
+                        where = f"report.overlays.{j}.pairs.{k}.{m}"
+                        raise Invalid(where, f"no comparison row is labelled {label!r}")
 
 
 def _unknown(name: str, defined: Mapping[str, Any] | list[str]) -> str:

@@ -5,23 +5,24 @@ Definitions (also in ``docs/campaigns.md``):
 * a **setting** is a study's controller with every knob that is not a scenario knob; a
   **condition** is a scenario with its non-seed scenario knobs (noise, mismatch);
 * per setting and condition every metric is the **mean over seeds**;
-* a setting's **rank value** of a metric is its **worst case** (the largest) over a set of
-  conditions that depends on the metric: for the step response (``overshoot_max_m``,
-  ``settle_total_s``) the conditions of ``report.scenarios`` (a buoyancy step in a hold would
-  count as overshoot or late settling); for the disturbance metrics (``dist_*``) every condition
-  with buoyancy steps (they do not apply elsewhere); for every other metric every condition;
+* the conditions of ``report.scenarios`` **count**; a setting's **rank value** of a metric is
+  its **worst case** (the largest) over the counted conditions that suit the metric: for the
+  step response (``overshoot_max_m``, ``settle_total_s``) those without buoyancy steps (a step
+  in a hold would count as overshoot or late settling), for the disturbance metrics
+  (``dist_*``) those with steps, for every other metric all of them;
 * a setting is **eligible** when none of its runs failed and, if ``report.require_complete``,
-  every one of its runs completed its mission;
+  it completed every counted mission;
 * **best per objective**: the eligible setting with the smallest rank value;
 * **Pareto front**: the eligible settings that no other beats in both overshoot
   (``overshoot_max_m``) and settling (``settle_total_s``) rank values;
 * a **comparison row** is the eligible setting of its study (and ``setting``, if given) with the
   smallest rank value of ``minimise`` whose rank values meet the ``subject_to`` bounds; with
-  ``judged_on``, all of this (eligibility, bounds, ranking) on those scenarios only.
+  ``judged_on``, those scenarios count for this row instead of ``report.scenarios``.
 
-Writes ``summary.md`` (returned as text), ``pareto.png`` and, for ``report.traces``,
-``traces_<scenario>.png`` (depth and rear thrust of each comparison row, first seed, flown
-again in-process: runs are deterministic but for their wall-clock timings).
+Writes ``summary.md`` (returned as text), ``pareto.png``, ``overlay_<name>.png`` for each
+``report.overlays`` and, for ``report.traces``,
+``traces_<scenario>.png`` (each comparison row's depth, thrust and moves, side by side, first
+seed, flown again in-process: runs are deterministic but for their wall-clock timings).
 """
 
 from __future__ import annotations
@@ -36,9 +37,10 @@ from typing import Any
 import numpy as np
 
 from autopilot.atomic import write_atomic
+from autopilot.core.mission import setpoints
 from autopilot.runlog import Sample
 from sitl.campaign import RESULTS_NAME, CampaignRun
-from sitl.campaign_spec import Campaign, CompareRow, RunSpec
+from sitl.campaign_spec import Campaign, CompareRow, Overlay, RunSpec
 from sitl.metrics import SUMMARY_METRICS
 from sitl.runner import STATUS_ERROR, fly
 
@@ -105,44 +107,55 @@ class Setting:
 
 @dataclass(frozen=True)
 class Ranking:
-    """Which conditions rank which metric, and which settings take part."""
+    """Which conditions rank which metric, and which settings take part.
 
-    ranked: tuple[str, ...]
-    """The conditions of ``report.scenarios``: they rank the step response."""
-    disturbed: tuple[str, ...]
-    """Every condition with buoyancy steps."""
+    ``counted`` are the conditions of ``report.scenarios``; among them the step response is
+    ranked on those without buoyancy steps (all of them, if each has steps), the disturbance
+    metrics on those with, everything else on all of them. ``every`` is every condition flown.
+    """
+
+    counted: tuple[str, ...]
     every: tuple[str, ...]
     require_complete: bool
     scenario_of: dict[str, str]
     """Condition → its scenario."""
+    disturbed_conditions: frozenset[str]
+    """The conditions with buoyancy steps."""
+
+    @property
+    def step(self) -> tuple[str, ...]:
+        calm = tuple(c for c in self.counted if c not in self.disturbed_conditions)
+        return calm or self.counted
+
+    @property
+    def disturbed(self) -> tuple[str, ...]:
+        return tuple(c for c in self.counted if c in self.disturbed_conditions)
 
     def restrict(self, scenarios: Iterable[str]) -> Ranking:
-        """The same rules on the conditions of these scenarios only."""
+        """The same rules, counting the conditions of these scenarios only."""
         keep = set(scenarios)
-
-        def only(conditions: tuple[str, ...]) -> tuple[str, ...]:
-            return tuple(c for c in conditions if self.scenario_of[c] in keep)
-
-        ranked = only(self.ranked) or only(self.every)
+        counted = tuple(c for c in self.every if self.scenario_of[c] in keep)
         return Ranking(
-            ranked, only(self.disturbed), only(self.every), self.require_complete, self.scenario_of
+            counted, self.every, self.require_complete, self.scenario_of, self.disturbed_conditions
         )
 
     def conditions(self, metric: str) -> tuple[str, ...]:
         """The conditions whose worst case is the metric's rank value."""
         if metric.startswith("dist_"):
             return self.disturbed
-        return self.ranked if metric in STEP_RESPONSE else self.every
+        return self.step if metric in STEP_RESPONSE else self.counted
 
     def value(self, s: Setting, metric: str) -> float:
         return s.worst(metric, self.conditions(metric))
 
     def eligible(self, s: Setting) -> bool:
+        """No failed run anywhere; with require_complete, every counted mission completed."""
         flown = [c for c in self.every if c in s.by_condition]
         if not flown or any(s.errors.get(c, 0) for c in flown):
             return False
-        return not self.require_complete or all(
-            s.by_condition[c]["completed"] >= 1.0 for c in flown
+        counted = [c for c in self.counted if c in s.by_condition]
+        return bool(counted) and (
+            not self.require_complete or all(s.by_condition[c]["completed"] >= 1.0 for c in counted)
         )
 
     def meets(self, s: Setting, bounds: Mapping[str, float]) -> bool:
@@ -184,22 +197,20 @@ def ranking(campaign: Campaign) -> Ranking:
     """The conditions of the campaign, in campaign order, sorted into what ranks what."""
     wanted = set(campaign.spec.report.scenarios)
     every: dict[str, None] = {}
-    ranked: dict[str, None] = {}
-    disturbed: dict[str, None] = {}
     scenario_of: dict[str, str] = {}
+    disturbed: set[str] = set()
     for spec in campaign.runs:
         every.setdefault(spec.condition)
         scenario_of[spec.condition] = spec.scenario
-        if spec.scenario in wanted:
-            ranked.setdefault(spec.condition)
         if spec.plant.simulator.buoyancy_steps:
-            disturbed.setdefault(spec.condition)
+            disturbed.add(spec.condition)
+    counted = tuple(c for c in every if scenario_of[c] in wanted)
     return Ranking(
-        tuple(ranked),
-        tuple(disturbed),
+        counted,
         tuple(every),
         campaign.spec.report.require_complete,
         scenario_of,
+        frozenset(disturbed),
     )
 
 
@@ -263,7 +274,7 @@ def summary_text(
     report = campaign.spec.report
     unique = campaign.unique_runs
     statuses = [result.rows.get(s.key, {}).get("status") for s in unique]
-    complete = "completed every mission and " if rank.require_complete else ""
+    complete = "completed those missions and " if rank.require_complete else ""
     lines = [
         f"# Campaign {campaign.path.name}",
         "",
@@ -273,9 +284,9 @@ def summary_text(
         f"Machine: {machine}.",
         "",
         "Each metric is the mean over seeds; a setting's value is its worst case: overshoot "
-        f"and settling over {', '.join(rank.ranked)}; disturbance peak and recovery over "
-        f"{', '.join(rank.disturbed) or 'no scenario'}; everything else over every scenario. "
-        f"Only settings that {complete}had no failed run take part.",
+        f"and settling over {', '.join(rank.step)}; disturbance peak and recovery over "
+        f"{', '.join(rank.disturbed) or 'no scenario'}; everything else over "
+        f"{', '.join(rank.counted)}. Only settings that {complete}had no failed run take part.",
         "",
     ]
     picks = [(row, select(row, all_settings, rank)) for row in report.compare]
@@ -348,13 +359,18 @@ def summary_text(
     return "\n".join(lines) + "\n", picks
 
 
+LABEL_OFFSETS = ((6, 6), (6, -12), (-8, 10), (6, -24), (-8, -14))
+"""Where successive comparison labels go (points), so that close ones do not overprint."""
+
+
 def pareto_figure(
     all_settings: Sequence[Setting],
     rank: Ranking,
     picks: Sequence[tuple[CompareRow, Setting | None]],
     path: Path,
 ) -> None:
-    """Overshoot against settling of every eligible setting, by study, the front as a line."""
+    """Overshoot against settling of every eligible setting, each study with its own front, the
+    overall front in black, and the comparison rows ringed (also when not eligible)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
     from matplotlib.figure import Figure  # noqa: PLC0415
 
@@ -363,30 +379,29 @@ def pareto_figure(
     fig = Figure(figsize=(9.0, 6.0), dpi=FIGURE_DPI, layout="constrained")
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    for study in dict.fromkeys(s.study for s in eligible):
-        xy = np.array(
-            [
-                p
-                for p, s in zip(points, eligible, strict=True)
-                if s.study == study and all(map(math.isfinite, p))
-            ]
-        )
+    for colour, study in enumerate(dict.fromkeys(s.study for s in eligible)):
+        mine = [p for p, s in zip(points, eligible, strict=True) if s.study == study]
+        xy = np.array([p for p in mine if all(map(math.isfinite, p))])
         if len(xy):
-            ax.scatter(xy[:, 0], xy[:, 1], s=18, alpha=0.7, label=study)
+            ax.scatter(xy[:, 0], xy[:, 1], s=18, alpha=0.6, color=f"C{colour}", label=study)
+            own = np.array([mine[i] for i in pareto_front(mine)])
+            ax.step(own[:, 0], own[:, 1], where="post", color=f"C{colour}", lw=0.8, alpha=0.8)
     front = pareto_front(points)
     if front:
         xy = np.array([points[i] for i in front])
-        ax.step(xy[:, 0], xy[:, 1], where="post", color="black", lw=1.0, label="Pareto front")
-    for row, pick in picks:
-        if pick is None or pick not in eligible:
+        ax.step(xy[:, 0], xy[:, 1], where="post", color="black", lw=1.4, label="Pareto front")
+    for n, (row, pick) in enumerate(picks):
+        if pick is None:
             continue
-        x, y = points[eligible.index(pick)]
+        x, y = rank.value(pick, PARETO_X), rank.value(pick, PARETO_Y)
         if math.isfinite(x) and math.isfinite(y):
-            ax.annotate(row.label, (x, y), xytext=(6, 6), textcoords="offset points", fontsize=8)
-            ax.scatter([x], [y], s=60, facecolors="none", edgecolors="black")
-    where = ", ".join(rank.ranked)
+            offset = LABEL_OFFSETS[n % len(LABEL_OFFSETS)]
+            ax.annotate(row.label, (x, y), xytext=offset, textcoords="offset points", fontsize=8)
+            ax.scatter([x], [y], s=70, facecolors="none", edgecolors="black")
+    where = ", ".join(rank.step)
     ax.set_xlabel(f"settling time, sum over set-points, worst of {where} (s)")
     ax.set_ylabel(f"overshoot, largest over set-points, worst of {where} (m)")
+    ax.set_title("eligible settings; thin lines: each study's front; rings: comparison rows")
     ax.grid(True, color="0.9")
     ax.legend(fontsize="small")
     fig.savefig(path, format="png")
@@ -395,47 +410,106 @@ def pareto_figure(
 def traces_figure(
     picks: Sequence[tuple[CompareRow, Setting | None]], scenario: str, path: Path
 ) -> None:
-    """Depth and rear thrust of each comparison row on one scenario, first seed."""
+    """Each comparison row flying one scenario (first seed), one row of panels each, side by
+    side: true depth and set-point; front and rear thrust with the limits (17); the moves with
+    the limits (18)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
     from matplotlib.figure import Figure  # noqa: PLC0415
 
     flown: list[tuple[str, list[Sample], RunSpec]] = []
     for row, pick in picks:
-        if pick is None or not pick.runs.get(scenario):
-            continue
-        spec = pick.runs[scenario][0]
-        samples, _ = fly(spec)
-        flown.append((row.label, samples, spec))
+        if pick is not None and pick.runs.get(scenario):
+            spec = pick.runs[scenario][0]
+            flown.append((row.label, fly(spec)[0], spec))
     if not flown:
         return
-    fig = Figure(figsize=(10.0, 8.0), dpi=FIGURE_DPI, layout="constrained")
+    fig = Figure(figsize=(15.0, 1.9 * len(flown) + 0.8), dpi=FIGURE_DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    depth_ax, u_ax, du_ax = fig.subplots(3, 1, sharex=True)
-    for label, samples, _ in flown:
+    axes = fig.subplots(len(flown), 3, sharex=True, squeeze=False)
+    for (label, samples, spec), (depth_ax, u_ax, du_ax) in zip(flown, axes, strict=True):
         t = np.array([s.t_s for s in samples])
-        depth_ax.plot(t, [s.true_depth_m for s in samples], lw=1.0, label=label)
-        u_ax.plot(t, [s.u_rear_n for s in samples], lw=0.8, label=label)
-        du_ax.plot(t, [s.du_rear_n for s in samples], lw=0.6, label=label)
-    samples, spec = flown[0][1], flown[0][2]
-    t = np.array([s.t_s for s in samples])
-    depth_ax.step(t, [s.depth_ref_m for s in samples], where="post", color="black", ls="--", lw=1.0)
-    lim = spec.design.limits
-    for value in (*lim.u_min_n[1:], *lim.u_max_n[1:]):
-        u_ax.axhline(value, color="0.35", ls="--", lw=1.0)
-    for value in (*lim.du_min_n[1:], *lim.du_max_n[1:]):
-        du_ax.axhline(value, color="0.35", ls="--", lw=1.0)
-    for step in spec.plant.simulator.buoyancy_steps:
+        depth_ax.plot(t, [s.true_depth_m for s in samples], color="tab:red", lw=1.0)
+        depth_ax.step(
+            t, [s.depth_ref_m for s in samples], where="post", color="black", ls="--", lw=0.9
+        )
+        depth_ax.invert_yaxis()
+        depth_ax.set_ylabel(f"{label}\ndepth (m)")
+        for ax, prefix in ((u_ax, "u"), (du_ax, "du")):
+            ax.plot(t, [getattr(s, f"{prefix}_rear_n") for s in samples], lw=0.6, label="rear")
+            ax.plot(t, [getattr(s, f"{prefix}_front_n") for s in samples], lw=0.6, label="front")
+        lim = spec.design.limits
+        for value in {*lim.u_min_n, *lim.u_max_n}:
+            u_ax.axhline(value, color="0.35", ls="--", lw=0.9)
+        for value in {*lim.du_min_n, *lim.du_max_n}:
+            du_ax.axhline(value, color="0.35", ls="--", lw=0.9)
+        u_ax.set_ylabel("u (N)")
+        du_ax.set_ylabel("Δu (N/sample)")
+        for step in spec.plant.simulator.buoyancy_steps:
+            for ax in (depth_ax, u_ax, du_ax):
+                ax.axvline(step.time_s, color="tab:red", lw=0.8, alpha=0.5)
         for ax in (depth_ax, u_ax, du_ax):
-            ax.axvline(step.time_s, color="tab:red", lw=0.8, alpha=0.6)
+            ax.grid(True, color="0.9")
+    axes[0][1].legend(fontsize="small", ncols=2, loc="upper right")
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.suptitle(
+        f"{scenario}: each comparison row, first seed (red vertical lines: buoyancy steps; "
+        "dashed: set-point and limits)"
+    )
+    fig.savefig(path, format="png")
+
+
+def overlay_figure(
+    overlay: Overlay, picks: Sequence[tuple[CompareRow, Setting | None]], path: Path
+) -> None:
+    """Before (dashed) and after (solid) of each pair on one scenario, first seed: true depth
+    with the set-point's band, and the total thrust T_f + T_r."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415
+    from matplotlib.figure import Figure  # noqa: PLC0415
+
+    chosen = {row.label: pick for row, pick in picks}
+    fig = Figure(figsize=(10.0, 6.5), dpi=FIGURE_DPI, layout="constrained")
+    FigureCanvasAgg(fig)
+    depth_ax, thrust_ax = fig.subplots(2, 1, sharex=True)
+    drawn = None
+    for colour, pair in enumerate(overlay.pairs):
+        for style, label in zip(("--", "-"), pair, strict=True):
+            pick = chosen.get(label)
+            if pick is None or not pick.runs.get(overlay.scenario):
+                continue
+            spec = pick.runs[overlay.scenario][0]
+            samples = [s for s in fly(spec)[0] if overlay.start_s <= s.t_s <= overlay.end_s]
+            if not samples:
+                continue
+            if drawn is None or len(samples) > len(drawn[0]):
+                drawn = (samples, spec)  # the longest run draws the band
+            times = [s.t_s for s in samples]
+            kwargs = {"color": f"C{colour}", "ls": style, "lw": 1.1, "label": label}
+            depth_ax.plot(times, [s.true_depth_m for s in samples], **kwargs)
+            thrust_ax.plot(times, [s.u_front_n + s.u_rear_n for s in samples], **kwargs)
+    if drawn is None:
+        return
+    samples, spec = drawn
+    t = np.array([s.t_s for s in samples])
+    ref = np.array([s.depth_ref_m for s in samples])
+    band = next((sp.band_m for sp in setpoints(spec.mission)), 0.2)
+    depth_ax.fill_between(t, ref - band, ref + band, color="0.9", label=f"±{band:g} m band")
+    depth_ax.step(t, ref, where="post", color="black", ls=":", lw=1.0)
+    lim = spec.design.limits
+    for value in {sum(lim.u_min_n), sum(lim.u_max_n)}:
+        thrust_ax.axhline(value, color="0.35", ls="--", lw=0.9)
+    for step in spec.plant.simulator.buoyancy_steps:
+        if overlay.start_s <= step.time_s <= overlay.end_s:
+            for ax in (depth_ax, thrust_ax):
+                ax.axvline(step.time_s, color="tab:red", lw=0.8, alpha=0.6)
     depth_ax.invert_yaxis()
     depth_ax.set_ylabel("true depth (m, down +)")
-    u_ax.set_ylabel("rear thrust u (N)")
-    du_ax.set_ylabel("rear Δu (N per sample)")
-    du_ax.set_xlabel("time (s)")
+    thrust_ax.set_ylabel("T_f + T_r (N)")
+    thrust_ax.set_xlabel("time (s)")
     depth_ax.legend(fontsize="small", ncols=2)
-    for ax in (depth_ax, u_ax, du_ax):
+    for ax in (depth_ax, thrust_ax):
         ax.grid(True, color="0.9")
-    fig.suptitle(f"{scenario}: comparison rows (first seed); red lines: buoyancy steps")
+    fig.suptitle(f"{overlay.scenario}: before (dashed) and after (solid), first seed")
     fig.savefig(path, format="png")
 
 
@@ -447,4 +521,6 @@ def write_report(campaign: Campaign, result: CampaignRun, out_dir: Path, machine
     pareto_figure(all_settings, ranking(campaign), picks, out_dir / "pareto.png")
     for scenario in campaign.spec.report.traces:
         traces_figure(picks, scenario, out_dir / f"traces_{scenario}.png")
+    for overlay in campaign.spec.report.overlays:
+        overlay_figure(overlay, picks, out_dir / f"overlay_{overlay.name}.png")
     return text

@@ -130,7 +130,8 @@ def test_the_cli_runs_a_campaign_on_a_local_process_pool(
     assert "Pareto front" in captured.out and "Failed runs" in captured.out
     assert f"{TINY_RUNS}/{TINY_RUNS} runs" in captured.err
     assert len(_rows(out)) == TINY_RUNS
-    assert (out / "pareto.png").read_bytes().startswith(PNG_SIGNATURE)
+    for png in ("pareto.png", "traces_dive_lighter.png", "overlay_step.png"):
+        assert (out / png).read_bytes().startswith(PNG_SIGNATURE), png
     assert (out / "summary.md").read_text(encoding="utf-8") == captured.out
     assert cli.main(["sweep", str(path), "--out", str(out)]) == 2, "exists: needs --resume"
     assert cli.main(["sweep", str(path), "--out", str(out), "--resume"]) == 1
@@ -171,10 +172,11 @@ def test_a_comparison_row_takes_the_best_setting_within_its_bounds() -> None:
         setting("clips when lighter", 30.0, 0.0, 0.2),
     ]
     scenario_of = {"tank": "tank", "lighter": "lighter"}
-    rank = Ranking(("tank",), ("lighter",), ("tank", "lighter"), True, scenario_of)
+    both = ("tank", "lighter")
+    rank = Ranking(both, both, True, scenario_of, frozenset({"lighter"}))
     assert select(CompareRow("any", "pid"), candidates, rank) is candidates[0]
     bounded = CompareRow("within", "pid", subject_to={"clip_max_share": 0.0})
-    # clip_max_share is ranked over every scenario, settling over the undisturbed one only.
+    # clip_max_share is ranked over both scenarios, settling over the undisturbed one only.
     assert select(bounded, candidates, rank) is candidates[1]
     assert select(CompareRow("x", "mpc"), candidates, rank) is None
     on_tank = CompareRow(

@@ -5,6 +5,7 @@ Also the tiny campaign the other campaign tests fly (``TINY``, ``write_campaign`
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -51,9 +52,14 @@ studies:
       d_filter_s: [1.0]
 report:
   scenarios: [dive]
+  traces: [dive_lighter]
   compare:
     - {{label: aggressive, study: paper, setting: aggressive}}
+    - {{label: conservative, study: paper, setting: conservative}}
     - {{label: PID, study: pid}}
+  overlays:
+    - {{name: step, scenario: dive_lighter, pairs: [[conservative, aggressive]], start_s: 10.0,
+       end_s: 30.0}}
 """
 TINY_RUNS = 6
 """2 tunings × 2 scenarios, the broken one, the PID."""
@@ -209,6 +215,17 @@ def test_a_bad_campaign_names_file_line_key_and_reason(
         load_campaign(path)
     assert f"{path}:{line}: {key}: " in str(raised.value)
     assert reason in str(raised.value)
+
+
+def test_an_overlay_must_name_comparison_rows(tmp_path: Path) -> None:
+    path = write_campaign(
+        tmp_path, TINY.replace("[[conservative, aggressive]]", "[[x, aggressive]]")
+    )
+    with pytest.raises(
+        ConfigError,
+        match=re.escape("report.overlays.0.pairs.0.0: no comparison row is labelled 'x'"),
+    ):
+        load_campaign(path)
 
 
 def test_a_missing_mission_is_named_and_the_cli_exits_2(

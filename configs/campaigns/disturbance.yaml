@@ -38,12 +38,55 @@ studies:
       dob_force_noise_n: [0.0, 0.05, 0.1, 0.2]   # 0: the paper's design, the option off
       seed: [1, 2]
 
+  # The two PID settings paper_vs_pid.yaml selects, as single points.
+  - name: pid_fastest
+    controller: pid
+    scenarios: [hold, lighter_5n, lighter_10n, heavier_2n, heavier_10n]
+    grid:
+      kp_depth: [40.0]
+      ki_depth: [3.0]
+      kd_depth: [100.0]
+      zone_depth_m: [0.3]
+      d_filter_s: [1.0]
+      kp_pitch: [60.0]
+      ki_pitch: [5.0]
+      kd_pitch: [60.0]
+      zone_pitch_rad: [0.05]
+      seed: [1, 2]
+  - name: pid_within_limits
+    controller: pid
+    scenarios: [hold, lighter_5n, lighter_10n, heavier_2n, heavier_10n]
+    grid:
+      kp_depth: [5.0]
+      ki_depth: [1.0]
+      kd_depth: [50.0]
+      zone_depth_m: [0.3]
+      d_filter_s: [1.0]
+      kp_pitch: [60.0]
+      ki_pitch: [5.0]
+      kd_pitch: [60.0]
+      zone_pitch_rad: [0.05]
+      seed: [1, 2]
+
 report:
-  scenarios: [hold]
-  require_complete: false      # nothing completes heavier_10n
+  scenarios: [hold, lighter_5n, lighter_10n, heavier_2n]   # heavier_10n is shown, not ranked
+  require_complete: false      # the conservative set does not complete heavier_2n
   traces: [lighter_10n, heavier_2n, heavier_10n]
   compare:
     - {label: aggressive, study: mpc, setting: aggressive dob_force_noise_n=0}
     - {label: aggressive + option, study: mpc, setting: aggressive dob_force_noise_n=0.1}
     - {label: conservative, study: mpc, setting: conservative dob_force_noise_n=0}
     - {label: conservative + option, study: mpc, setting: conservative dob_force_noise_n=0.1}
+    - {label: PID fastest, study: pid_fastest}
+    - {label: PID within limits, study: pid_within_limits}
+  overlays:                    # the option's before and after, around the step at 120 s
+    - name: lighter_10n
+      scenario: lighter_10n
+      pairs: [[aggressive, aggressive + option], [conservative, conservative + option]]
+      start_s: 110.0
+      end_s: 170.0
+    - name: heavier_2n
+      scenario: heavier_2n
+      pairs: [[aggressive, aggressive + option], [conservative, conservative + option]]
+      start_s: 110.0
+      end_s: 300.0

@@ -59,20 +59,27 @@ studies:
       seed: [1, 2]
 
 report:
-  # Overshoot and settling are ranked on the undisturbed test, disturbance peak and recovery
-  # on the two disturbed ones, everything else (hold error, thrust, limits) on all three.
-  scenarios: [tank]
+  # All three count: overshoot and settling are ranked on the undisturbed test, disturbance
+  # peak and recovery on the two disturbed ones, everything else (hold error, thrust, limits)
+  # on all three, each at its worst.
+  scenarios: [tank, tank_lighter, tank_heavier]
   traces: [tank, tank_lighter]
   compare:
     - {label: aggressive, study: paper, setting: aggressive}
     - {label: balanced, study: paper, setting: balanced}
     - {label: conservative, study: paper, setting: conservative}
-    - label: best MPC found    # fastest settling within 0.2 m overshoot and a 5 cm hold error
+    # Fastest settling with no more overshoot than the paper's least-overshooting set (the
+    # conservative one: 0.315 m here, rounded up) and holds within 5 cm in every scenario.
+    # No setting of the search gets the tank test's overshoot under 0.23 m.
+    - label: best MPC found
       study: search
-      subject_to: {overshoot_max_m: 0.2, ss_error_max_m: 0.05}
-    - label: PID fastest       # the same bounds; its limits are applied after the fact
+      subject_to: {overshoot_max_m: 0.32, ss_error_max_m: 0.05}
+    - label: best MPC, smooth  # the same, with thrust moves no rougher than the aggressive set's
+      study: search
+      subject_to: {overshoot_max_m: 0.32, ss_error_max_m: 0.05, rms_du_n: 0.25}
+    - label: PID fastest       # the bounds of "best MPC found"; limits applied after the fact
       study: pid
-      subject_to: {overshoot_max_m: 0.2, ss_error_max_m: 0.05}
+      subject_to: {overshoot_max_m: 0.32, ss_error_max_m: 0.05}
     - label: PID within limits # tuned on the paper's test never to ask beyond 10 N, nor beyond
       study: pid               # 2 N/sample on more than 1 % of samples (the slew up from rest)
       subject_to: {clip_max_share: 0.0, rate_share: 0.01}
