@@ -69,6 +69,8 @@ COMPARE_COLUMNS = (
     ("clip_max_share", "clip>max %", -2),
     ("rate_share", "rate-lim %", -2),
     ("violations", "violations", 0),
+    ("saturation_events", "failsafes", 1),
+    ("solve_us_max", "worst solve µs", 0),
     ("slow_solves", "slow solves", 1),
     ("completed", "completed", 2),
 )
@@ -266,6 +268,15 @@ def _table(header: Sequence[str], lines: Iterable[Sequence[str]]) -> list[str]:
     return out
 
 
+def _worker_time(result: CampaignRun, unique: Sequence[RunSpec]) -> float:
+    """The wall time the workers spent on the campaign's runs, whichever session ran them."""
+    return math.fsum(
+        v
+        for v in (_float(result.rows.get(s.key, {}).get("elapsed_s")) for s in unique)
+        if math.isfinite(v)
+    )
+
+
 def summary_text(
     campaign: Campaign, result: CampaignRun, all_settings: Sequence[Setting], machine: str
 ) -> tuple[str, list[tuple[CompareRow, Setting | None]]]:
@@ -279,8 +290,9 @@ def summary_text(
         f"# Campaign {campaign.path.name}",
         "",
         f"{len(unique)} runs: {statuses.count('ok')} completed the mission, "
-        f"{statuses.count('incomplete')} did not, {statuses.count(STATUS_ERROR)} failed. "
-        f"This session ran {result.ran} in {result.wall_s:.0f} s on {result.engine}.",
+        f"{statuses.count('incomplete')} did not, {statuses.count(STATUS_ERROR)} failed; "
+        f"{_worker_time(result, unique):.0f} s of worker time in all. This session ran "
+        f"{result.ran} in {result.wall_s:.0f} s on {result.engine}.",
         f"Machine: {machine}.",
         "",
         "Each metric is the mean over seeds; a setting's value is its worst case: overshoot "
