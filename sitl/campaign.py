@@ -41,7 +41,8 @@ from typing import IO, Any
 
 from autopilot.atomic import write_atomic
 from autopilot.errors import AutopilotError, ConfigError
-from sitl.campaign_spec import KNOBS, Campaign, RunSpec, load_campaign
+from sitl.campaign_file import KNOBS
+from sitl.campaign_spec import Campaign, RunSpec, load_campaign
 from sitl.metrics import metric_columns
 from sitl.runner import STATUS_ERROR, STATUS_INCOMPLETE, STATUS_OK, code_digest, execute
 

@@ -24,7 +24,8 @@ from sitl.campaign import (
     dask_engine,
     run_campaign,
 )
-from sitl.campaign_spec import CompareRow, RunSpec, load_campaign
+from sitl.campaign_file import CompareRow
+from sitl.campaign_spec import RunSpec, load_campaign
 from sitl.metrics import disturbance_metrics, limit_metrics, run_metrics
 from sitl.report import Ranking, Setting, pareto_front, select
 from sitl.runner import STATUS_ERROR, STATUS_OK, execute

@@ -12,7 +12,8 @@ import pytest
 
 from autopilot.errors import ConfigError
 from sitl import cli
-from sitl.campaign_spec import KNOBS, load_campaign
+from sitl.campaign_file import KNOBS
+from sitl.campaign_spec import load_campaign
 from tests.conftest import CONFIG_PATH
 
 SHORT_MISSION = "setpoints:\n  - {depth_m: 1.0, hold_s: 5.0, band_m: 0.2}\n"
