@@ -1,0 +1,356 @@
+"""Campaigns loaded and expanded into runs, each resolved and keyed by a hash.
+
+:func:`load_campaign` reads the file (schema in :mod:`sitl.campaign_file`), checks what needs
+the vehicle config and the missions, and resolves every run, here in the parent process, into a
+:class:`RunSpec`: the config the controller is designed on (the vehicle config, with the
+tuning and limit knobs) and the config the SITL vehicle flies (the same, plus noise, seed,
+mismatch and buoyancy steps). Its ``key`` is a hash of everything that decides the run's
+outcome — both configs, controller settings, mission, duration and the source of the modules
+that fly and measure it (:func:`sitl.runner.code_digest`) — and of nothing else, so a renamed
+study or a reordered grid reuses finished runs, and an edited config or controller does not.
+
+A bad file raises :class:`autopilot.errors.ConfigError` naming the file, line, key and reason.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from autopilot.config import Tuning, VehicleConfig, load_config
+from autopilot.core.disturbance import DisturbanceParams
+from autopilot.core.mission import MAV_MISSION_ACCEPTED, MissionItem, check_mission
+from autopilot.core.pid import PidGains, PidParams
+from autopilot.errors import ConfigError
+from autopilot.missionfile import load_yaml_mission
+from autopilot.typedyaml import dump_dataclass, load_yaml_dataclass
+from sitl.campaign_file import (
+    CONDITION_KNOBS,
+    KNOBS,
+    PID_REQUIRED,
+    SCENARIO_KNOBS,
+    CampaignFile,
+    Range,
+    Scenario,
+    Study,
+)
+
+KEY_HEX_DIGITS = 16
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run, resolved: everything a worker needs, and nothing it has to look up."""
+
+    key: str
+    study: str
+    setting: str
+    """The controller setting: every knob that is not a scenario knob."""
+    scenario: str
+    condition: str
+    """The scenario with its non-seed scenario knobs: what a setting is ranked over."""
+    controller: str
+    knobs: tuple[tuple[str, float | str], ...]
+    design: VehicleConfig
+    plant: VehicleConfig
+    tuning: Tuning | None
+    pid: PidParams | None
+    dob: DisturbanceParams | None
+    mission: tuple[MissionItem, ...]
+    max_duration_s: float
+    solve_budget_s: float
+    """The vehicle's own solver time limit: a slower solve would have failed on board."""
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A loaded campaign: the file, where it is, and its runs in a stable order."""
+
+    path: Path
+    spec: CampaignFile
+    config: VehicleConfig
+    missions: dict[str, tuple[MissionItem, ...]]
+    runs: tuple[RunSpec, ...]
+
+    @property
+    def unique_runs(self) -> tuple[RunSpec, ...]:
+        """One run per key, in first-seen order (two studies may share a run)."""
+        seen: dict[str, RunSpec] = {}
+        for run in self.runs:
+            seen.setdefault(run.key, run)
+        return tuple(seen.values())
+
+
+def _line_of(text: str, path: tuple[str, ...]) -> int | None:
+    """The line of ``path`` in the YAML text (or of its deepest existing parent)."""
+    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    line = node.start_mark.line + 1 if node is not None else None
+    for part in path:
+        if isinstance(node, yaml.MappingNode):
+            match = next((v for k, v in node.value if str(k.value) == part), None)
+            key_line = next((k.start_mark.line for k, _ in node.value if str(k.value) == part), 0)
+            if match is None:
+                break
+            node, line = match, key_line + 1
+        elif isinstance(node, yaml.SequenceNode) and part.isdigit() and int(part) < len(node.value):
+            node = node.value[int(part)]
+            line = node.start_mark.line + 1
+        else:
+            break
+    return line
+
+
+def _draw(span: Range, integer: bool, rng: np.random.Generator) -> float:
+    if span.log:
+        value = math.exp(rng.uniform(math.log(span.low), math.log(span.high)))
+    else:
+        value = rng.uniform(span.low, span.high)
+    if integer:
+        return float(min(max(round(value), math.ceil(span.low)), math.floor(span.high)))
+    return float(value)
+
+
+def expand_points(study: Study) -> list[dict[str, float]]:
+    """The numeric knob values of every point of a study: grid × random sample, stable order."""
+    names = list(study.grid)
+    grid = [
+        dict(zip(names, combo, strict=True)) for combo in itertools.product(*study.grid.values())
+    ]
+    if study.random is None:
+        return grid
+    rng = np.random.default_rng(study.random.seed)
+    ranges = study.random.ranges
+    drawn = [
+        {name: _draw(span, KNOBS[name].integer, rng) for name, span in ranges.items()}
+        for _ in range(study.random.count)
+    ]
+    return [{**point, **g} for point in drawn for g in grid]
+
+
+def _fmt(value: float | str) -> str:
+    return value if isinstance(value, str) else f"{value:.4g}"
+
+
+def _design(
+    config: VehicleConfig, knobs: Mapping[str, float], time_limit_s: float
+) -> VehicleConfig:
+    """The config the controller is designed on: the vehicle config with the limit knobs."""
+    lim = config.limits
+    if "u_min_n" in knobs:
+        lim = replace(lim, u_min_n=(knobs["u_min_n"],) * 2)
+    if "u_max_n" in knobs:
+        lim = replace(lim, u_max_n=(knobs["u_max_n"],) * 2)
+    if "du_max_n" in knobs:
+        lim = replace(lim, du_min_n=(-knobs["du_max_n"],) * 2, du_max_n=(knobs["du_max_n"],) * 2)
+    solver = replace(config.controller.solver, time_limit_s=time_limit_s)
+    return replace(config, limits=lim, controller=replace(config.controller, solver=solver))
+
+
+def _plant(design: VehicleConfig, knobs: Mapping[str, float], scenario: Scenario) -> VehicleConfig:
+    """The config the SITL vehicle flies: the design config with the scenario knobs and steps."""
+    v, sim = design.vehicle, design.simulator
+    sensors = sim.sensors
+    if "seed" in knobs:
+        sensors = replace(sensors, seed=int(knobs["seed"]))
+    if "depth_noise_m" in knobs:
+        sensors = replace(sensors, depth_noise_m=knobs["depth_noise_m"])
+    if "pitch_noise_rad" in knobs:
+        sensors = replace(sensors, pitch_noise_rad=knobs["pitch_noise_rad"])
+    v = replace(
+        v,
+        mass_heave_kg=v.mass_heave_kg * knobs.get("mass_scale", 1.0),
+        inertia_pitch_kg_m2=v.inertia_pitch_kg_m2 * knobs.get("inertia_scale", 1.0),
+        c_dw=v.c_dw * knobs.get("drag_scale", 1.0),
+        c_dq=v.c_dq * knobs.get("drag_scale", 1.0),
+        z_g_m=knobs.get("z_g_m", v.z_g_m),
+        buoyancy_surplus_n=knobs.get("buoyancy_surplus_n", v.buoyancy_surplus_n),
+    )
+    steps = tuple(sorted((*sim.buoyancy_steps, *scenario.buoyancy_steps), key=lambda s: s.time_s))
+    sim = replace(sim, sensors=sensors, buoyancy_steps=steps)
+    return replace(design, vehicle=v, simulator=sim)
+
+
+def _tuning(config: VehicleConfig, name: str, knobs: Mapping[str, float]) -> Tuning:
+    base = config.controller.tunings[name]
+    weights = (
+        knobs.get("w_depth", base.output_weights[0]),
+        knobs.get("w_pitch", base.output_weights[1]),
+    )
+    return Tuning(
+        np=int(knobs.get("np", base.np)),
+        nc=int(knobs.get("nc", base.nc)),
+        r_w=knobs.get("r_w", base.r_w),
+        r_o=knobs.get("r_o", base.r_o),
+        output_weights=weights,
+    )
+
+
+def _pid(config: VehicleConfig, knobs: Mapping[str, float]) -> PidParams:
+    def gains(loop: str, zone: str) -> PidGains:
+        return PidGains(knobs[f"kp_{loop}"], knobs[f"ki_{loop}"], knobs[f"kd_{loop}"], knobs[zone])
+
+    return PidParams(
+        gains("depth", "zone_depth_m"),
+        gains("pitch", "zone_pitch_rad"),
+        knobs["d_filter_s"],
+        config.vehicle.buoyancy_surplus_n,
+    )
+
+
+PID_LABEL_KNOBS = (
+    ("z", ("kp_depth", "ki_depth", "kd_depth", "zone_depth_m")),
+    ("θ", ("kp_pitch", "ki_pitch", "kd_pitch", "zone_pitch_rad")),
+    ("τ_d", ("d_filter_s",)),
+)
+
+
+def _setting_label(tuning_name: str | None, knobs: Mapping[str, float]) -> str:
+    """A short name for a setting: the tuning and its changed knobs, or the PID's gains."""
+    if tuning_name is not None:
+        return " ".join([tuning_name] + [f"{k}={_fmt(v)}" for k, v in knobs.items()])
+    parts = ["PID"]
+    for name, loop in PID_LABEL_KNOBS:
+        parts.append(f"{name}=" + "/".join(_fmt(knobs[k]) for k in loop))
+    parts += [f"{k}={_fmt(v)}" for k, v in knobs.items() if k not in PID_REQUIRED]
+    return " ".join(parts)
+
+
+def _resolved_knobs(
+    tuning_name: str | None,
+    tuning: Tuning | None,
+    pid: PidParams | None,
+    dob: DisturbanceParams | None,
+    plant: VehicleConfig,
+    point: Mapping[str, float],
+) -> tuple[tuple[str, float | str], ...]:
+    """Every knob as the run flies it, for the results file (also those left at the config's)."""
+    knobs: dict[str, float | str] = {"tuning": tuning_name or ""}
+    if tuning is not None:
+        knobs |= {"np": tuning.np, "nc": tuning.nc, "r_w": tuning.r_w, "r_o": tuning.r_o}
+        knobs |= {"w_depth": tuning.output_weights[0], "w_pitch": tuning.output_weights[1]}
+        knobs["dob_force_noise_n"] = dob.force_noise_n if dob is not None else 0.0
+    if pid is not None:
+        knobs |= {k: point[k] for k in PID_REQUIRED}
+    lim, sensors = plant.limits, plant.simulator.sensors
+    knobs |= {"u_min_n": lim.u_min_n[0], "u_max_n": lim.u_max_n[0], "du_max_n": lim.du_max_n[0]}
+    knobs |= {"seed": sensors.seed, "depth_noise_m": sensors.depth_noise_m}
+    knobs["pitch_noise_rad"] = sensors.pitch_noise_rad
+    for name in ("mass_scale", "inertia_scale", "drag_scale"):
+        knobs[name] = point.get(name, 1.0)
+    knobs |= {"z_g_m": plant.vehicle.z_g_m, "buoyancy_surplus_n": plant.vehicle.buoyancy_surplus_n}
+    return tuple(knobs.items())
+
+
+def run_key(parts: Mapping[str, Any]) -> str:
+    """A stable hash of a run's resolved inputs (canonical JSON, SHA-256, first 16 hex digits)."""
+    text = json.dumps(parts, sort_keys=True, separators=(",", ":"), default=repr)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:KEY_HEX_DIGITS]
+
+
+def _runs(
+    spec: CampaignFile,
+    config: VehicleConfig,
+    missions: Mapping[str, tuple[MissionItem, ...]],
+    code: str,
+) -> Iterator[RunSpec]:
+    for study in spec.studies:
+        tunings: tuple[str | None, ...] = study.tunings or (None,)
+        for point, tuning_name, scenario_name in itertools.product(
+            expand_points(study), tunings, study.scenarios
+        ):
+            design = _design(config, point, spec.solver_time_limit_s)
+            plant = _plant(design, point, spec.scenarios[scenario_name])
+            tuning = _tuning(config, tuning_name, point) if tuning_name is not None else None
+            dob_noise = point.get("dob_force_noise_n", 0.0)
+            dob = (
+                DisturbanceParams(dob_noise, config.simulator.sensors.depth_noise_m)
+                if study.controller == "mpc" and dob_noise > 0.0
+                else None
+            )
+            pid = _pid(config, point) if study.controller == "pid" else None
+            controller_knobs = [(k, v) for k, v in point.items() if k not in SCENARIO_KNOBS]
+            setting = _setting_label(tuning_name, dict(controller_knobs))
+            condition = " ".join(
+                [scenario_name] + [f"{k}={_fmt(point[k])}" for k in CONDITION_KNOBS if k in point]
+            )
+            knobs = _resolved_knobs(tuning_name, tuning, pid, dob, plant, point)
+            key = run_key(
+                {
+                    "code": code,
+                    "controller": study.controller,
+                    "design": dump_dataclass(design),
+                    "plant": dump_dataclass(plant),
+                    "tuning": dump_dataclass(tuning),
+                    "pid": dump_dataclass(pid),
+                    "dob": dump_dataclass(dob),
+                    "mission": dump_dataclass(missions[scenario_name]),
+                    "max_duration_s": spec.max_duration_s,
+                }
+            )
+            yield RunSpec(
+                key=key,
+                study=study.name,
+                setting=setting,
+                scenario=scenario_name,
+                condition=condition,
+                controller=study.controller,
+                knobs=tuple(knobs),
+                design=design,
+                plant=plant,
+                tuning=tuning,
+                pid=pid,
+                dob=dob,
+                mission=missions[scenario_name],
+                max_duration_s=spec.max_duration_s,
+                solve_budget_s=config.controller.solver.time_limit_s,
+            )
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    """Load, check and expand a campaign file; raises ConfigError naming file, line and key."""
+    file = Path(path)
+    spec = load_yaml_dataclass(CampaignFile, file)
+    text = file.read_text(encoding="utf-8")
+    base = file.resolve().parent
+
+    def fail(key: tuple[str, ...], reason: str) -> ConfigError:
+        return ConfigError(str(file), ".".join(key), reason, _line_of(text, key))
+
+    try:
+        config = load_config(base / spec.config)
+    except ConfigError as exc:
+        raise fail(("config",), f"the vehicle config is bad: {exc}") from None
+    for i, study in enumerate(spec.studies):
+        for j, name in enumerate(study.tunings):
+            if name not in config.controller.tunings:
+                defined = ", ".join(config.controller.tunings)
+                raise fail(
+                    ("studies", str(i), "tunings", str(j)), f"unknown tuning {name!r} ({defined})"
+                )
+    missions: dict[str, tuple[MissionItem, ...]] = {}
+    floor_m = config.simulator.tank_depth_m
+    for name, scenario in spec.scenarios.items():
+        where = ("scenarios", name, "mission")
+        try:
+            items = load_yaml_mission(base / scenario.mission)
+        except ConfigError as exc:
+            raise fail(where, f"the mission is bad: {exc}") from None
+        result, index = check_mission(items, floor_m)
+        if result != MAV_MISSION_ACCEPTED:
+            raise fail(
+                where, f"item {index} rejected (MAV_MISSION_RESULT {result}), floor {floor_m} m"
+            )
+        missions[name] = items
+    from sitl.runner import code_digest  # noqa: PLC0415 - runner imports this module
+
+    runs = tuple(_runs(spec, config, missions, code_digest()))
+    return Campaign(file, spec, config, missions, runs)
