@@ -150,8 +150,9 @@ def _pin(pid: int, cpu: int) -> bool:
 def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, object]:
     """Item 5: flying depth hold at 10 Hz wall clock, a flood on the GCS port, a CPU hog.
 
-    The daemon is pinned to CPU 0 and a busy-loop process to CPU 1 (the "other core"); the
-    SITL and the flooder run where the kernel puts them. Lateness is what the board sees: the
+    The daemon (and the SITL, standing in for the board) are pinned to CPU 0; a busy-loop
+    process and the flooder, which stands for traffic from elsewhere, to CPU 1 (the "other
+    core"). Lateness is what the board sees: the
     wall time from publishing a sample to the command that answers it (the SITL's report);
     missed samples are gaps in the daemon's run log; unanswered samples are those the board had
     to advance without a command.
@@ -164,7 +165,9 @@ def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, obje
         gcs = GroundStation()
         daemon = start_daemon(port, gcs.port, work, log=work / "daemon.log")
         hog = subprocess.Popen([sys.executable, "-c", HOG])
-        pinned = _pin(daemon.pid, 0) and _pin(hog.pid, 1)
+        # The vehicle computer's core: the daemon (and, here, the SITL standing in for the board).
+        # The other core: the CPU hog, and the flooder, which stands for traffic from elsewhere.
+        pinned = _pin(daemon.pid, 0) and _pin(sitl.pid, 0) and _pin(hog.pid, 1)
         try:
             gcs.wait_heartbeat(30)
             gcs.wait("HEARTBEAT", 30, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY)
@@ -172,13 +175,14 @@ def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, obje
             gcs.set_mode(2)
             gcs.command(mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE, -1.0)
             address = next(iter(gcs.conn.clients))  # the daemon's ground-station socket
-            flooder = subprocess.run(
+            flooder = subprocess.Popen(
                 [sys.executable, "-m", "autopilot.bench_flood", "flood", "--target",
                  f"{address[0]}:{address[1]}", "--rate", str(rate), "--seconds", str(seconds),
                  "--sources", "64", "--kind", "param-list"],
-                capture_output=True, text=True, check=True,
+                stdout=subprocess.PIPE, text=True,
             )  # fmt: skip
-            report = flooder.stdout.strip()
+            pinned = _pin(flooder.pid, 1) and pinned
+            report = flooder.communicate()[0].strip()
             kernel = bench_flood._kernel_drops(int(address[1]))
         finally:
             hog.kill()

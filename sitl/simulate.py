@@ -17,7 +17,7 @@ its controller on another config flies a model mismatch.
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -50,6 +50,10 @@ class RunOutcome:
     samples: int
 
 
+OFFLINE_TIME_LIMIT_S = 1.0
+"""OSQP's wall-clock cap offline, where determinism matters more than real time."""
+
+
 def closed_loop(
     config: VehicleConfig,
     mission: tuple[MissionItem, ...],
@@ -76,6 +80,10 @@ def closed_loop(
     vehicle = Delphin2(config.vehicle, config.thrusters, config.simulator)
     sensors = Sensors(config.simulator.sensors, config.vehicle.rho_kg_m3)
     if controller is None:
+        if solver is None:
+            # The vehicle's wall-clock cap (20 ms) would make an offline run depend on how busy
+            # the machine is: a solve preempted past it fails and the run takes the fallback.
+            solver = replace(config.controller.solver, time_limit_s=OFFLINE_TIME_LIMIT_S)
         mpc = Controller(config, tuning, limits, solver)
         t = mpc.tuning
         label = label or f"Np={t.np} Nc={t.nc} r_w={t.r_w:g} r_o={t.r_o:g}"
