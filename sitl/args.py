@@ -26,6 +26,19 @@ def buoyancy_step(text: str) -> BuoyancyStep:
     return BuoyancyStep(time_s, change_n)
 
 
+def add_buoyancy_step_argument(parser: argparse.ArgumentParser) -> None:
+    """``--buoyancy-step T:DN`` (repeatable), for the SITL process and the offline loop alike."""
+    parser.add_argument(
+        "--buoyancy-step",
+        type=buoyancy_step,
+        action="append",
+        default=[],
+        metavar="T:DN",
+        help="at T s of simulated time change B − W by DN N (negative: heavier); repeatable, "
+        "added to the config's",
+    )
+
+
 def non_negative_int(text: str) -> int:
     try:
         value = int(text)

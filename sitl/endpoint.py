@@ -39,7 +39,7 @@ from autopilot.config import DEFAULT_CONFIG, BuoyancyStep, VehicleConfig, load_c
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.mavlink.dialect import MAVLink_esc_status_message
 from autopilot.mavlink.links import Link, Message, Peer
-from sitl.args import buoyancy_step, with_overrides
+from sitl.args import add_buoyancy_step_argument, with_overrides
 from sitl.sensors import Sensors
 from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState
 
@@ -63,14 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--lockstep-timeout", type=float, default=1.0, help="wall seconds to wait for a command"
     )
     parser.add_argument("--seed", type=int, help="sensor noise seed (default: from the config)")
-    parser.add_argument(
-        "--buoyancy-step",
-        type=buoyancy_step,
-        action="append",
-        default=[],
-        metavar="T:DN",
-        help="at T s of simulated time change B − W by DN N (repeatable)",
-    )
+    add_buoyancy_step_argument(parser)
     parser.add_argument(
         "--sensor-fault",
         type=sensor_fault,

@@ -29,7 +29,7 @@ from autopilot.errors import ConfigError
 from autopilot.missionfile import load_yaml_mission
 from autopilot.runlog import RunLogWriter, Sample, read_run_log
 from autopilot.summary import format_summary, summarise
-from sitl.args import buoyancy_step, non_negative_int, positive_float, with_overrides
+from sitl.args import add_buoyancy_step_argument, non_negative_int, positive_float, with_overrides
 from sitl.simulate import DEFAULT_MAX_DURATION_S, RunOutcome, closed_loop
 
 EXIT_COMPLETE = 0
@@ -45,14 +45,7 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--seed", type=non_negative_int, help="sensor noise seed (default: the config's)"
     )
-    parser.add_argument(
-        "--buoyancy-step",
-        type=buoyancy_step,
-        action="append",
-        default=[],
-        metavar="T:DN",
-        help="at T s change B − W by DN N (negative: heavier); repeatable, added to the config's",
-    )
+    add_buoyancy_step_argument(parser)
     parser.add_argument(
         "--max-duration-s",
         type=positive_float,

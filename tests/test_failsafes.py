@@ -97,20 +97,21 @@ def test_bad_sensor_data_surfaces_without_mpc(tmp_path: Path, fault: str, words:
 def test_lost_ground_station_holds_depth_as_configured(tmp_path: Path) -> None:
     with flight(tmp_path) as f:
         gcs = f.gcs
-        assert gcs.set_param("FS_GCS_TOUT", 1.0) == pytest.approx(1.0)
+        # 2 s against heartbeats every 0.25 s: margin for a loaded test machine.
+        assert gcs.set_param("FS_GCS_TOUT", 2.0) == pytest.approx(2.0)
         assert gcs.set_param("FS_GCS_ACTION", 2.0) == 2.0  # hold depth
         hold_at(f, 1.0)
-        deadline = time.monotonic() + 3.0
+        deadline = time.monotonic() + 4.0
         while time.monotonic() < deadline:  # a ground station that is there …
             gcs.heartbeat()
-            gcs.wait("HEARTBEAT", 0.5)
+            gcs.wait("HEARTBEAT", 0.25)
         assert not any("FAILSAFE" in t for t in gcs.statustexts)
-        text = f.wait_text("FAILSAFE gcs", 10.0)  # … and then is not
+        text = f.wait_text("FAILSAFE gcs", 15.0)  # … and then is not
         assert "hold" in text
         wait_mode(f, DEPTH_HOLD, mavlink2.MAV_STATE_CRITICAL)
-        for _ in range(3):  # it comes back: the failsafe stays latched until cleared
+        for _ in range(6):  # it comes back: the failsafe stays latched until cleared
             gcs.heartbeat()
-            gcs.wait("HEARTBEAT", 0.5)
+            gcs.wait("HEARTBEAT", 0.25)
         assert_latched_then_cleared(f, clearable=True)
         f.stop()
 
