@@ -7,6 +7,11 @@ mission sequencing, the controller step (observer (19), QP, eq. (3)), and one
 SET_ACTUATOR_CONTROL_TARGET back to the board with ``time_usec`` naming the sample it answers.
 So the same code runs against a real board in real time and against the lockstep SITL as fast
 as it can go. Ground-station traffic and periodic telemetry run on wall-clock timers beside it.
+
+The rest of the service lives beside this module: operator requests and the mission glue in
+:mod:`~autopilot.service.requests`, failsafes and the watchdog in
+:mod:`~autopilot.service.supervision` (mixins over the state of :mod:`~autopilot.service.state`),
+commands in :mod:`~autopilot.service.commands`, parameters in :mod:`~autopilot.service.params`.
 """
 
 from __future__ import annotations
@@ -16,7 +21,6 @@ import logging
 import math
 import time
 from collections.abc import Callable, Hashable
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -26,29 +30,21 @@ from autopilot.aio import serve_until
 from autopilot.config import VehicleConfig
 from autopilot.core.controller import ControllerState, StepResult
 from autopilot.core.failsafe import (
-    SEVERE,
-    Action,
     FailsafeState,
     Fault,
     SaturationWatch,
-    action_for,
     sensor_problem,
 )
 from autopilot.core.mission import (
-    DEFAULT_BAND_M,
-    MissionItem,
     Progress,
     Setpoint,
-    advance,
     setpoints,
-    target,
 )
-from autopilot.core.modes import Decision, Mode, can_arm, can_enter
+from autopilot.core.modes import Mode
 from autopilot.core.params import Resolved
 from autopilot.core.sensing import depth_from_pressure
-from autopilot.mavlink import messages as mission_messages
 from autopilot.mavlink.links import Link, Message, Peer, RateLimit
-from autopilot.mavlink.mission_server import BROADCAST, CurrentStatus, MissionServer
+from autopilot.mavlink.mission_server import MissionServer
 from autopilot.mavlink.signing import SigningStore, keep_saved
 from autopilot.mission_store import MissionStore
 from autopilot.runlog import Sample
@@ -57,6 +53,9 @@ from autopilot.service import telemetry
 from autopilot.service.commands import CommandHandler
 from autopilot.service.logs import FlightLogs
 from autopilot.service.params import LiveParams, build_controller
+from autopilot.service.requests import OperatorRequests
+from autopilot.service.state import SensorState
+from autopilot.service.supervision import Supervision
 from autopilot.service.telemetry import Snapshot
 
 log = logging.getLogger(__name__)
@@ -64,24 +63,8 @@ log = logging.getLogger(__name__)
 LOG_FLUSH_S = 1.0
 MISSION_POLL_S = 0.05
 """Mission protocol timers (250 ms re-requests) need a finer tick than that."""
-WATCH_PERIOD_S = 0.1
-SATURATION_TOL_N = 1e-6
 SAFE_STOP_REPEATS = 3
 BOARD_DATA = frozenset({"SCALED_PRESSURE2", "ATTITUDE", "ESC_STATUS", "SIM_STATE"})
-
-
-@dataclass
-class SensorState:
-    """The latest board data, in the board's time."""
-
-    pressure_ms: int | None = None
-    attitude_ms: int | None = None
-    pitch_rad: float = 0.0
-    pitch_rate_rad_s: float = 0.0
-    depth_m: float = math.nan
-    rpm: tuple[float, float] = (0.0, 0.0)
-    true_depth_m: float = math.nan
-    true_pitch_rad: float = math.nan
 
 
 def tuning_label(resolved: Resolved) -> str:
@@ -89,7 +72,7 @@ def tuning_label(resolved: Resolved) -> str:
     return f"{resolved.tuning_name} Np={t.np} Nc={t.nc} r_w={t.r_w:g} r_o={t.r_o:g}"
 
 
-class Autopilot:
+class Autopilot(OperatorRequests, Supervision):
     """The service: owns the links, the controller, the mission, the logs."""
 
     def __init__(
@@ -316,16 +299,6 @@ class Autopilot:
                 mavlink2.MAV_SEVERITY_INFO, f"surface pressure {self.surface_hpa:.2f} hPa"
             )
 
-    def _check_depth_stream(self, attitude_ms: int) -> None:
-        """Attitude flowing but depth stopped: no control sample will run, so act here."""
-        if self.sensors.pressure_ms is None or self.ctrl_state is None:
-            return
-        age_s = (attitude_ms - self.sensors.pressure_ms) / 1000.0
-        if age_s > self.resolved.failsafe.sensor_timeout_s:
-            self._fault(Fault.SENSOR, f"depth data {age_s:.2f} s old")
-            self.u_applied = self._uncontrolled_thrust()
-            self._send_command(attitude_ms, self.u_applied)
-
     def _control_sample(self, t_ms: int) -> None:
         if self.live.pending is not None:
             self._install_pending()  # a parameter change takes effect at this sample boundary
@@ -397,95 +370,6 @@ class Autopilot:
         self.samples += 1
         self._log_sample(t_ms, y, reference, u, result, step_us)
         self._kick_watchdog()
-
-    def _kick_watchdog(self) -> None:
-        """WATCHDOG=1, only from the control path once its checks have run (see sdnotify)."""
-        if self.watchdog.should_ping(time.monotonic(), healthy=True):
-            self.notifier.watchdog()
-
-    def _watch_saturation(self, t_s: float, u: np.ndarray, error_m: float, band_m: float) -> None:
-        lim = self.resolved.limits
-        at_floor = all(abs(u[i] - lim.u_min_n[i]) < SATURATION_TOL_N for i in range(2))
-        at_ceiling = all(abs(u[i] - lim.u_max_n[i]) < SATURATION_TOL_N for i in range(2))
-        # Losing ground: too deep at the least downward thrust, or too shallow at the most.
-        saturated = (at_floor and error_m > 0.0) or (at_ceiling and error_m < 0.0)
-        held_s = self._saturation.update(t_s, saturated, error_m, max(band_m, DEFAULT_BAND_M))
-        limit_s = self.resolved.failsafe.saturation_timeout_s
-        side = "floor" if at_floor else "ceiling"
-        reason = f"thrust on its {side} {held_s:.0f} s, depth off {error_m:+.2f} m"
-        self._fault(Fault.DISTURBANCE, reason if held_s >= limit_s else None)
-
-    def _fault(self, fault: Fault, reason: str | None) -> None:
-        """Record a fault's presence; on first latching announce it and take its action."""
-        newly = self.failsafes.observe(fault, reason)
-        if newly is None:
-            return
-        action = action_for(fault, self.resolved.failsafe)
-        severity = (
-            mavlink2.MAV_SEVERITY_EMERGENCY if fault in SEVERE else mavlink2.MAV_SEVERITY_CRITICAL
-        )
-        self.statustext(severity, f"FAILSAFE {fault.value}: {newly}; {action.value}")
-        if not self.armed:
-            return
-        if action is Action.SURFACE:
-            self.mode = Mode.SURFACE
-            self.mission_running = False
-        elif action is Action.HOLD and self.mode is not Mode.SURFACE:
-            self.hold_depth_m = self._current_depth()
-            self.mode = Mode.DEPTH_HOLD
-            self.mission_running = False
-
-    async def _watch_links(self) -> None:
-        """Wall-clock checks: a silent board, a lost ground station."""
-        while True:
-            await asyncio.sleep(WATCH_PERIOD_S)
-            fs = self.resolved.failsafe
-            now = time.monotonic()
-            if self.ctrl_state is not None:
-                silent_s = now - self._last_sample_wall
-                if silent_s > fs.sensor_timeout_s:
-                    # The board is silent, not the autopilot: having latched the failsafe and
-                    # sent the safe command, this supervision tick is the control path.
-                    self._fault(Fault.SENSOR, f"no board data for {silent_s:.1f} s")
-                    if self.board is not None:
-                        self.u_applied = np.zeros(2)
-                        self._send_command(self.sensors.pressure_ms or 0, self.u_applied)
-                    self._kick_watchdog()
-            if self.armed and self.gcs_heartbeat_at is not None:
-                quiet_s = now - self.gcs_heartbeat_at
-                lost = quiet_s > fs.gcs_timeout_s and fs.gcs_action != "disabled"
-                self._fault(
-                    Fault.GCS, f"no ground-station heartbeat for {quiet_s:.1f} s" if lost else None
-                )
-            elif not self.armed:
-                self.failsafes.observe(Fault.GCS, None)
-
-    def _uncontrolled_thrust(self) -> np.ndarray:
-        """SURFACE: slew to the minimum thrust at the rate limit; otherwise thrusters stopped."""
-        if self.armed and self.mode is Mode.SURFACE:
-            safe = np.asarray(self.config.limits.u_min_n, dtype=float)
-            return self.u_applied + self.controller.mpc.clip_move(
-                safe - self.u_applied, self.u_applied
-            )
-        return np.zeros(2)
-
-    def _advance_mission(self, depth_m: float, t_s: float) -> Setpoint | None:
-        before = self.progress
-        self.progress, reached = advance(self.plan, self.progress, depth_m, t_s)
-        if reached is not None:
-            self._broadcast(mission_messages.mission_item_reached(reached.seq))
-            self.statustext(
-                mavlink2.MAV_SEVERITY_INFO, f"reached item {reached.seq}: {reached.depth_m:.2f} m"
-            )
-        finished = self.progress.complete and not before.complete
-        moved = self.progress.index != before.index
-        if finished:
-            self.statustext(mavlink2.MAV_SEVERITY_NOTICE, "mission complete: holding depth")
-        elif moved and (nxt := target(self.plan, self.progress)) is not None:
-            self.statustext(mavlink2.MAV_SEVERITY_INFO, f"item {nxt.seq}: {nxt.depth_m:.2f} m")
-        if finished or moved:
-            self._broadcast(self.mission_current())  # the spec: sent whenever the item changes
-        return target(self.plan, self.progress)
 
     def _send_command(self, t_ms: int, u_n: np.ndarray) -> None:
         rpm = self.controller.thrust_map.rpm_pair(u_n)
@@ -633,49 +517,6 @@ class Autopilot:
             self._mission_peers[key] = (link, peer)
             self.send_mission(self.missions.handle(msg, key, time.monotonic()))
 
-    def send_mission(self, outgoing: list[tuple[Message, Hashable]]) -> None:
-        for msg, key in outgoing:
-            if key is BROADCAST:
-                self._broadcast(msg)
-            elif key in self._mission_peers:
-                link, peer = self._mission_peers[key]
-                link.send(msg, peer)
-
-    def _poll_missions(self) -> None:
-        self.send_mission(self.missions.poll(time.monotonic()))
-
-    def _upload_allowed(self) -> str | None:
-        if (
-            self.armed
-            and self.mode is Mode.AUTO
-            and self.mission_running
-            and not self.progress.complete
-        ):
-            return "AUTO is flying the mission: switch to DEPTH_HOLD to change it"
-        return None
-
-    def _set_current_item(self, seq: int) -> bool:
-        return self.set_mission_current(seq).accepted
-
-    def _current_status(self) -> CurrentStatus:
-        current = target(self.plan, self.progress)
-        seq = current.seq if current is not None else 0
-        if not self.plan:
-            state = mavlink2.MISSION_STATE_NO_MISSION
-        elif self.progress.complete:
-            state = mavlink2.MISSION_STATE_COMPLETE
-        elif self.mission_running and self.mode is Mode.AUTO:
-            state = mavlink2.MISSION_STATE_ACTIVE if self.armed else mavlink2.MISSION_STATE_PAUSED
-        else:
-            state = mavlink2.MISSION_STATE_NOT_STARTED
-        return CurrentStatus(seq, state)
-
-    def _check_params_against_mission(self, resolved: Resolved) -> str | None:
-        deepest = max((sp.depth_m for sp in self.plan), default=0.0)
-        if resolved.failsafe.max_depth_m < deepest:
-            return f"FS_MAX_DEPTH below the stored mission's {deepest:g} m set-point"
-        return None
-
     def _samples_flowing(self) -> bool:
         return self.ctrl_state is not None and time.monotonic() - self._last_sample_wall < 0.5
 
@@ -697,107 +538,3 @@ class Autopilot:
         system = getattr(msg, "target_system", 0)
         component = getattr(msg, "target_component", 0)
         return system in (0, self.system_id) and component in (0, self.component_id)
-
-    # ---- requests --------------------------------------------------------------------------
-    def _ready_reason(self) -> str | None:
-        if self.surface_hpa is None:
-            return "surface pressure not calibrated yet"
-        if self.ctrl_state is None or self.sensors.pressure_ms is None:
-            return "no depth data from the board"
-        return None
-
-    def arm(self, arm: bool, force: bool = False) -> Decision:
-        if not arm:
-            was = self.armed
-            self.armed = False
-            self.mode = Mode.STANDBY
-            self.mission_running = False
-            if was:
-                self.statustext(mavlink2.MAV_SEVERITY_NOTICE, "disarmed")
-            return Decision(True, "disarmed")
-        if self.armed:
-            return Decision(True, "already armed")
-        reason = self._ready_reason()
-        decision = can_arm(reason is None, reason or "", None if force else self.failsafes.active)
-        if decision.accepted:
-            self.armed = True
-            self.statustext(mavlink2.MAV_SEVERITY_NOTICE, "armed")
-        return decision
-
-    def set_mode(self, custom_mode: int) -> Decision:
-        try:
-            mode = Mode(custom_mode)
-        except ValueError:
-            return Decision(False, f"unknown mode {custom_mode}")
-        if mode is Mode.STANDBY and not self.armed and self.failsafes.active is not None:
-            cleared, words = self.failsafes.clear()
-            self.statustext(mavlink2.MAV_SEVERITY_NOTICE, words)
-            if not cleared:
-                return Decision(False, words)
-        decision = can_enter(mode, bool(self.plan), self.failsafes.active)
-        if not decision.accepted:
-            return decision
-        if mode is self.mode:
-            return decision
-        if mode is Mode.DEPTH_HOLD:
-            self.hold_depth_m = self._current_depth()
-        if mode is Mode.AUTO:
-            self.mission_running = True
-        self.mode = mode
-        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"mode {mode.name}")
-        return decision
-
-    def mission_start(self, first: int) -> Decision:
-        if not self.plan:
-            return Decision(False, "mission start refused: no mission stored", temporary=True)
-        indices = [i for i, sp in enumerate(self.plan) if sp.seq >= first]
-        if not indices:
-            return Decision(False, f"mission start refused: no item at or after {first}")
-        decision = can_enter(Mode.AUTO, True, self.failsafes.active)
-        if not decision.accepted:
-            return decision
-        self.progress = Progress(indices[0])
-        self.mission_running = True
-        if self.mode is not Mode.AUTO:
-            self.mode = Mode.AUTO
-        self.statustext(
-            mavlink2.MAV_SEVERITY_INFO, f"mission started at item {self.plan[indices[0]].seq}"
-        )
-        return Decision(True, "mission started")
-
-    def change_depth(self, depth_m: float) -> Decision:
-        if not (math.isfinite(depth_m) and 0.0 <= depth_m <= self.resolved.failsafe.max_depth_m):
-            return Decision(
-                False, f"depth {depth_m} m outside 0..{self.resolved.failsafe.max_depth_m} m"
-            )
-        self.hold_depth_m = depth_m
-        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"hold depth {depth_m:.2f} m")
-        return Decision(True, "hold depth set")
-
-    def _current_depth(self) -> float:
-        depth = self.sensors.depth_m
-        return (
-            min(max(depth, 0.0), self.resolved.failsafe.max_depth_m)
-            if math.isfinite(depth)
-            else 0.0
-        )
-
-    def set_mission_current(self, seq: int) -> Decision:
-        """MAV_CMD_DO_SET_MISSION_CURRENT: fly from item ``seq`` next."""
-        indices = [i for i, sp in enumerate(self.plan) if sp.seq == seq]
-        if not indices:
-            return Decision(False, f"no flown mission item {seq}")
-        self.progress = Progress(indices[0])
-        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"current mission item {seq}")
-        return Decision(True, "current item set")
-
-    def replace_mission(self, items: tuple[MissionItem, ...]) -> None:
-        """Install a newly accepted mission (not while AUTO flies one: the server denies that)."""
-        self.mission = items
-        if self.mode is Mode.AUTO:
-            self.mode = Mode.DEPTH_HOLD if self.armed else Mode.STANDBY
-            self.hold_depth_m = self._current_depth()
-        self.plan = setpoints(items)
-        self.progress = Progress()
-        self.mission_running = False
-        self.statustext(mavlink2.MAV_SEVERITY_INFO, f"mission of {len(items)} items stored")
