@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.core.mission import MissionItem
 from autopilot.errors import AutopilotError
+from autopilot.mavlink.messages import item_from_message, mission_item_int
 
 Message = Any
 
@@ -187,11 +188,7 @@ class GroundStation:
         raise GcsError("mission upload timed out")
 
     def _send_item(self, item: MissionItem) -> None:
-        self.mav.mission_item_int_send(
-            self.target_system, self.target_component, item.seq, item.frame, item.command,
-            item.current, item.autocontinue, item.param1, item.param2, item.param3, item.param4,
-            item.x, item.y, item.z, item.mission_type,
-        )  # fmt: skip
+        self.mav.send(mission_item_int(self.target_system, self.target_component, item))
 
     def download(self, timeout_s: float = 10.0) -> tuple[MissionItem, ...]:
         """The download sequence; returns the items as the vehicle stores them."""
@@ -212,24 +209,10 @@ class GroundStation:
                 )
                 msg = self.wait("MISSION_ITEM_INT", ITEM_TIMEOUT_S, _has_seq(seq))
                 if msg is not None:
-                    items.append(
-                        MissionItem(
-                            msg.seq,
-                            msg.frame,
-                            msg.command,
-                            msg.current,
-                            msg.autocontinue,
-                            msg.param1,
-                            msg.param2,
-                            msg.param3,
-                            msg.param4,
-                            msg.x,
-                            msg.y,
-                            msg.z,
-                            msg.mission_type,
-                        )
-                    )
-                    break
+                    item, _ = item_from_message(msg)  # MISSION_ITEM_INT: always an item
+                    if item is not None:
+                        items.append(item)
+                        break
             else:
                 raise GcsError(f"no MISSION_ITEM_INT for item {seq}")
         self.mav.mission_ack_send(

@@ -17,6 +17,7 @@ from typing import Any
 
 from autopilot.config import BuoyancyStep
 from autopilot.typedyaml import Invalid
+from sitl.metrics import SUMMARY_METRICS
 
 CONTROLLERS = ("mpc", "pid")
 
@@ -181,24 +182,11 @@ class Study:
                 raise Invalid("grid", f"a pid study must set {', '.join(missing)}")
 
 
-METRIC_CHOICES = (
-    "overshoot_max_m",
-    "settle_total_s",
-    "ss_error_max_m",
-    "peak_u_n",
-    "rms_u_n",
-    "rms_du_n",
-    "energy_n_rev",
-    "limit_share",
-    "violations",
-    "clip_max_share",
-    "clip_min_share",
-    "rate_share",
-    "failed_solves",
-    "saturation_events",
-    "dist_peak_max_m",
-    "dist_recovery_max_s",
+NOT_OBJECTIVES = frozenset(
+    {"completed", "duration_s", "solve_us_max", "step_us_max", "slow_solves"}
 )
+METRIC_CHOICES = tuple(m for m in SUMMARY_METRICS if m not in NOT_OBJECTIVES)
+"""What a comparison row may minimise or bound: the summary metrics of a run that judge it."""
 
 
 @dataclass(frozen=True)
