@@ -148,8 +148,9 @@ class DragKalman:
                 min(max(mass_error + k4, -bound), bound),
             ]
         )
-        # P − K S Kᵀ: symmetric by construction (the Joseph form, for a scalar measurement).
-        return estimate, P - np.outer(gain, column)
+        # P − K S Kᵀ: symmetric by construction (the Joseph form, for a scalar measurement); the
+        # outer product by broadcasting (np.outer is a Python function around the same product).
+        return estimate, P - gain[:, None] * column
 
     def predict(self, estimate: Vector, covariance: Matrix, u_n: Vector) -> FilterState:
         """ξ̂(k+1|k), P(k+1|k) with the thrust u(k) applied over the sample."""
@@ -189,7 +190,7 @@ class DragKalman:
         J = self._jacobian  # rows 0 and 1 are written in full each sample; the rest is fixed
         J[0, 1:] = (h + half * partial[0], half * partial[1], half * partial[2], half * partial[3])
         J[1, 1:] = (1.0 + h * partial[0], h * partial[1], h * partial[2], h * partial[3])
-        return FilterState(following, J @ covariance @ J.T + self._noise)
+        return FilterState(following, np.dot(np.dot(J, covariance), J.T) + self._noise)
 
     def from_balance(self, y_m: Vector, velocity: Vector, u_n: Vector) -> Vector:
         """ξ̂ at ``y_m`` moving at (w, q) = ``velocity``, with d̂ such that ``u_n`` holds it steady.
