@@ -41,15 +41,24 @@ class DragRollout:
         )
         # Both thrusters' moves at once: means = M @ moves.ravel() for moves of shape (n, 2).
         self._mean_of_moves = np.repeat(of_moves, N_U, axis=1)
+        # The remaining moves of the last plan cover Np − 1 samples: that prefix of the map, stored
+        # contiguous, is the one of nearly every sample.
+        self._remaining_count = N_U * (np_ - 1)
+        self._of_remaining = np.ascontiguousarray(self._mean_of_moves[:, : self._remaining_count])
         self._steps = (counts * model.dt_s).tolist()
+        self._step_pairs = tuple((dt, 2.0 * dt) for dt in self._steps)  # (Δt, 2Δt) per window
 
     def window_means(self, u_n: Vector, moves: NDArray[np.float64] | None) -> Vector:
         """Each window's mean total thrust: u(k−1) plus the planned moves, then held."""
         total = float(u_n[0] + u_n[1])
         if moves is None or not len(moves):
             return np.full(self.windows, total)
-        count = min(N_U * len(moves), self._mean_of_moves.shape[1])
-        means: Vector = self._mean_of_moves[:, :count] @ moves.ravel()[:count]
+        count = N_U * len(moves)
+        if count == self._remaining_count:
+            means: Vector = np.dot(self._of_remaining, moves.ravel())
+        else:
+            count = min(count, self._mean_of_moves.shape[1])
+            means = np.dot(self._mean_of_moves[:, :count], moves.ravel()[:count])
         means += total
         return means
 
@@ -81,11 +90,11 @@ class DragRollout:
         w = w0_m_s
         remainder: list[float] = []
         keep = remainder.append
-        for mean, dt in zip(means_n.tolist(), self._steps, strict=True):
+        for mean, (dt, dt2) in zip(means_n.tolist(), self._step_pairs, strict=True):
             push = mean + force_n
-            damping = kappa * abs(w)
-            following = w + dt * (push / inertia - damping * w) / (1.0 + 2.0 * dt * damping)
+            damping = kappa * (w if w >= 0.0 else -w)  # |w|, without a call
+            following = w + dt * (push / inertia - damping * w) / (1.0 + dt2 * damping)
             mid = 0.5 * (w + following)
-            keep(slope * mid - drag_n * abs(mid) * mid - share * push)
+            keep(slope * mid - drag_n * (mid if mid >= 0.0 else -mid) * mid - share * push)
             w = following
         return np.array(remainder)
