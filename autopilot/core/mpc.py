@@ -100,9 +100,20 @@ class MoveClip:
 
         Applied to every solution to remove a solver's tolerance-sized overshoot of a bound.
         """
+        wanted_all, prev_all = du[: self._m].tolist(), u_prev.tolist()
+        if self._m == 2:  # two thrusters, inside both limits: nearly every sample, in one test
+            (wf, wr), (pf, pr) = wanted_all, prev_all
+            (f_lo, f_hi, uf_lo, uf_hi), (r_lo, r_hi, ur_lo, ur_hi) = self._limits
+            if (
+                f_lo <= wf <= f_hi
+                and uf_lo <= pf + wf <= uf_hi
+                and r_lo <= wr <= r_hi
+                and ur_lo <= pr + wr <= ur_hi
+            ):
+                return np.array(wanted_all)
         moves = []
         for wanted, prev, (du_lo, du_hi, u_lo, u_hi) in zip(
-            du[: self._m].tolist(), u_prev.tolist(), self._limits, strict=True
+            wanted_all, prev_all, self._limits, strict=True
         ):
             # Inside both limits (nearly every sample) the move stands as it is.
             if du_lo <= wanted <= du_hi and u_lo <= prev + wanted <= u_hi:
