@@ -203,14 +203,14 @@ class _DragAware:
         x_in[5] -= self.model.pitch_drag * abs(q) * q
         w0, force = float(estimate[1]), float(estimate[4]) - self.model.surplus_n
         drag_error, mass_error = float(estimate[6]), float(estimate[7])
-        plan = Plan(False, "unsolved", None, None, 0, 0.0)
+        plan: Plan | None = None
         rollout = self.problem.rollout
         means = rollout.window_means(state.u_n, state.last_moves)
         for passes in range(1, self.settings.iterations + 1):
             x_in[6:] = rollout(w0, means, force, drag_error, mass_error)
             trial = self.mpc.solve(x_in, reference, state.u_n)
             if not trial.ok:
-                plan = plan if plan.ok else trial  # a later pass failing leaves an earlier plan
+                plan = trial if plan is None else plan  # a failed later pass keeps an earlier plan
                 break
             plan = trial
             if passes == self.settings.iterations:
@@ -219,6 +219,8 @@ class _DragAware:
             if float(np.max(np.abs(planned - means))) <= REPLAN_TOL_N:
                 break  # the plan flies the thrust the drag was rolled out for
             means = planned
+        if plan is None:  # no pass (iterations < 1, which the config refuses)
+            plan = Plan(False, "unsolved", None, None, 0, 0.0)
         return plan, (estimate, covariance)
 
     def advance(
