@@ -139,6 +139,64 @@ def test_the_cost_is_the_simulated_tracking_error_and_moves(
     assert by_qp(a) - by_qp(b) == pytest.approx(by_simulation(a) - by_simulation(b), rel=1e-9)
 
 
+def test_the_sample_vectors_are_the_whole_maps_product(
+    config: VehicleConfig, tuning: Tuning
+) -> None:
+    """qp_vectors multiplies only the rows that vary; the rest must be what M whole gives.
+
+    M [x_in; r; u(k−1); 1] with the widened levels of an out-of-range u(k−1) and the guard
+    rows of the direction not flown opened, over holds, descents, ascents and out-of-range thrust.
+    """
+    model = RigidBodyModel.from_vehicle(config.vehicle, 0.1, 0.05)
+    problem = BlockedProblem(model, tuning, config.limits)
+    n, nu, checks = problem.n_variables, 2 * tuning.nc, problem.rollout.windows
+    rng = np.random.default_rng(5)
+    seen = {"descent": 0, "ascent": 0, "widened": 0}
+    for k in range(600):
+        x = np.concatenate(
+            [
+                [rng.uniform(0.0, 4.0), rng.choice([-1.0, 0.0, 1.0]) * rng.uniform(0.0, 0.4)],
+                rng.normal(0, [0.05, 0.02, 2.0, 0.3]),
+                rng.normal(0, 3.0, checks),
+            ]
+        )
+        r = np.array([rng.uniform(0.0, 4.0), rng.normal(0, 0.05)])
+        u_prev = rng.uniform(-1.0, 12.0, 2) if k % 4 == 0 else rng.uniform(0.7, 10.0, 2)
+        q, lower, upper = (v.copy() for v in problem.qp_vectors(x, r, u_prev))
+        whole = problem.vector_map @ np.concatenate([x, r, u_prev, [1.0]])
+        rows = len(lower)
+        want_q, want_l, want_u = whole[:n], whole[n : n + rows], whole[n + rows :]
+        outside = (u_prev < config.limits.u_min_n) | (u_prev > config.limits.u_max_n)
+        if np.any(outside):
+            seen["widened"] += 1
+            reach = np.repeat(np.arange(1.0, tuning.nc + 1.0), 2)
+            tiled = np.tile(u_prev, tuning.nc)
+            lo, hi, du_lo, du_hi = (
+                np.tile(bound, tuning.nc)
+                for bound in (
+                    config.limits.u_min_n,
+                    config.limits.u_max_n,
+                    config.limits.du_min_n,
+                    config.limits.du_max_n,
+                )
+            )
+            want_l[:nu] = np.minimum(lo, tiled + reach * du_hi)
+            want_u[:nu] = np.maximum(hi, tiled + reach * du_lo)
+        down, up = slice(n + nu, n + nu + checks), slice(n + nu + checks, rows)
+        toward = r[0] - x[0]
+        if x[1] > 0.02 and toward > 0.0:
+            seen["descent"] += 1
+        else:
+            want_u[down] = 1e30
+        if x[1] < -0.02 and toward < 0.0:
+            seen["ascent"] += 1
+        else:
+            want_u[up] = 1e30
+        for got, want in ((q, want_q), (lower, want_l), (upper, want_u)):
+            np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    assert min(seen.values()) > 50, seen
+
+
 def record(controller: Controller, steps: int, seed: int) -> list[tuple[np.ndarray, ...]]:
     """The QPs a controller solves flying the tank test's first steps against the SITL."""
     problems: list[tuple[np.ndarray, ...]] = []

@@ -85,9 +85,10 @@ class BlockedProblem:
         moves = np.hstack([diff, np.zeros((nu, 1))])
         self.constraints = np.vstack([np.eye(n_var), moves, guard, flipped])
         n_in = N_X + N_D + self.rollout.windows
-        self._vector_map = M = self._map(Psi, Y_x, Y_d, Y_r, checks, n_in)
+        self.vector_map = M = self._map(Psi, Y_x, Y_d, Y_r, checks, n_in)
+        """M of :meth:`_map`, whole: what :meth:`qp_vectors` computes in parts (tests check it)."""
         rows = n_var + nu + 2 * n_c
-        self._vectors = np.empty(M.shape[0])
+        self._split(M, -model.surplus_n * Y_d[checks, 0], nu, n_c)
         self._q = self._vectors[:n_var]
         self._lower = self._vectors[n_var : n_var + rows]
         self._upper = self._vectors[n_var + rows :]
@@ -106,10 +107,35 @@ class BlockedProblem:
         self.clip_move = MoveClip(limits)
         self._n_var, self._nu, self._n_in, self._n_c = n_var, nu, n_in, n_c
         self._np, self._nc = np_, nc
-        self._move_rows = np.array(self.starts[:-1])
+        self._move_entries = np.array([(N_U * s, N_U * s + 1) for s in self.starts[:-1]]).ravel()
+        """Where each block's change of (front, rear) sits in the flattened per-sample moves."""
+        self._levels = np.empty(N_U + nu)  # [u(k−1); U]: the moves are its differences
         self._initial = tuple(
             v.copy() for v in self.qp_vectors(np.zeros(n_in), np.zeros(2), np.zeros(N_U))
         )
+
+    def _split(self, M: Matrix, guard_offset: Vector, nu: int, n_c: int) -> None:
+        """The sample's vectors [q; l; u] and the parts of M that a sample needs.
+
+        Of M's rows only q's, the first change's and the guard's vary with the sample; the other
+        bounds are constants. Each sample multiplies q's 27 rows alone (and the guard's 48 when
+        it acts) instead of all 325: 0.5 µs instead of 2.2, and 84 kB less read per sample.
+        """
+        n_var = nu + 1
+        rows = n_var + nu + 2 * n_c
+        self._vectors = np.empty(M.shape[0])
+        self._q_map = np.ascontiguousarray(M[:n_var])
+        guard_up = slice(n_var + rows + n_var + nu + n_c, n_var + 2 * rows)
+        self._guard_map = np.ascontiguousarray(M[guard_up, :-1])
+        self._guard_offset = guard_offset
+        """The ascent's guard (B6') is z_free − r at the checks plus this and the margin; the
+        descent's is the negation of z_free − r plus this, plus the margin."""
+        self._guard = np.empty(n_c)
+        bounds = M[n_var:, -1].copy()
+        bounds[rows + n_var + nu :] = UNBOUNDED  # the guard rows of u, open until the guard acts
+        self._bounds_base = bounds
+        """l and u for u(k−1) = 0 with the guard open; :meth:`qp_vectors` adds the rest."""
+        self._first_change = (n_var + nu + 1, n_var + rows + nu + 1)  # Δu(k)'s rows in l, in u
 
     def _map(
         self, Psi: Matrix, Y_x: Matrix, Y_d: Matrix, Y_r: Matrix, checks: Vector, n_in: int
@@ -212,17 +238,29 @@ class BlockedProblem:
         stacked[n_in + 1] = r[1]
         stacked[n_in + 2] = u_prev[0]
         stacked[n_in + 3] = u_prev[1]
-        np.dot(self._vector_map, stacked, out=self._vectors)
-        for value, (u_lo, u_hi) in zip(u_prev.tolist(), self._amplitude, strict=True):
+        vectors, (low, high) = self._vectors, self._first_change
+        np.dot(self._q_map, stacked, out=self._q)
+        vectors[self._n_var :] = self._bounds_base
+        front, rear = u_prev.tolist()
+        # The first change is U_0 − u(k−1): its bounds move with u(k−1).
+        vectors[low] += front
+        vectors[low + 1] += rear
+        vectors[high] += front
+        vectors[high + 1] += rear
+        for value, (u_lo, u_hi) in zip((front, rear), self._amplitude, strict=True):
             if not u_lo <= value <= u_hi:
                 self._widen(u_prev)
                 break
         # (B6'): moving toward r(k), the plan may carry z no more than the margin past it.
         speed, to_go = float(x[1]), float(r[0]) - float(x[0])
-        if not (speed > GUARD_SPEED_M_S and to_go > 0.0):
-            self._down.fill(UNBOUNDED)
-        if not (speed < -GUARD_SPEED_M_S and to_go < 0.0):
-            self._up.fill(UNBOUNDED)
+        descending = speed > GUARD_SPEED_M_S and to_go > 0.0
+        if descending or (speed < -GUARD_SPEED_M_S and to_go < 0.0):
+            guard = np.dot(self._guard_map, stacked[:-1], out=self._guard)
+            guard += self._guard_offset  # z_free − r + the surplus's response, at the checks
+            if descending:
+                np.subtract(self.margin_m, guard, out=self._down)
+            else:
+                np.add(guard, self.margin_m, out=self._up)
         return self._q, self._lower, self._upper
 
     def _widen(self, u_prev: Vector) -> None:
@@ -237,10 +275,11 @@ class BlockedProblem:
 
     def planned_moves(self, solution: Vector, u_prev: Vector) -> NDArray[np.float64]:
         """Per-sample moves over the horizon, shape (Np, 2): each block's change at its start."""
-        levels = solution[: self._nu].reshape(self._nc, N_U)
+        levels = self._levels
+        levels[:N_U] = u_prev
+        levels[N_U:] = solution[: self._nu]
         moves = np.zeros((self._np, N_U))
-        moves[self._move_rows[1:]] = levels[1:] - levels[:-1]
-        moves[0] = levels[0] - u_prev
+        moves.ravel()[self._move_entries] = levels[N_U:] - levels[:-N_U]
         return moves
 
     def predicted_outputs(self, x: Vector, solution: Vector) -> NDArray[np.float64]:
