@@ -85,8 +85,8 @@ class BlockedProblem:
         moves = np.hstack([diff, np.zeros((nu, 1))])
         self.constraints = np.vstack([np.eye(n_var), moves, guard, flipped])
         n_in = N_X + N_D + self.rollout.windows
+        # M of _map, whole: what qp_vectors computes in parts (a test checks the one by the other).
         self.vector_map = M = self._map(Psi, Y_x, Y_d, Y_r, checks, n_in)
-        """M of :meth:`_map`, whole: what :meth:`qp_vectors` computes in parts (tests check it)."""
         rows = n_var + nu + 2 * n_c
         self._split(M, -model.surplus_n * Y_d[checks, 0], nu, n_c)
         self._q = self._vectors[:n_var]
