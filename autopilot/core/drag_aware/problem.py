@@ -89,7 +89,7 @@ class BlockedProblem:
         self.vector_map = M = self._map(Psi, Y_x, Y_d, Y_r, checks, n_in)
         rows = n_var + nu + 2 * n_c
         self._split(M, -model.surplus_n * Y_d[checks, 0], nu, n_c)
-        self._q = self._vectors[:n_var]
+        self._q = self._products[:n_var]
         self._lower = self._vectors[n_var : n_var + rows]
         self._upper = self._vectors[n_var + rows :]
         self._lower_amp, self._upper_amp = self._lower[:nu], self._upper[:nu]
@@ -118,19 +118,20 @@ class BlockedProblem:
         """The sample's vectors [q; l; u] and the parts of M that a sample needs.
 
         Of M's rows only q's, the first change's and the guard's vary with the sample; the other
-        bounds are constants. Each sample multiplies q's 27 rows alone (and the guard's 48 when
-        it acts) instead of all 325: 0.5 µs instead of 2.2, and 84 kB less read per sample.
+        bounds are constants. A sample multiplies q's rows and one set of the guard's, 27 + 24 of
+        M's 229, and reads 14 of its 64 kB. The ascent's guard is g + m and the descent's m − g,
+        g = z_free − r plus the surplus's response (``guard_offset``) at the checks.
         """
         n_var = nu + 1
         rows = n_var + nu + 2 * n_c
         self._vectors = np.empty(M.shape[0])
-        self._q_map = np.ascontiguousarray(M[:n_var])
         guard_up = slice(n_var + rows + n_var + nu + n_c, n_var + 2 * rows)
-        self._guard_map = np.ascontiguousarray(M[guard_up, :-1])
-        self._guard_offset = guard_offset
-        """The ascent's guard (B6') is z_free − r at the checks plus this and the margin; the
-        descent's is the negation of z_free − r plus this, plus the margin."""
-        self._guard = np.empty(n_c)
+        guard = M[guard_up].copy()
+        guard[:, -1] = guard_offset
+        self._sample_map = np.vstack([M[:n_var], guard])
+        """[q; g] = this [x_in; r; u(k−1); 1]."""
+        self._products = np.empty(n_var + n_c)
+        self._guard = self._products[n_var:]
         bounds = M[n_var:, -1].copy()
         bounds[rows + n_var + nu :] = UNBOUNDED  # the guard rows of u, open until the guard acts
         self._bounds_base = bounds
@@ -239,7 +240,7 @@ class BlockedProblem:
         stacked[n_in + 2] = u_prev[0]
         stacked[n_in + 3] = u_prev[1]
         vectors, (low, high) = self._vectors, self._first_change
-        np.dot(self._q_map, stacked, out=self._q)
+        np.dot(self._sample_map, stacked, out=self._products)
         vectors[self._n_var :] = self._bounds_base
         front, rear = u_prev.tolist()
         # The first change is U_0 − u(k−1): its bounds move with u(k−1).
@@ -255,12 +256,10 @@ class BlockedProblem:
         speed, to_go = float(x[1]), float(r[0]) - float(x[0])
         descending = speed > GUARD_SPEED_M_S and to_go > 0.0
         if descending or (speed < -GUARD_SPEED_M_S and to_go < 0.0):
-            guard = np.dot(self._guard_map, stacked[:-1], out=self._guard)
-            guard += self._guard_offset  # z_free − r + the surplus's response, at the checks
             if descending:
-                np.subtract(self.margin_m, guard, out=self._down)
+                np.subtract(self.margin_m, self._guard, out=self._down)
             else:
-                np.add(guard, self.margin_m, out=self._up)
+                np.add(self._guard, self.margin_m, out=self._up)
         return self._q, self._lower, self._upper
 
     def _widen(self, u_prev: Vector) -> None:
