@@ -115,7 +115,10 @@ class BlockedProblem:
         )
 
     def _split(self, M: Matrix, guard_offset: Vector, nu: int, n_c: int) -> None:
-        """The sample's vectors [q; l; u] and the parts of M that a sample needs.
+        """The sample's buffers and the parts of M that a sample needs.
+
+        ``_vectors`` keeps M's row layout [q; l; u] for l and u; q itself is computed into
+        ``_products`` with the guard's rows.
 
         Of M's rows only q's, the first change's and the guard's vary with the sample; the other
         bounds are constants. A sample multiplies q's rows and one set of the guard's, 27 + 24 of
@@ -254,12 +257,10 @@ class BlockedProblem:
                 break
         # (B6'): moving toward r(k), the plan may carry z no more than the margin past it.
         speed, to_go = float(x[1]), float(r[0]) - float(x[0])
-        descending = speed > GUARD_SPEED_M_S and to_go > 0.0
-        if descending or (speed < -GUARD_SPEED_M_S and to_go < 0.0):
-            if descending:
-                np.subtract(self.margin_m, self._guard, out=self._down)
-            else:
-                np.add(self._guard, self.margin_m, out=self._up)
+        if speed > GUARD_SPEED_M_S and to_go > 0.0:
+            np.subtract(self.margin_m, self._guard, out=self._down)
+        elif speed < -GUARD_SPEED_M_S and to_go < 0.0:
+            np.add(self._guard, self.margin_m, out=self._up)
         return self._q, self._lower, self._upper
 
     def _widen(self, u_prev: Vector) -> None:
