@@ -9,16 +9,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.config.vehicle import VehicleParams
-from autopilot.core.model import StateSpace, discretise_zoh, linear_model
+from autopilot.core.model import N_INPUTS, N_STATES, StateSpace, discretise_zoh, linear_model
 
 Vector = NDArray[np.float64]
 Matrix = NDArray[np.float64]
 
-N_X = 4
-"""Rigid-body states z, w, θ, q."""
+N_X = N_STATES
+"""Rigid-body states z, w, θ, q: the paper model's (1)–(2)."""
 N_D = 2
 """Disturbance states d_F (N, down +) and d_M (N·m, nose-up +)."""
-N_U = 2
+N_U = N_INPUTS
 
 
 @dataclass(frozen=True)
