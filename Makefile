@@ -16,12 +16,15 @@ $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 
-$(DEMO_STAMP): pyproject.toml setup.py | $(BIN)/python
+# The compiled kernels are built by the install: a change to their source installs again.
+KERNELS := autopilot/core/drag_aware/_kernels.c
+
+$(DEMO_STAMP): pyproject.toml setup.py $(KERNELS) | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[plot]'
 	$(BIN)/python -m autopilot.mavlink.dialect.build
 	touch $(DEMO_STAMP)
 
-$(TEST_STAMP): pyproject.toml setup.py | $(BIN)/python
+$(TEST_STAMP): pyproject.toml setup.py $(KERNELS) | $(BIN)/python
 	$(BIN)/python -m pip install --quiet -e '.[test,plot,bench]'
 	$(BIN)/python -m autopilot.mavlink.dialect.build
 	touch $(TEST_STAMP) $(DEMO_STAMP)

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
-from setuptools import setup
+from setuptools import Extension, setup
 from setuptools.command.build_py import build_py
 
 DIALECT_PACKAGE = Path("autopilot", "mavlink", "dialect")
@@ -37,4 +37,13 @@ class BuildPyWithDialect(build_py):
         dialect_builder().generate(root / DIALECT_PACKAGE, byte_compile=self.editable_mode)
 
 
-setup(cmdclass={"build_py": BuildPyWithDialect})
+# The drag-aware MPC's float recursions (autopilot/core/drag_aware/_kernels.c). No product and sum
+# may be fused into one rounding (-ffp-contract=off): the kernels must give the floats the Python
+# code they replace gave, on every machine, aarch64 included (where GCC fuses by default).
+KERNELS = Extension(
+    "autopilot.core.drag_aware._kernels",
+    sources=["autopilot/core/drag_aware/_kernels.c"],
+    extra_compile_args=["-O2", "-ffp-contract=off"],
+)
+
+setup(cmdclass={"build_py": BuildPyWithDialect}, ext_modules=[KERNELS])

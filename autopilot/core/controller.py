@@ -166,6 +166,7 @@ class _DragAware:
         self.kalman = DragKalman(self.model, self.settings)
         self._np = tuning.np
         self._x_in = np.empty(self.problem.n_in)
+        self._remainder = self._x_in[6:]  # (B4)'s drag remainders, written there by the rollout
 
     def _state(self, base: ControllerState, kalman: FilterState) -> ControllerState:
         return replace(base, estimate=paper_layout(kalman.estimate, self.h), kalman=kalman)
@@ -207,7 +208,7 @@ class _DragAware:
         rollout = self.problem.rollout
         means = rollout.window_means(state.u_n, state.last_moves)
         for passes in range(1, self.settings.iterations + 1):
-            x_in[6:] = rollout(w0, means, force, drag_error, mass_error)
+            rollout(w0, means, force, drag_error, mass_error, out=self._remainder)
             trial = self.mpc.solve(x_in, reference, state.u_n)
             if not trial.ok:
                 plan = trial if plan is None else plan  # a failed later pass keeps an earlier plan

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from autopilot.config.control import DragAwareSettings
+from autopilot.core.drag_aware import _kernels
 from autopilot.core.drag_aware.model import Matrix, RigidBodyModel, Vector
 
 N_ESTIMATE = 8
@@ -103,8 +104,18 @@ class DragKalman:
         """The steady current-estimate gain of (θ, q, d_M) from the pitch measurement."""
         g0, g1, g2 = self.pitch_gain.tolist()
         self._pitch_gains = (float(g0), float(g1), float(g2))
-        self._jacobian = np.eye(N_HEAVE)
-        self._jacobian[3, 3] = self._jacobian[4, 4] = self._memory
+        # predict's constants in the order _kernels.c reads them.
+        self._predict_params = np.concatenate(
+            (
+                [h, model.mass_kg, model.heave_drag, model.surplus_n, model.pitch_drag],
+                [self._memory],
+                A[2:, 2:].ravel(),
+                B[2:].ravel(),
+                E[2:, 1],
+                np.diag(self._noise),
+            ),
+            dtype=float,
+        )
 
     @staticmethod
     def _steady(A: Matrix, Q: Matrix, r: float) -> Matrix:
@@ -126,71 +137,45 @@ class DragKalman:
         return force / (m.mass_kg * (1.0 + mass_error))
 
     def correct(self, state: FilterState, y: Vector) -> tuple[Vector, Matrix]:
-        """ξ̂(k|k) and the heave P(k|k) from the prediction and the measurement y(k)."""
-        P = state.covariance
-        column = P[:, 0]
-        s = float(column[0]) + self._r_z
-        gain = column / s
-        k0, k1, k2, k3, k4 = (gain * (float(y[0]) - float(state.estimate[0]))).tolist()
-        z, w, theta, q, d_f, d_m, drag_error, mass_error = state.estimate.tolist()
+        """ξ̂(k|k) and the heave P(k|k) from the prediction and the measurement y(k).
+
+        Heave: the scalar update of (z, w, d_F, δ_c, μ) with the gain K = P[:, 0] / (P[0, 0] + r)
+        and P − K S Kᵀ (the Joseph form's value for a scalar measurement, symmetric by
+        construction), δ_c and μ kept within ±:data:`PARAMETER_BOUND`. Pitch: its steady gain on
+        the pitch innovation. Computed by ``_kernels.correct`` (compiled; see _kernels.c).
+        """
+        estimate = np.empty(N_ESTIMATE)
+        covariance = np.empty((N_HEAVE, N_HEAVE))
         g0, g1, g2 = self._pitch_gains
-        pitch = float(y[1]) - theta
-        bound = PARAMETER_BOUND
-        estimate = np.array(
-            [
-                z + k0,
-                w + k1,
-                theta + g0 * pitch,
-                q + g1 * pitch,
-                d_f + k2,
-                d_m + g2 * pitch,
-                min(max(drag_error + k3, -bound), bound),
-                min(max(mass_error + k4, -bound), bound),
-            ]
+        _kernels.correct(
+            state.estimate,
+            state.covariance,
+            y[0],
+            y[1],
+            self._r_z,
+            g0,
+            g1,
+            g2,
+            PARAMETER_BOUND,
+            estimate,
+            covariance,
         )
-        # P − K S Kᵀ: symmetric by construction (the Joseph form, for a scalar measurement); the
-        # outer product by broadcasting (np.outer is a Python function around the same product).
-        return estimate, P - gain[:, None] * column
+        return estimate, covariance
 
     def predict(self, estimate: Vector, covariance: Matrix, u_n: Vector) -> FilterState:
-        """ξ̂(k+1|k), P(k+1|k) with the thrust u(k) applied over the sample."""
-        m = self.model
-        h = m.dt_s
-        z, w, theta, q, d_f, d_m, drag_error, mass_error = estimate.tolist()
-        thrust = float(u_n[0] + u_n[1])
-        inertia = m.mass_kg * (1.0 + mass_error)
-        drag = m.heave_drag * (1.0 + drag_error)
-        accel = (thrust - m.surplus_n + d_f - drag * abs(w) * w) / inertia
-        (p00, p01), (p10, p11) = self._pitch_a
-        (b00, b01), (b10, b11) = self._pitch_b
-        e0, e1 = self._pitch_e
-        front, rear = float(u_n[0]), float(u_n[1])
-        moment = d_m - m.pitch_drag * abs(q) * q
-        memory = self._memory
-        following = np.array(
-            [
-                z + h * w + 0.5 * h * h * accel,
-                w + h * accel,
-                p00 * theta + p01 * q + b00 * front + b01 * rear + e0 * moment,
-                p10 * theta + p11 * q + b10 * front + b11 * rear + e1 * moment,
-                d_f,
-                d_m,
-                memory * drag_error,
-                memory * mass_error,
-            ]
+        """ξ̂(k+1|k), P(k+1|k) with the thrust u(k) applied over the sample.
+
+        (B7) one step: z' = z + h w + ½h² a, w' = w + h a with a of :meth:`heave_acceleration`,
+        pitch by its rows of (B2) with the moment d_M − c_q|q|q, δ_c and μ decaying by their
+        memory; P' = J P Jᵀ + Q with J = ∂(z', w', d_F', δ_c', μ')/∂(z, w, d_F, δ_c, μ).
+        Computed by ``_kernels.predict`` (compiled; see _kernels.c).
+        """
+        following = np.empty(N_ESTIMATE)
+        propagated = np.empty((N_HEAVE, N_HEAVE))
+        _kernels.predict(
+            self._predict_params, estimate, covariance, u_n[0], u_n[1], following, propagated
         )
-        # ∂a/∂(w, d_F, δ_c, μ); z' = z + h w + ½h²a, w' = w + h a.
-        partial = (
-            -2.0 * drag * abs(w) / inertia,
-            1.0 / inertia,
-            -m.heave_drag * abs(w) * w / inertia,
-            -accel / (1.0 + mass_error),
-        )
-        half = 0.5 * h * h
-        J = self._jacobian  # rows 0 and 1 are written in full each sample; the rest is fixed
-        J[0, 1:] = (h + half * partial[0], half * partial[1], half * partial[2], half * partial[3])
-        J[1, 1:] = (1.0 + h * partial[0], h * partial[1], h * partial[2], h * partial[3])
-        return FilterState(following, np.dot(np.dot(J, covariance), J.T) + self._noise)
+        return FilterState(following, propagated)
 
     def from_balance(self, y_m: Vector, velocity: Vector, u_n: Vector) -> Vector:
         """ξ̂ at ``y_m`` moving at (w, q) = ``velocity``, with d̂ such that ``u_n`` holds it steady.

@@ -8,6 +8,7 @@ import itertools
 import numpy as np
 from numpy.typing import NDArray
 
+from autopilot.core.drag_aware import _kernels
 from autopilot.core.drag_aware.blocks import rollout_windows
 from autopilot.core.drag_aware.model import N_U, RigidBodyModel, Vector
 
@@ -45,8 +46,7 @@ class DragRollout:
         # contiguous, is the one of nearly every sample.
         self._remaining_count = N_U * (np_ - 1)
         self._of_remaining = np.ascontiguousarray(self._mean_of_moves[:, : self._remaining_count])
-        self._steps = (counts * model.dt_s).tolist()
-        self._step_pairs = tuple((dt, 2.0 * dt) for dt in self._steps)  # (Δt, 2Δt) per window
+        self._steps = np.ascontiguousarray(counts * model.dt_s, dtype=float)  # Δt per window
 
     def window_means(self, u_n: Vector, moves: NDArray[np.float64] | None) -> Vector:
         """Each window's mean total thrust: u(k−1) plus the planned moves, then held."""
@@ -69,6 +69,7 @@ class DragRollout:
         force_n: float,
         drag_error: float = 0.0,
         mass_error: float = 0.0,
+        out: Vector | None = None,
     ) -> Vector:
         """The remainder per window under each window's mean total thrust ``means_n``, N.
 
@@ -79,22 +80,22 @@ class DragRollout:
 
             r = c_s w − c(1 + δ_c)|w|w / (1 + μ) − μ/(1 + μ) · (F − (B − W) + d̂_F).
 
-        The recursion runs on plain floats, the one part of a sample that numpy cannot
-        vectorise.
+        The recursion, sequential and so the one part of a sample that numpy cannot vectorise,
+        runs compiled (``_kernels.c``); it is written into ``out`` when given (the controller
+        passes the QP input's slice), else into a new array.
         """
         m = self.model
-        inertia = m.mass_kg * (1.0 + mass_error)
-        kappa = m.heave_drag * (1.0 + drag_error) / inertia
-        drag_n, slope = kappa * m.mass_kg, m.drag_slope
-        share = mass_error / (1.0 + mass_error)
-        w = w0_m_s
-        remainder: list[float] = []
-        keep = remainder.append
-        for mean, (dt, dt2) in zip(means_n.tolist(), self._step_pairs, strict=True):
-            push = mean + force_n
-            damping = kappa * (w if w >= 0.0 else -w)  # |w|, without a call
-            following = w + dt * (push / inertia - damping * w) / (1.0 + dt2 * damping)
-            mid = 0.5 * (w + following)
-            keep(slope * mid - drag_n * (mid if mid >= 0.0 else -mid) * mid - share * push)
-            w = following
-        return np.array(remainder)
+        remainder = np.empty(self.windows) if out is None else out
+        _kernels.rollout(
+            w0_m_s,
+            force_n,
+            drag_error,
+            mass_error,
+            m.mass_kg,
+            m.heave_drag,
+            m.drag_slope,
+            means_n,
+            self._steps,
+            remainder,
+        )
+        return remainder

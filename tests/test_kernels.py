@@ -1,0 +1,256 @@
+"""The drag-aware MPC's compiled kernels (autopilot/core/drag_aware/_kernels.c) against the Python
+they replaced, kept here as the oracle: (B4)'s rollout and (B9)'s correction give the same floats
+bit for bit, (B7)'s prediction its estimate bit for bit and its covariance to rounding; and a
+malformed buffer is refused with a clear error instead of being read out of bounds."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.config import VehicleConfig
+from autopilot.config.control import Tuning
+from autopilot.core.drag_aware import _kernels
+from autopilot.core.drag_aware.kalman import (
+    N_ESTIMATE,
+    N_HEAVE,
+    PARAMETER_BOUND,
+    PARAMETER_MEMORY_S,
+    STATE_REGULARISATION,
+    DragKalman,
+    FilterState,
+)
+from autopilot.core.drag_aware.model import RigidBodyModel
+from autopilot.core.drag_aware.problem import BlockedProblem
+
+CASES = 400
+COVARIANCE_TOL = 1e-12
+"""Relative: the oracle's J P Jᵀ goes through BLAS, which may order and fuse its sums."""
+
+
+@pytest.fixture(scope="module")
+def tuning(config: VehicleConfig) -> Tuning:
+    return config.controller.tunings["drag_aware"]
+
+
+@pytest.fixture(scope="module")
+def problem(config: VehicleConfig, tuning: Tuning) -> BlockedProblem:
+    return BlockedProblem(
+        RigidBodyModel.from_vehicle(
+            config.vehicle,
+            config.controller.sample_time_s,
+            tuning.drag_aware.drag_slope_speed_m_s if tuning.drag_aware else 0.1,
+        ),
+        tuning,
+        config.limits,
+    )
+
+
+@pytest.fixture(scope="module")
+def kalman(problem: BlockedProblem, tuning: Tuning) -> DragKalman:
+    assert tuning.drag_aware is not None
+    return DragKalman(problem.model, tuning.drag_aware)
+
+
+def oracle_rollout(
+    model: RigidBodyModel,
+    steps: list[float],
+    w: float,
+    means: np.ndarray,
+    force: float,
+    drag_error: float,
+    mass_error: float,
+) -> np.ndarray:
+    """DragRollout.__call__ as it was in Python (0c913b0)."""
+    inertia = model.mass_kg * (1.0 + mass_error)
+    kappa = model.heave_drag * (1.0 + drag_error) / inertia
+    drag_n, slope = kappa * model.mass_kg, model.drag_slope
+    share = mass_error / (1.0 + mass_error)
+    remainder = []
+    for mean, dt in zip(means.tolist(), steps, strict=True):
+        push = mean + force
+        damping = kappa * abs(w)
+        following = w + dt * (push / inertia - damping * w) / (1.0 + 2.0 * dt * damping)
+        mid = 0.5 * (w + following)
+        remainder.append(slope * mid - drag_n * abs(mid) * mid - share * push)
+        w = following
+    return np.array(remainder)
+
+
+def oracle_correct(
+    kalman: DragKalman, state: FilterState, y: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """DragKalman.correct as it was in Python (0c913b0)."""
+    P = state.covariance
+    column = P[:, 0]
+    gain = column / (float(column[0]) + kalman.settings.depth_noise_m**2)
+    k0, k1, k2, k3, k4 = (gain * (float(y[0]) - float(state.estimate[0]))).tolist()
+    z, w, theta, q, d_f, d_m, drag_error, mass_error = state.estimate.tolist()
+    g0, g1, g2 = kalman.pitch_gain.tolist()
+    pitch = float(y[1]) - theta
+    b = PARAMETER_BOUND
+    estimate = np.array(
+        [
+            z + k0,
+            w + k1,
+            theta + g0 * pitch,
+            q + g1 * pitch,
+            d_f + k2,
+            d_m + g2 * pitch,
+            min(max(drag_error + k3, -b), b),
+            min(max(mass_error + k4, -b), b),
+        ]
+    )
+    return estimate, P - np.outer(gain, column)
+
+
+def oracle_predict(
+    kalman: DragKalman, estimate: np.ndarray, P: np.ndarray, u: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """DragKalman.predict as it was in Python (0c913b0), with its Jacobian built in full."""
+    m = kalman.model
+    h = m.dt_s
+    z, w, theta, q, d_f, d_m, drag_error, mass_error = estimate.tolist()
+    inertia = m.mass_kg * (1.0 + mass_error)
+    drag = m.heave_drag * (1.0 + drag_error)
+    accel = (float(u[0] + u[1]) - m.surplus_n + d_f - drag * abs(w) * w) / inertia
+    (p00, p01), (p10, p11) = m.A[2:, 2:].tolist()
+    (b00, b01), (b10, b11) = m.B[2:].tolist()
+    e0, e1 = m.E[2:, 1].tolist()
+    front, rear = float(u[0]), float(u[1])
+    moment = d_m - m.pitch_drag * abs(q) * q
+    memory = math.exp(-h / PARAMETER_MEMORY_S)
+    following = np.array(
+        [
+            z + h * w + 0.5 * h * h * accel,
+            w + h * accel,
+            p00 * theta + p01 * q + b00 * front + b01 * rear + e0 * moment,
+            p10 * theta + p11 * q + b10 * front + b11 * rear + e1 * moment,
+            d_f,
+            d_m,
+            memory * drag_error,
+            memory * mass_error,
+        ]
+    )
+    partial = np.array(
+        [
+            -2.0 * drag * abs(w) / inertia,
+            1.0 / inertia,
+            -m.heave_drag * abs(w) * w / inertia,
+            -accel / (1.0 + mass_error),
+        ]
+    )
+    J = np.eye(N_HEAVE)
+    J[3, 3] = J[4, 4] = memory
+    J[0, 1:] = 0.5 * h * h * partial
+    J[0, 1] += h
+    J[1, 1:] = h * partial
+    J[1, 1] += 1.0
+    settings = kalman.settings
+    spread = 1.0 - memory**2
+    noise = np.diag(
+        [
+            STATE_REGULARISATION,
+            STATE_REGULARISATION,
+            settings.force_noise_n**2,
+            spread * settings.drag_uncertainty**2,
+            spread * settings.mass_uncertainty**2,
+        ]
+    )
+    return following, J @ P @ J.T + noise
+
+
+def random_covariance(rng: np.random.Generator) -> np.ndarray:
+    root = rng.normal(size=(N_HEAVE, N_HEAVE)) * rng.uniform(1e-4, 1.0, size=N_HEAVE)
+    return np.ascontiguousarray(root @ root.T + 1e-9 * np.eye(N_HEAVE))
+
+
+def random_estimate(rng: np.random.Generator) -> np.ndarray:
+    """Depths, speeds of both signs (the |w| branches), forces, and errors past the bound."""
+    return np.array(
+        [
+            rng.uniform(0.0, 4.0),
+            rng.uniform(-0.6, 0.6),
+            rng.uniform(-0.3, 0.3),
+            rng.uniform(-0.2, 0.2),
+            rng.uniform(-20.0, 20.0),
+            rng.uniform(-5.0, 5.0),
+            rng.uniform(-0.7, 0.7),
+            rng.uniform(-0.7, 0.7),
+        ]
+    )
+
+
+def test_the_rollout_gives_the_pythons_floats(problem: BlockedProblem) -> None:
+    rollout = problem.rollout
+    steps = [rollout.model.dt_s * n for n in np.diff([0, *rollout.ends.tolist()])]
+    rng = np.random.default_rng(12)
+    for _ in range(CASES):
+        w0 = float(rng.uniform(-0.6, 0.6))
+        means = rng.uniform(0.0, 20.0, size=rollout.windows)
+        force = float(rng.uniform(-25.0, 25.0))
+        errors = rng.uniform(-0.5, 0.5, size=2).tolist()
+        expected = oracle_rollout(rollout.model, steps, w0, means, force, *errors)
+        out = np.full(rollout.windows, np.nan)
+        returned = rollout(w0, means, force, *errors, out=out)
+        assert returned is out
+        np.testing.assert_array_equal(out, expected)
+        np.testing.assert_array_equal(rollout(w0, means, force, *errors), expected)
+
+
+def test_the_correction_gives_the_pythons_floats(kalman: DragKalman) -> None:
+    rng = np.random.default_rng(13)
+    clamped = 0
+    for _ in range(CASES):
+        state = FilterState(random_estimate(rng), random_covariance(rng))
+        y = np.array([rng.uniform(0.0, 4.0), rng.uniform(-0.3, 0.3)])
+        estimate, covariance = kalman.correct(state, y)
+        expected_estimate, expected_covariance = oracle_correct(kalman, state, y)
+        np.testing.assert_array_equal(estimate, expected_estimate)
+        np.testing.assert_array_equal(covariance, expected_covariance)
+        clamped += int(np.any(np.abs(estimate[6:]) == PARAMETER_BOUND))
+    assert clamped > CASES // 10, "the bound on the mass and drag errors was exercised"
+
+
+def test_the_prediction_gives_the_pythons_estimate_and_covariance(kalman: DragKalman) -> None:
+    rng = np.random.default_rng(14)
+    for _ in range(CASES):
+        estimate, P = random_estimate(rng), random_covariance(rng)
+        u = rng.uniform(0.0, 10.0, size=2)
+        state = kalman.predict(estimate, P, u)
+        expected_estimate, expected_covariance = oracle_predict(kalman, estimate, P, u)
+        np.testing.assert_array_equal(state.estimate, expected_estimate)
+        scale = np.max(np.abs(expected_covariance))
+        assert np.max(np.abs(state.covariance - expected_covariance)) <= COVARIANCE_TOL * scale
+        np.testing.assert_array_equal(state.covariance, state.covariance.T)
+
+
+def test_malformed_buffers_are_refused(kalman: DragKalman) -> None:
+    estimate = np.zeros(N_ESTIMATE)
+    P = np.eye(N_HEAVE)
+    out_e, out_p = np.empty(N_ESTIMATE), np.empty((N_HEAVE, N_HEAVE))
+    args = (0.0, 0.0, 1e-4, 0.1, 0.1, 0.1, 0.5)
+    with pytest.raises(ValueError, match="estimate must hold 8 floats, not 7"):
+        _kernels.correct(np.zeros(7), P, *args, out_e, out_p)
+    with pytest.raises(TypeError, match="covariance must be a float64 array"):
+        _kernels.correct(estimate, np.eye(N_HEAVE, dtype=np.float32), *args, out_e, out_p)
+    with pytest.raises(ValueError, match="C-contiguous"):
+        _kernels.correct(
+            estimate, np.zeros((N_HEAVE, N_HEAVE + 1))[:, :N_HEAVE], *args, out_e, out_p
+        )
+    with pytest.raises((ValueError, BufferError), match=r"writable|read-only"):
+        frozen = np.empty(N_ESTIMATE)
+        frozen.flags.writeable = False
+        _kernels.correct(estimate, P, *args, frozen, out_p)
+    with pytest.raises(TypeError, match="takes 11 arguments, not 10"):
+        _kernels.correct(estimate, P, *args, out_e)  # type: ignore[call-arg]
+    with pytest.raises(TypeError):
+        _kernels.predict(np.zeros(21), estimate, P, "front", 0.0, out_e, out_p)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="params must hold 21 floats, not 20"):
+        _kernels.predict(np.zeros(20), estimate, P, 0.0, 0.0, out_e, out_p)
+    with pytest.raises(ValueError, match="steps must hold 3 floats, not 2"):
+        _kernels.rollout(0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.zeros(3), np.zeros(2), np.zeros(3))
+    with pytest.raises(ValueError, match="out must hold 3 floats, not 4"):
+        _kernels.rollout(0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.zeros(3), np.zeros(3), np.zeros(4))
