@@ -214,6 +214,26 @@ def test_the_correction_gives_the_pythons_floats(kalman: DragKalman) -> None:
     assert clamped > CASES // 10, "the bound on the mass and drag errors was exercised"
 
 
+def test_the_kernels_may_write_over_their_inputs(
+    kalman: DragKalman, problem: BlockedProblem
+) -> None:
+    """An output that is its input's own buffer gets what a separate one would."""
+    rng = np.random.default_rng(15)
+    state = FilterState(random_estimate(rng), random_covariance(rng))
+    y = np.array([1.5, 0.01])
+    expected_estimate, expected_covariance = kalman.correct(state, y)
+    estimate, P = state.estimate.copy(), state.covariance.copy()
+    g0, g1, g2 = kalman.pitch_gain.tolist()
+    r_z = kalman.settings.depth_noise_m**2
+    _kernels.correct(estimate, P, y[0], y[1], r_z, g0, g1, g2, PARAMETER_BOUND, estimate, P)
+    np.testing.assert_array_equal(estimate, expected_estimate)
+    np.testing.assert_array_equal(P, expected_covariance)
+    rollout = problem.rollout
+    means = rng.uniform(0.0, 20.0, size=rollout.windows)
+    expected = rollout(0.2, means, -3.0, 0.1, -0.1)
+    np.testing.assert_array_equal(rollout(0.2, means, -3.0, 0.1, -0.1, out=means), expected)
+
+
 def test_the_prediction_gives_the_pythons_estimate_and_covariance(kalman: DragKalman) -> None:
     rng = np.random.default_rng(14)
     for _ in range(CASES):

@@ -14,6 +14,7 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
+#include <string.h>
 
 /* A float64 buffer of exactly `length` items (C-contiguous); writable if asked. */
 static int get_vector(PyObject *object, Py_buffer *view, Py_ssize_t length, int writable,
@@ -163,11 +164,13 @@ static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     e[5] = x[5] + g2 * pitch;
     e[6] = clamp(x[6] + k[3], bound);
     e[7] = clamp(x[7] + k[4], bound);
+    double corrected[25]; /* then copied: the outputs may be the inputs' own buffers */
     for (int i = 0; i < 5; i++) {
         for (int j = 0; j < 5; j++) {
-            Q[5 * i + j] = P[5 * i + j] - gain[i] * P[5 * j];
+            corrected[5 * i + j] = P[5 * i + j] - gain[i] * P[5 * j];
         }
     }
+    memcpy(Q, corrected, sizeof corrected);
     PyBuffer_Release(&xi_in);
     PyBuffer_Release(&p_in);
     PyBuffer_Release(&xi_out);
@@ -303,8 +306,11 @@ static PyMethodDef methods[] = {
 };
 
 static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_kernels",
-    "The drag-aware MPC's float recursions (rollout.py, kalman.py), compiled.", -1, methods,
+    PyModuleDef_HEAD_INIT,
+    .m_name = "_kernels",
+    .m_doc = "The drag-aware MPC's float recursions (rollout.py, kalman.py), compiled.",
+    .m_size = -1,
+    .m_methods = methods,
 };
 
 PyMODINIT_FUNC PyInit__kernels(void)
