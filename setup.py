@@ -1,4 +1,5 @@
-"""setuptools hook: every build generates the MAVLink dialect (autopilot/mavlink/dialect/build.py).
+"""setuptools hooks: every build generates the MAVLink dialect (autopilot/mavlink/dialect/build.py)
+and compiles the drag-aware MPC's kernels (autopilot/core/drag_aware/_kernels.c).
 
 Everything else about the package is in pyproject.toml. A wheel, and so any ``pip install .``,
 carries the generated module and its XML; an editable install imports the package from the

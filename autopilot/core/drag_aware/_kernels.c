@@ -6,7 +6,8 @@
  * and these functions only read and write float64 buffers. Each product is written in the order
  * Python evaluated it (left to right), and setup.py compiles with -ffp-contract=off so that no
  * product and sum are fused: the rollout and the correction give the floats the Python code gave,
- * bit for bit (tests/test_drag_aware.py checks them against that code, kept there as the oracle).
+ * bit for bit, and the prediction its estimate (tests/test_kernels.py keeps that code as the
+ * oracle; its covariance went through BLAS there and agrees to rounding).
  *
  * No state, no allocation, no Python objects kept: a pure function of its arguments, so the core
  * stays pure (no clocks, sockets or threads) with this module in it.
@@ -111,7 +112,7 @@ static PyObject *rollout(PyObject *self, PyObject *const *args, Py_ssize_t nargs
 
 /* correct(estimate, P, y_depth, y_pitch, r_z, g0, g1, g2, bound, out_estimate, out_P)
  *
- * (B9) with the measurement y(k): the heave filter's scalar update of (z, w, d_F, dc, mu) =
+ * (B7)-(B8)'s correction with the measurement y(k): the heave filter's scalar update of (z, w, d_F, dc, mu) =
  * xi[0, 1, 4, 6, 7] with the gain P[:, 0] / (P[0, 0] + r_z), P - K S K^T, the mass and drag
  * errors kept within +-bound; the pitch (theta, q, d_M) = xi[2, 3, 5] on its steady gain g. */
 static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs)
