@@ -39,6 +39,35 @@ static int get_vector(PyObject *object, Py_buffer *view, Py_ssize_t length, int 
     return 0;
 }
 
+/* One buffer argument of a kernel: its position, its length in floats (-1: any), and whether
+ * it is written. */
+typedef struct {
+    int arg;
+    Py_ssize_t length;
+    int writable;
+    const char *name;
+} BufferSpec;
+
+static void release_vectors(Py_buffer *views, int count)
+{
+    for (int i = 0; i < count; i++) {
+        PyBuffer_Release(&views[i]);
+    }
+}
+
+/* Every buffer of `specs`, or none: on an error those already taken are released. */
+static int get_vectors(PyObject *const *args, const BufferSpec *specs, int count, Py_buffer *views)
+{
+    for (int i = 0; i < count; i++) {
+        const BufferSpec *spec = &specs[i];
+        if (get_vector(args[spec->arg], &views[i], spec->length, spec->writable, spec->name) < 0) {
+            release_vectors(views, i);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 static int get_floats(PyObject *const *args, Py_ssize_t count, double *out)
 {
     for (Py_ssize_t i = 0; i < count; i++) {
@@ -76,22 +105,24 @@ static PyObject *rollout(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     }
     double w = f[0], force = f[1], drag_error = f[2], mass_error = f[3];
     double mass = f[4], heave_drag = f[5], slope = f[6];
-    Py_buffer means, steps, out;
-    if (get_vector(args[7], &means, -1, 0, "means") < 0) {
+    enum { MEANS, STEPS, OUT, N_BUFFERS };
+    static const BufferSpec specs[N_BUFFERS] = {
+        {7, -1, 0, "means"}, {8, -1, 0, "steps"}, {9, -1, 1, "out"}};
+    Py_buffer views[N_BUFFERS];
+    if (get_vectors(args, specs, N_BUFFERS, views) < 0) {
         return NULL;
     }
-    Py_ssize_t n = means.len / (Py_ssize_t)sizeof(double);
-    if (get_vector(args[8], &steps, n, 0, "steps") < 0) {
-        PyBuffer_Release(&means);
-        return NULL;
+    Py_ssize_t n = views[MEANS].len / (Py_ssize_t)sizeof(double);
+    for (int i = STEPS; i < N_BUFFERS; i++) {
+        if (views[i].len != views[MEANS].len) {
+            PyErr_Format(PyExc_ValueError, "%s must hold %zd floats, not %zd", specs[i].name, n,
+                         views[i].len / (Py_ssize_t)sizeof(double));
+            release_vectors(views, N_BUFFERS);
+            return NULL;
+        }
     }
-    if (get_vector(args[9], &out, n, 1, "out") < 0) {
-        PyBuffer_Release(&means);
-        PyBuffer_Release(&steps);
-        return NULL;
-    }
-    const double *mean = means.buf, *dt = steps.buf;
-    double *remainder = out.buf;
+    const double *mean = views[MEANS].buf, *dt = views[STEPS].buf;
+    double *remainder = views[OUT].buf;
     double inertia = mass * (1.0 + mass_error);
     double kappa = heave_drag * (1.0 + drag_error) / inertia;
     double drag_n = kappa * mass;
@@ -104,9 +135,7 @@ static PyObject *rollout(PyObject *self, PyObject *const *args, Py_ssize_t nargs
         remainder[i] = slope * mid - drag_n * fabs(mid) * mid - share * push;
         w = following;
     }
-    PyBuffer_Release(&means);
-    PyBuffer_Release(&steps);
-    PyBuffer_Release(&out);
+    release_vectors(views, N_BUFFERS);
     Py_RETURN_NONE;
 }
 
@@ -128,27 +157,16 @@ static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs
     }
     double y_depth = f[0], y_pitch = f[1], r_z = f[2], g0 = f[3], g1 = f[4], g2 = f[5];
     double bound = f[6];
-    Py_buffer xi_in, p_in, xi_out, p_out;
-    if (get_vector(args[0], &xi_in, 8, 0, "estimate") < 0) {
+    enum { XI_IN, P_IN, XI_OUT, P_OUT, N_BUFFERS };
+    static const BufferSpec specs[N_BUFFERS] = {
+        {0, 8, 0, "estimate"}, {1, 25, 0, "covariance"},
+        {9, 8, 1, "out_estimate"}, {10, 25, 1, "out_covariance"}};
+    Py_buffer views[N_BUFFERS];
+    if (get_vectors(args, specs, N_BUFFERS, views) < 0) {
         return NULL;
     }
-    if (get_vector(args[1], &p_in, 25, 0, "covariance") < 0) {
-        PyBuffer_Release(&xi_in);
-        return NULL;
-    }
-    if (get_vector(args[9], &xi_out, 8, 1, "out_estimate") < 0) {
-        PyBuffer_Release(&xi_in);
-        PyBuffer_Release(&p_in);
-        return NULL;
-    }
-    if (get_vector(args[10], &p_out, 25, 1, "out_covariance") < 0) {
-        PyBuffer_Release(&xi_in);
-        PyBuffer_Release(&p_in);
-        PyBuffer_Release(&xi_out);
-        return NULL;
-    }
-    const double *x = xi_in.buf, *P = p_in.buf;
-    double *e = xi_out.buf, *Q = p_out.buf;
+    const double *x = views[XI_IN].buf, *P = views[P_IN].buf;
+    double *e = views[XI_OUT].buf, *Q = views[P_OUT].buf;
     double s = P[0] + r_z;
     double gain[5], k[5];
     double innovation = y_depth - x[0];
@@ -172,10 +190,7 @@ static PyObject *correct(PyObject *self, PyObject *const *args, Py_ssize_t nargs
         }
     }
     memcpy(Q, corrected, sizeof corrected);
-    PyBuffer_Release(&xi_in);
-    PyBuffer_Release(&p_in);
-    PyBuffer_Release(&xi_out);
-    PyBuffer_Release(&p_out);
+    release_vectors(views, N_BUFFERS);
     Py_RETURN_NONE;
 }
 
@@ -200,34 +215,16 @@ static PyObject *predict(PyObject *self, PyObject *const *args, Py_ssize_t nargs
         return NULL;
     }
     double front = f[0], rear = f[1];
-    Py_buffer par, xi_in, p_in, xi_out, p_out;
-    if (get_vector(args[0], &par, PREDICT_PARAMS, 0, "params") < 0) {
+    enum { PARAMS, XI_IN, P_IN, XI_OUT, P_OUT, N_BUFFERS };
+    static const BufferSpec specs[N_BUFFERS] = {
+        {0, PREDICT_PARAMS, 0, "params"}, {1, 8, 0, "estimate"}, {2, 25, 0, "covariance"},
+        {5, 8, 1, "out_estimate"}, {6, 25, 1, "out_covariance"}};
+    Py_buffer views[N_BUFFERS];
+    if (get_vectors(args, specs, N_BUFFERS, views) < 0) {
         return NULL;
     }
-    if (get_vector(args[1], &xi_in, 8, 0, "estimate") < 0) {
-        PyBuffer_Release(&par);
-        return NULL;
-    }
-    if (get_vector(args[2], &p_in, 25, 0, "covariance") < 0) {
-        PyBuffer_Release(&par);
-        PyBuffer_Release(&xi_in);
-        return NULL;
-    }
-    if (get_vector(args[5], &xi_out, 8, 1, "out_estimate") < 0) {
-        PyBuffer_Release(&par);
-        PyBuffer_Release(&xi_in);
-        PyBuffer_Release(&p_in);
-        return NULL;
-    }
-    if (get_vector(args[6], &p_out, 25, 1, "out_covariance") < 0) {
-        PyBuffer_Release(&par);
-        PyBuffer_Release(&xi_in);
-        PyBuffer_Release(&p_in);
-        PyBuffer_Release(&xi_out);
-        return NULL;
-    }
-    const double *c = par.buf, *x = xi_in.buf, *P = p_in.buf;
-    double *e = xi_out.buf, *Q = p_out.buf;
+    const double *c = views[PARAMS].buf, *x = views[XI_IN].buf, *P = views[P_IN].buf;
+    double *e = views[XI_OUT].buf, *Q = views[P_OUT].buf;
     double h = c[0], mass = c[1], heave_drag = c[2], surplus = c[3], pitch_drag = c[4];
     double memory = c[5];
     const double *pa = c + 6, *pb = c + 10, *pe = c + 14, *noise = c + 16;
@@ -288,11 +285,7 @@ static PyObject *predict(PyObject *self, PyObject *const *args, Py_ssize_t nargs
             Q[5 * i + j] = Q[5 * j + i] = sum + (i == j ? noise[i] : 0.0);
         }
     }
-    PyBuffer_Release(&par);
-    PyBuffer_Release(&xi_in);
-    PyBuffer_Release(&p_in);
-    PyBuffer_Release(&xi_out);
-    PyBuffer_Release(&p_out);
+    release_vectors(views, N_BUFFERS);
     Py_RETURN_NONE;
 }
 
