@@ -142,7 +142,13 @@ class BlockedProblem:
         self._first_change = (n_var + nu + 1, n_var + rows + nu + 1)  # Δu(k)'s rows in l, in u
 
     def _map(
-        self, Psi: Matrix, Y_x: Matrix, Y_d: Matrix, Y_r: Matrix, checks: Vector, n_in: int
+        self,
+        Psi: Matrix,
+        Y_x: Matrix,
+        Y_d: Matrix,
+        Y_r: Matrix,
+        checks: NDArray[np.intp],
+        n_in: int,
     ) -> Matrix:
         """One matrix for all the sample's vectors, M [x_in; r; u(k−1); 1] = [q; l; u], laid out
         as the constraint rows: levels, slack, changes, guard down, guard up.
