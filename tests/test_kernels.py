@@ -1,18 +1,23 @@
-"""The drag-aware MPC's compiled kernels (autopilot/core/drag_aware/_kernels.c) against the Python
-they replaced, kept here as the oracle: (B4)'s rollout and (B9)'s correction give the same floats
-bit for bit, (B7)'s prediction its estimate bit for bit and its covariance to rounding; and a
-malformed buffer is refused with a clear error instead of being read out of bounds."""
+"""The drag-aware MPC's kernels (autopilot/core/drag_aware/kernels.py): both paths, compiled
+(_kernels.c) and Python, against the formulas written out with numpy here, and against each
+other bit for bit; (B4)'s rollout and (B7)–(B8)'s correction give the oracle's floats exactly,
+the prediction its estimate exactly and its covariance to rounding (the oracle's J P Jᵀ goes
+through BLAS); a malformed buffer is refused with a clear error instead of being read out of
+bounds."""
 
 from __future__ import annotations
 
 import math
+import os
+import shutil
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Tuning
-from autopilot.core.drag_aware import _kernels
+from autopilot.core.drag_aware import kernels
 from autopilot.core.drag_aware.kalman import (
     N_ESTIMATE,
     N_HEAVE,
@@ -25,9 +30,37 @@ from autopilot.core.drag_aware.kalman import (
 from autopilot.core.drag_aware.model import RigidBodyModel
 from autopilot.core.drag_aware.problem import BlockedProblem
 
+try:
+    from autopilot.core.drag_aware import _kernels
+except ImportError:
+    _kernels = None  # type: ignore[assignment]
+
+Kernels = dict[str, Callable[..., None]]
+PYTHON: Kernels = {
+    "rollout": kernels.rollout_py,
+    "correct": kernels.correct_py,
+    "predict": kernels.predict_py,
+}
+COMPILED: Kernels | None = (
+    None
+    if _kernels is None
+    else {"rollout": _kernels.rollout, "correct": _kernels.correct, "predict": _kernels.predict}
+)
+
 CASES = 400
 COVARIANCE_TOL = 1e-12
 """Relative: the oracle's J P Jᵀ goes through BLAS, which may order and fuse its sums."""
+
+
+@pytest.fixture(params=["Python", "compiled"])
+def path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> Iterator[Kernels]:
+    """The kernels of one path, installed where the controller calls them."""
+    chosen = PYTHON if request.param == "Python" else COMPILED
+    if chosen is None:
+        pytest.skip("the compiled kernels are not built in this environment")
+    for name, function in chosen.items():
+        monkeypatch.setattr(kernels, name, function)
+    yield chosen
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +96,7 @@ def oracle_rollout(
     drag_error: float,
     mass_error: float,
 ) -> np.ndarray:
-    """DragRollout.__call__ as it was in Python (0c913b0)."""
+    """DragRollout.__call__, written out."""
     inertia = model.mass_kg * (1.0 + mass_error)
     kappa = model.heave_drag * (1.0 + drag_error) / inertia
     drag_n, slope = kappa * model.mass_kg, model.drag_slope
@@ -82,7 +115,7 @@ def oracle_rollout(
 def oracle_correct(
     kalman: DragKalman, state: FilterState, y: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """DragKalman.correct as it was in Python (0c913b0)."""
+    """DragKalman.correct, written out with numpy."""
     P = state.covariance
     column = P[:, 0]
     gain = column / (float(column[0]) + kalman.settings.depth_noise_m**2)
@@ -109,7 +142,7 @@ def oracle_correct(
 def oracle_predict(
     kalman: DragKalman, estimate: np.ndarray, P: np.ndarray, u: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """DragKalman.predict as it was in Python (0c913b0), with its Jacobian built in full."""
+    """DragKalman.predict, written out with numpy, its Jacobian built in full."""
     m = kalman.model
     h = m.dt_s
     z, w, theta, q, d_f, d_m, drag_error, mass_error = estimate.tolist()
@@ -183,7 +216,7 @@ def random_estimate(rng: np.random.Generator) -> np.ndarray:
     )
 
 
-def test_the_rollout_gives_the_pythons_floats(problem: BlockedProblem) -> None:
+def test_the_rollout_gives_the_oracles_floats(path: Kernels, problem: BlockedProblem) -> None:
     rollout = problem.rollout
     steps = [rollout.model.dt_s * n for n in np.diff([0, *rollout.ends.tolist()])]
     rng = np.random.default_rng(12)
@@ -200,7 +233,7 @@ def test_the_rollout_gives_the_pythons_floats(problem: BlockedProblem) -> None:
         np.testing.assert_array_equal(rollout(w0, means, force, *errors), expected)
 
 
-def test_the_correction_gives_the_pythons_floats(kalman: DragKalman) -> None:
+def test_the_correction_gives_the_oracles_floats(path: Kernels, kalman: DragKalman) -> None:
     rng = np.random.default_rng(13)
     clamped = 0
     for _ in range(CASES):
@@ -215,7 +248,7 @@ def test_the_correction_gives_the_pythons_floats(kalman: DragKalman) -> None:
 
 
 def test_the_kernels_may_write_over_their_inputs(
-    kalman: DragKalman, problem: BlockedProblem
+    path: Kernels, kalman: DragKalman, problem: BlockedProblem
 ) -> None:
     """An output that is its input's own buffer gets what a separate one would."""
     rng = np.random.default_rng(15)
@@ -225,7 +258,7 @@ def test_the_kernels_may_write_over_their_inputs(
     estimate, P = state.estimate.copy(), state.covariance.copy()
     g0, g1, g2 = kalman.pitch_gain.tolist()
     r_z = kalman.settings.depth_noise_m**2
-    _kernels.correct(estimate, P, y[0], y[1], r_z, g0, g1, g2, PARAMETER_BOUND, estimate, P)
+    path["correct"](estimate, P, y[0], y[1], r_z, g0, g1, g2, PARAMETER_BOUND, estimate, P)
     np.testing.assert_array_equal(estimate, expected_estimate)
     np.testing.assert_array_equal(P, expected_covariance)
     rollout = problem.rollout
@@ -234,7 +267,9 @@ def test_the_kernels_may_write_over_their_inputs(
     np.testing.assert_array_equal(rollout(0.2, means, -3.0, 0.1, -0.1, out=means), expected)
 
 
-def test_the_prediction_gives_the_pythons_estimate_and_covariance(kalman: DragKalman) -> None:
+def test_the_prediction_gives_the_oracles_estimate_and_covariance(
+    path: Kernels, kalman: DragKalman
+) -> None:
     rng = np.random.default_rng(14)
     for _ in range(CASES):
         estimate, P = random_estimate(rng), random_covariance(rng)
@@ -247,30 +282,74 @@ def test_the_prediction_gives_the_pythons_estimate_and_covariance(kalman: DragKa
         np.testing.assert_array_equal(state.covariance, state.covariance.T)
 
 
-def test_malformed_buffers_are_refused(kalman: DragKalman) -> None:
+def test_both_paths_give_the_same_floats(kalman: DragKalman, problem: BlockedProblem) -> None:
+    """The compiled path and the Python path, bit for bit, on every kernel and output."""
+    if COMPILED is None:
+        pytest.skip("the compiled kernels are not built in this environment")
+    rng = np.random.default_rng(16)
+    rollout = problem.rollout
+    for _ in range(CASES):
+        args = (float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-25.0, 25.0)),
+                *rng.uniform(-0.5, 0.5, size=2).tolist())  # fmt: skip
+        model = rollout.model
+        constants = (model.mass_kg, model.heave_drag, model.drag_slope)
+        means = rng.uniform(0.0, 20.0, size=rollout.windows)
+        outs = [np.full(rollout.windows, np.nan) for _ in range(2)]
+        for kernel, out in zip((PYTHON, COMPILED), outs, strict=True):
+            kernel["rollout"](*args, *constants, means, rollout._steps, out)
+        np.testing.assert_array_equal(outs[0], outs[1])
+        estimate, P = random_estimate(rng), random_covariance(rng)
+        y = (float(rng.uniform(0.0, 4.0)), float(rng.uniform(-0.3, 0.3)))
+        gains = kalman.pitch_gain.tolist()
+        u = rng.uniform(-2.0, 10.0, size=2).tolist()
+        results = []
+        for kernel in (PYTHON, COMPILED):
+            e, c = np.empty(N_ESTIMATE), np.empty((N_HEAVE, N_HEAVE))
+            kernel["correct"](estimate, P, *y, 1e-4, *gains, PARAMETER_BOUND, e, c)
+            e2, c2 = np.empty(N_ESTIMATE), np.empty((N_HEAVE, N_HEAVE))
+            kernel["predict"](kalman._predict_params, e, c, *u, e2, c2)
+            results.append((e, c, e2, c2))
+        for python, compiled in zip(*results, strict=True):
+            np.testing.assert_array_equal(python, compiled)
+
+
+def test_a_machine_with_a_compiler_builds_the_kernels() -> None:
+    """The install compiled them where it could: the Python path is the fallback, not a silent
+    loss of the compiled one."""
+    compiler = os.environ.get("CC", "cc").split()[0]
+    if shutil.which(compiler) is None:
+        pytest.skip(f"no C compiler ({compiler}) on this machine")
+    assert kernels.IMPLEMENTATION == "compiled"
+    assert COMPILED is not None
+
+
+@pytest.mark.parametrize("which", ["Python", "compiled"])
+def test_malformed_buffers_are_refused(which: str, kalman: DragKalman) -> None:
+    chosen = PYTHON if which == "Python" else COMPILED
+    if chosen is None:
+        pytest.skip("the compiled kernels are not built in this environment")
+    correct, predict, rollout = chosen["correct"], chosen["predict"], chosen["rollout"]
     estimate = np.zeros(N_ESTIMATE)
     P = np.eye(N_HEAVE)
     out_e, out_p = np.empty(N_ESTIMATE), np.empty((N_HEAVE, N_HEAVE))
     args = (0.0, 0.0, 1e-4, 0.1, 0.1, 0.1, 0.5)
     with pytest.raises(ValueError, match="estimate must hold 8 floats, not 7"):
-        _kernels.correct(np.zeros(7), P, *args, out_e, out_p)
+        correct(np.zeros(7), P, *args, out_e, out_p)
     with pytest.raises(TypeError, match="covariance must be a float64 array"):
-        _kernels.correct(estimate, np.eye(N_HEAVE, dtype=np.float32), *args, out_e, out_p)
+        correct(estimate, np.eye(N_HEAVE, dtype=np.float32), *args, out_e, out_p)
     with pytest.raises(ValueError, match="C-contiguous"):
-        _kernels.correct(
-            estimate, np.zeros((N_HEAVE, N_HEAVE + 1))[:, :N_HEAVE], *args, out_e, out_p
-        )
+        correct(estimate, P, *args, out_e, np.zeros((N_HEAVE, N_HEAVE + 1))[:, :N_HEAVE])
     with pytest.raises((ValueError, BufferError), match=r"writable|read-only"):
         frozen = np.empty(N_ESTIMATE)
         frozen.flags.writeable = False
-        _kernels.correct(estimate, P, *args, frozen, out_p)
-    with pytest.raises(TypeError, match="takes 11 arguments, not 10"):
-        _kernels.correct(estimate, P, *args, out_e)  # type: ignore[call-arg]
+        correct(estimate, P, *args, frozen, out_p)
     with pytest.raises(TypeError):
-        _kernels.predict(np.zeros(21), estimate, P, "front", 0.0, out_e, out_p)  # type: ignore[arg-type]
+        correct(estimate, P, *args, out_e)
+    with pytest.raises((TypeError, ValueError)):  # not a float: C's TypeError, Python's float()
+        predict(np.zeros(21), estimate, P, "front", 0.0, out_e, out_p)
     with pytest.raises(ValueError, match="params must hold 21 floats, not 20"):
-        _kernels.predict(np.zeros(20), estimate, P, 0.0, 0.0, out_e, out_p)
+        predict(np.zeros(20), estimate, P, 0.0, 0.0, out_e, out_p)
     with pytest.raises(ValueError, match="steps must hold 3 floats, not 2"):
-        _kernels.rollout(0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.zeros(3), np.zeros(2), np.zeros(3))
+        rollout(0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.zeros(3), np.zeros(2), np.zeros(3))
     with pytest.raises(ValueError, match="out must hold 3 floats, not 4"):
-        _kernels.rollout(0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.zeros(3), np.zeros(3), np.zeros(4))
+        rollout(0.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, np.zeros(3), np.zeros(3), np.zeros(4))

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from autopilot.config import load_config
 from autopilot.config.service import SIGNING_MODES
+from autopilot.core.drag_aware import kernels
 from autopilot.errors import AutopilotError, ConfigError, LinkError
 from autopilot.linkurl import parse_url
 from autopilot.resources import DEFAULT_CONFIG
@@ -124,6 +125,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # the state directory changed since it was checked
         print(f"autopilot: --state-dir {state_dir}: {exc}", file=sys.stderr)
         return 2
+    log.info("drag-aware kernels: %s", kernels.IMPLEMENTATION)
     try:
         asyncio.run(_serve(service))
     except AutopilotError as exc:

@@ -36,6 +36,7 @@ from importlib import metadata
 from pathlib import Path
 
 from autopilot.config import VehicleConfig, load_config
+from autopilot.core.drag_aware import kernels
 from autopilot.errors import ConfigError
 from autopilot.resources import DEFAULT_CONFIG
 from autopilot_tools.bench import e2e as bench_e2e
@@ -155,6 +156,7 @@ def machine_fields() -> dict[str, object]:
         "cpu": f'"{cpu}"',
         "cores": os.cpu_count(),
         "python": platform.python_version(),
+        "kernels": kernels.IMPLEMENTATION,
     }
     for package in VERSIONED:
         try:

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from autopilot.config.control import DragAwareSettings
-from autopilot.core.drag_aware import _kernels
+from autopilot.core.drag_aware import kernels
 from autopilot.core.drag_aware.model import Matrix, RigidBodyModel, Vector
 
 N_ESTIMATE = 8
@@ -104,7 +104,7 @@ class DragKalman:
         """The steady current-estimate gain of (θ, q, d_M) from the pitch measurement."""
         g0, g1, g2 = self.pitch_gain.tolist()
         self._pitch_gains = (float(g0), float(g1), float(g2))
-        # predict's constants in the order _kernels.c reads them.
+        # predict's constants in the order kernels.predict reads them.
         self._predict_params = np.concatenate(
             (
                 [h, model.mass_kg, model.heave_drag, model.surplus_n, model.pitch_drag],
@@ -142,12 +142,12 @@ class DragKalman:
         Heave: the scalar update of (z, w, d_F, δ_c, μ) with the gain K = P[:, 0] / (P[0, 0] + r)
         and P − K S Kᵀ (the Joseph form's value for a scalar measurement, symmetric by
         construction), δ_c and μ kept within ±:data:`PARAMETER_BOUND`. Pitch: its steady gain on
-        the pitch innovation. Computed by ``_kernels.correct`` (compiled; see _kernels.c).
+        the pitch innovation. Computed by :func:`~autopilot.core.drag_aware.kernels.correct`.
         """
         estimate = np.empty(N_ESTIMATE)
         covariance = np.empty((N_HEAVE, N_HEAVE))
         g0, g1, g2 = self._pitch_gains
-        _kernels.correct(
+        kernels.correct(
             state.estimate,
             state.covariance,
             y[0],
@@ -168,11 +168,11 @@ class DragKalman:
         (B7) one step: z' = z + h w + ½h² a, w' = w + h a with a of :meth:`heave_acceleration`,
         pitch by its rows of (B2) with the moment d_M − c_q|q|q, δ_c and μ decaying by their
         memory; P' = J P Jᵀ + Q with J = ∂(z', w', d_F', δ_c', μ')/∂(z, w, d_F, δ_c, μ).
-        Computed by ``_kernels.predict`` (compiled; see _kernels.c).
+        Computed by :func:`~autopilot.core.drag_aware.kernels.predict`.
         """
         following = np.empty(N_ESTIMATE)
         propagated = np.empty((N_HEAVE, N_HEAVE))
-        _kernels.predict(
+        kernels.predict(
             self._predict_params, estimate, covariance, u_n[0], u_n[1], following, propagated
         )
         return FilterState(following, propagated)
