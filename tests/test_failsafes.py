@@ -135,7 +135,7 @@ def test_failed_solves_fly_the_last_plan_then_surface(tmp_path: Path) -> None:
     with flight(tmp_path) as f:
         hold_at(f, 1.0)
         assert f.gcs.wait("GLOBAL_POSITION_INT", 30.0, lambda m: m.relative_alt < -800) is not None
-        # Ten OSQP iterations cannot meet the 1e-6 tolerances: every solve from now on fails.
+        # Ten OSQP iterations rarely meet the 1e-6 tolerances: nearly every solve now fails.
         assert f.gcs.set_param("MPC_MAXITER", 10.0) == 10.0
         text = f.wait_text("FAILSAFE solver", 30.0)
         assert "no plan left" in text
@@ -143,15 +143,17 @@ def test_failed_solves_fly_the_last_plan_then_surface(tmp_path: Path) -> None:
         f.stop()
     samples = f.run_log()
     starved = ("max_iter_reached", "solved_inaccurate")  # OSQP's answers at the iteration cap
-    failing = [i for i, s in enumerate(samples) if s.solver_status in starved]
-    assert failing, "the starved solver reports its failures"
-    first = failing[0]
-    assert samples[first - 1].solver_status == "solved" and samples[first - 1].mode == "DEPTH_HOLD"
-    flown_on_old_plan = [s for s in samples[first:] if s.mode == "DEPTH_HOLD"]
+    assert any(s.solver_status in starved for s in samples), "the starved solver says so"
+    # A warm-started solve may still converge within ten iterations now and then, and a good
+    # plan restarts the count: the last plan flies at most FS_SOLVER_MAX samples after the last
+    # good one, then the vehicle surfaces.
+    surfacing = next(i for i, s in enumerate(samples) if s.mode == "SURFACE")
+    last_good = max(i for i, s in enumerate(samples[:surfacing]) if s.solver_status == "solved")
+    flown_on_old_plan = samples[last_good + 1 : surfacing]
     fallback = 5  # FS_SOLVER_MAX in the shipped config
-    assert 1 <= len(flown_on_old_plan) <= fallback + 1, (
-        "the last plan flies at most FS_SOLVER_MAX samples"
-    )
+    assert all(s.solver_status in starved for s in flown_on_old_plan)
+    assert all(s.mode == "DEPTH_HOLD" for s in flown_on_old_plan)
+    assert len(flown_on_old_plan) == fallback, "the last plan flies FS_SOLVER_MAX samples"
     assert samples[-1].mode in ("SURFACE", "DISARMED")
     thrust_within_limits(f)
 
