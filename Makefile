@@ -23,7 +23,7 @@ $(BIN)/python:
 
 # The compiled kernels are built by the install where a C compiler is found (setup.py): a change
 # to their source installs again. Without one the package runs them in Python.
-KERNELS := autopilot/core/drag_aware/_kernels.c
+KERNELS := autopilot/core/control/drag_aware/_kernels.c
 # The locked set first (every file checked against its hash; --no-deps: nothing but the lock),
 # then the package on that set's setuptools (--no-build-isolation: no unpinned build tools).
 # setuptools boxes a note into every editable install (folders named like the package may shadow

@@ -1,13 +1,13 @@
 """setuptools hooks: every build generates the MAVLink dialect (autopilot/mavlink/dialect/build.py)
 and, where a C compiler is found, compiles the drag-aware MPC's kernels
-(autopilot/core/drag_aware/_kernels.c).
+(autopilot/core/control/drag_aware/_kernels.c).
 
 Everything else about the package is in pyproject.toml. A wheel, and so any ``pip install .``,
 carries the generated module and its XML; an editable install imports the package from the
 checkout, so there they are written into the checkout instead.
 
 The kernels are optional: without a compiler (or with ``CC=false``) the build says so in one
-line and the package flies the same floats in Python (autopilot/core/drag_aware/kernels.py).
+line and the package flies the same floats in Python (autopilot/core/control/drag_aware/kernels.py).
 They are built on the stable ABI (Python 3.11 and later), so one wheel serves every Python.
 """
 
@@ -76,8 +76,8 @@ class OptionalKernels(build_ext):
 # (-ffp-contract=off): the kernels must give the floats of their Python twins on every machine,
 # aarch64 included (where GCC fuses by default).
 KERNELS = Extension(
-    "autopilot.core.drag_aware._kernels",
-    sources=["autopilot/core/drag_aware/_kernels.c"],
+    "autopilot.core.control.drag_aware._kernels",
+    sources=["autopilot/core/control/drag_aware/_kernels.c"],
     extra_compile_args=["-O2", "-ffp-contract=off"],
     define_macros=[("Py_LIMITED_API", LIMITED_API)],
     py_limited_api=True,

@@ -12,7 +12,7 @@ board's ATTITUDE); ``rpm_*`` are the speeds commanded for ``u`` by eq. (3), ``es
 speeds the ESCs reported (ESC_STATUS), empty until a report came; ``true_*`` and
 ``buoyancy_surplus_n`` are the simulator's truth, empty when the run is on a real board.
 ``solver_status`` is OSQP's status, ``excitation`` where an identification item stepped the
-thrust itself (autopilot/core/excitation.py), ``idle`` without a set-point.
+thrust itself (autopilot/core/vehicle/excitation.py), ``idle`` without a set-point.
 ``tuning`` names the controller that flew the sample (its Np, Nc and r_w), so a parameter
 change shows at the sample where it took effect.
 ``solve_us`` is OSQP's own solve time; ``step_us`` the wall time of the whole controller step

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from autopilot.config import VehicleConfig, load_config
-from autopilot.core.mission import MAV_MISSION_ACCEPTED, MissionItem, Setpoint, setpoints
+from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED, MissionItem, Setpoint, setpoints
 from autopilot.errors import AutopilotError, ConfigError, MissionError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.resources import DEFAULT_CONFIG, config_dir

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 from autopilot.config import VehicleConfig, load_config
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAV_MISSION_ACCEPTED,
     MissionItem,
     check_mission,

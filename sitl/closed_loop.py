@@ -2,7 +2,7 @@
 
 No network, no threads: per control sample k (t = k·h) the pipeline is
 
-    sensors(vehicle) → control sample (autopilot/core/sample.py: depth, mission, failsafes,
+    sensors(vehicle) → control sample (autopilot/core/vehicle/sample.py: depth, mission, failsafes,
     observer, QP, eq. (3), safe thrust) → ESC command → vehicle.step(h)
 
 with exactly the function the service runs for each board sample, so a tuning found here, and
@@ -14,14 +14,14 @@ SET_ACTUATOR_CONTROL_TARGET), so a run here equals, row for row, the service fly
 samples (tests/test_one_sample.py). The surface pressure is known (as if the operator had
 configured the simulator's), and the run starts as an operator starts one: the first sample
 finds the vehicle disarmed and gives the first estimate (READY); then the operator's own
-transitions arm it and start the mission (:func:`autopilot.core.flight.arm`,
-:func:`~autopilot.core.flight.mission_start`). It ends when the mission completes,
+transitions arm it and start the mission (:func:`autopilot.core.vehicle.flight.arm`,
+:func:`~autopilot.core.vehicle.flight.mission_start`). It ends when the mission completes,
 ``FAILSAFE_TAIL_S`` after a failsafe latched (the vehicle is then surfacing and the mission
 cannot complete), or at ``max_duration_s``.
 
 The controller is the paper's MPC unless the caller passes another with the same shape
-(:class:`autopilot.core.sample.SampleController`), such as the PID baseline of
-:mod:`autopilot.core.pid`. ``design`` is the config the vehicle believes (its failsafe settings
+(:class:`autopilot.core.vehicle.sample.SampleController`), such as the PID baseline of
+:mod:`autopilot_tools.pid`. ``design`` is the config the vehicle believes (its failsafe settings
 and limits; by default ``config``); the vehicle is always built from ``config``: a caller that
 designs its controller on another config flies a model mismatch.
 """
@@ -36,13 +36,13 @@ import numpy as np
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, SolverSettings, Tuning
-from autopilot.core import flight as fl
-from autopilot.core import sample as cs
-from autopilot.core.board_sample import BoardSample
-from autopilot.core.controller import Controller
-from autopilot.core.events import Say
-from autopilot.core.mission import MissionItem, setpoints
-from autopilot.core.params import Resolved, tuning_label
+from autopilot.core.control.controller import Controller
+from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle import sample as cs
+from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.events import Say
+from autopilot.core.vehicle.mission import MissionItem, setpoints
+from autopilot.core.vehicle.params import Resolved, tuning_label
 from autopilot.runlog import Sample
 from sitl.sensors import Reading, Sensors
 from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState, command_from_controls

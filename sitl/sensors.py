@@ -1,9 +1,9 @@
 """What the simulated board measures: pressure, attitude and rpm, with seeded noise.
 
-Depth is reported as absolute pressure, p = p_surface + ρ g z, in hPa, as a real pressure
-sensor does; the autopilot converts it back with the same relation
-(:mod:`autopilot.core.sensing`). Noise comes from a seeded ``numpy.random.Generator`` so that a
-run with the same seed reproduces exactly.
+Depth is reported as absolute pressure, p = p_surface + ρ g z, in hPa, as a real pressure sensor
+does; the autopilot converts it back with the same relation (:mod:`autopilot.core.vehicle.sensing`).
+Noise comes from a seeded ``numpy.random.Generator`` so that a run with the same seed reproduces
+exactly.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.config.simulator import SimSensorParams
-from autopilot.core.sensing import PA_PER_HPA
+from autopilot.core.vehicle.sensing import PA_PER_HPA
 from sitl.vehicle import VehicleState
 
 

@@ -29,7 +29,7 @@ import numpy.typing as npt
 
 from autopilot.config.simulator import SimulatorParams
 from autopilot.config.vehicle import ThrusterParams, VehicleParams
-from autopilot.core.thrusters import ThrustMap
+from autopilot.core.control.thrusters import ThrustMap
 
 Num = TypeVar("Num", float, npt.NDArray[np.float64])
 """One vehicle (float) or a batch of them (arrays that broadcast together)."""

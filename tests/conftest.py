@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig, load_config
-from autopilot.core.model import StateSpace, discretise_zoh, linear_model
+from autopilot.core.control.model import StateSpace, discretise_zoh, linear_model
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG_PATH = ROOT / "configs" / "delphin2.yaml"

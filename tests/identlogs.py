@@ -4,7 +4,7 @@ A *true* vehicle (the shipped config with some parameters scaled) flies, in-proc
 deterministically, under the control sample designed on the *shipped* config (the autopilot
 believes the shipped values; the water knows better) either the paper's tank test or the
 shipped identification mission (``configs/missions/identify.yaml``: MAV_CMD_NAV_IDENTIFY,
-:mod:`autopilot.core.excitation`); or a synthetic excitation run, for the study of what
+:mod:`autopilot.core.vehicle.excitation`); or a synthetic excitation run, for the study of what
 excitation the fit needs: from rest at a hold depth, random binary steps on the sum and on the
 difference of the two thrusts around hover, with a slow depth hold (PI on measured depth)
 keeping the vehicle in a band, every command inside the limits (17)–(18). Commands are converted
@@ -24,9 +24,9 @@ import numpy as np
 
 from autopilot.config import VehicleConfig
 from autopilot.config.vehicle import VehicleParams
-from autopilot.core.mission import setpoints
-from autopilot.core.sensing import depth_from_pressure
-from autopilot.core.thrusters import ThrustMap
+from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.vehicle.mission import setpoints
+from autopilot.core.vehicle.sensing import depth_from_pressure
 from autopilot.runlog import Sample
 from autopilot_tools.analysis.metrics import run_metrics
 from autopilot_tools.ground.missionfile.yamlfile import load_yaml_mission

@@ -12,7 +12,7 @@ import pytest
 
 from autopilot.config.control import Limits
 from autopilot.config.simulator import BuoyancyStep
-from autopilot.core.mission import Setpoint
+from autopilot.core.vehicle.mission import Setpoint
 from autopilot.runlog import Sample
 from autopilot_tools import sitl_cli as cli
 from autopilot_tools.analysis.metrics import disturbance_metrics, limit_metrics, run_metrics

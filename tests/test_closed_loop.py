@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from autopilot.config import VehicleConfig
-from autopilot.core.controller import Controller
+from autopilot.core.control.controller import Controller
 from tests.conftest import LinearPlant
 
 STEADY_TOL_M = 1e-4

@@ -1,7 +1,7 @@
 """The control sample in plain Python: sequences of board samples in, effects out, in milliseconds.
 
 No process, socket or clock: what the service and the offline loop both run
-(autopilot/core/sample.py), fed good, stale, NaN, frozen and disturbed samples.
+(autopilot/core/vehicle/sample.py), fed good, stale, NaN, frozen and disturbed samples.
 """
 
 from __future__ import annotations
@@ -13,17 +13,17 @@ import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core import flight as fl
-from autopilot.core import sample as cs
-from autopilot.core import watch
-from autopilot.core.board_sample import BoardSample
-from autopilot.core.controller import Controller
-from autopilot.core.events import Ready, Say, Severity, SurfaceCalibrated
-from autopilot.core.failsafe import Fault
-from autopilot.core.mission import Setpoint
-from autopilot.core.modes import Mode
-from autopilot.core.params import ParamTable
-from autopilot.core.sensing import pressure_from_depth
+from autopilot.core.control.controller import Controller
+from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle import sample as cs
+from autopilot.core.vehicle import watch
+from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.events import Ready, Say, Severity, SurfaceCalibrated
+from autopilot.core.vehicle.failsafe import Fault
+from autopilot.core.vehicle.mission import Setpoint
+from autopilot.core.vehicle.modes import Mode
+from autopilot.core.vehicle.params import ParamTable
+from autopilot.core.vehicle.sensing import pressure_from_depth
 
 SURFACE_HPA = 1013.25
 H_MS = 100

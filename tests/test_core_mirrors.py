@@ -1,12 +1,13 @@
-"""The pure core cannot import pymavlink, so autopilot/core/mission.py (and the mission server's
-state) write the MAVLink enum values they use as plain integers. Each must equal the dialect's
-value of the same name, so the copies cannot drift from the XML the wire is generated from."""
+"""The pure core cannot import pymavlink, so autopilot/core/vehicle/mission.py (and the mission
+server's state) write the MAVLink enum values they use as plain integers. Each must equal the
+dialect's value of the same name, so the copies cannot drift from the XML the wire is generated
+from."""
 
 from __future__ import annotations
 
 import pytest
 
-from autopilot.core import mission
+from autopilot.core.vehicle import mission
 from autopilot.mavlink import mission_state
 from autopilot.mavlink.dialect import delphin as mavlink2
 

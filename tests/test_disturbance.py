@@ -10,14 +10,14 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.simulator import BuoyancyStep
-from autopilot.core.controller import Controller
-from autopilot.core.disturbance import (
+from autopilot.core.control.controller import Controller
+from autopilot.core.control.disturbance import (
     DisturbanceFeedforward,
     DisturbanceParams,
     DisturbanceState,
     kalman_gain,
 )
-from autopilot.core.mission import as_transmitted, waypoint
+from autopilot.core.vehicle.mission import as_transmitted, waypoint
 from autopilot.errors import ModelError
 from autopilot.runlog import Sample
 from sitl.closed_loop import closed_loop

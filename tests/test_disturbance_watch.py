@@ -9,16 +9,16 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.simulator import BuoyancyStep
-from autopilot.core.controller import Controller
-from autopilot.core.disturbance import DisturbanceFeedforward
-from autopilot.core.failsafe import (
+from autopilot.core.control.controller import Controller
+from autopilot.core.control.disturbance import DisturbanceFeedforward
+from autopilot.core.vehicle.failsafe import (
     SATURATION_MARGIN_N,
     DisturbanceWatch,
     SaturationWatch,
     heave_limit,
 )
-from autopilot.core.mission import waypoint
-from autopilot.core.params import ParamTable, tuning_label
+from autopilot.core.vehicle.mission import waypoint
+from autopilot.core.vehicle.params import ParamTable, tuning_label
 from autopilot.runlog import Sample
 from sitl.closed_loop import RunOutcome, closed_loop
 

@@ -12,13 +12,17 @@ from scipy.linalg import expm
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Tuning
-from autopilot.core.controller import Controller, ControllerState
-from autopilot.core.drag_aware.blocks import ROLLOUT_MAX_WINDOW, block_starts, rollout_windows
-from autopilot.core.drag_aware.kalman import N_ESTIMATE, DragKalman
-from autopilot.core.drag_aware.model import RigidBodyModel
-from autopilot.core.drag_aware.problem import BlockedProblem
-from autopilot.core.mission import waypoint
-from autopilot.core.params import ParamTable
+from autopilot.core.control.controller import Controller, ControllerState
+from autopilot.core.control.drag_aware.blocks import (
+    ROLLOUT_MAX_WINDOW,
+    block_starts,
+    rollout_windows,
+)
+from autopilot.core.control.drag_aware.kalman import N_ESTIMATE, DragKalman
+from autopilot.core.control.drag_aware.model import RigidBodyModel
+from autopilot.core.control.drag_aware.problem import BlockedProblem
+from autopilot.core.vehicle.mission import waypoint
+from autopilot.core.vehicle.params import ParamTable
 from autopilot.errors import ModelError
 from sitl.closed_loop import RunOutcome, closed_loop
 

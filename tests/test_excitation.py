@@ -1,4 +1,5 @@
-"""The identification manoeuvre's pure core (autopilot/core/excitation.py), sample by sample."""
+"""The identification manoeuvre's pure core (autopilot/core/vehicle/excitation.py), sample by
+sample."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core import excitation as ex
+from autopilot.core.vehicle import excitation as ex
 
 LIMIT_TOL_N = 1e-12
 BAND_M = 0.5

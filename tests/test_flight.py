@@ -1,11 +1,12 @@
-"""Operator requests and fault actions on the vehicle's state (autopilot/core/flight.py), pure."""
+"""Operator requests and fault actions on the vehicle's state (autopilot/core/vehicle/flight.py),
+pure."""
 
 from __future__ import annotations
 
-from autopilot.core import flight as fl
-from autopilot.core.failsafe import Action, Fault
-from autopilot.core.mission import Setpoint
-from autopilot.core.modes import Mode
+from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle.failsafe import Action, Fault
+from autopilot.core.vehicle.mission import Setpoint
+from autopilot.core.vehicle.modes import Mode
 
 PLAN = (Setpoint(0, 1.0, 60.0, 0.2), Setpoint(1, 3.0, 60.0, 0.2))
 

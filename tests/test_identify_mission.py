@@ -16,9 +16,9 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.simulator import BuoyancyStep
-from autopilot.core import excitation as ex
-from autopilot.core import mission as m
-from autopilot.core.mission import check_mission, setpoints
+from autopilot.core.vehicle import excitation as ex
+from autopilot.core.vehicle import mission as m
+from autopilot.core.vehicle.mission import check_mission, setpoints
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.runlog import Sample
 from autopilot_tools.ground.missionfile import load_mission

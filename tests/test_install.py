@@ -147,7 +147,7 @@ def test_a_wheel_built_without_a_compiler_installs_and_flies_the_same(tmp_path: 
     _run([*pip, "--no-deps", str(wheel)], tmp_path)
     away = tmp_path / "elsewhere"
     away.mkdir()
-    which = _run([str(python), "-c", "from autopilot.core.drag_aware import kernels as k; "
+    which = _run([str(python), "-c", "from autopilot.core.control.drag_aware import kernels as k; "
                   "print(k.IMPLEMENTATION)"], away)  # fmt: skip
     assert which.strip() == "Python"
     _run([str(venv / "bin" / "autopilot"), "--help"], away)

@@ -1,4 +1,4 @@
-"""The drag-aware MPC's kernels (autopilot/core/drag_aware/kernels.py): both paths, compiled
+"""The drag-aware MPC's kernels (autopilot/core/control/drag_aware/kernels.py): both paths, compiled
 (_kernels.c) and Python, against the formulas written out with numpy here, and against each
 other bit for bit; (B4)'s rollout and (B7)–(B8)'s correction give the oracle's floats exactly,
 the prediction its estimate exactly and its covariance to rounding (the oracle's J P Jᵀ goes
@@ -17,8 +17,8 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Tuning
-from autopilot.core.drag_aware import kernels
-from autopilot.core.drag_aware.kalman import (
+from autopilot.core.control.drag_aware import kernels
+from autopilot.core.control.drag_aware.kalman import (
     N_ESTIMATE,
     N_HEAVE,
     PARAMETER_BOUND,
@@ -27,11 +27,11 @@ from autopilot.core.drag_aware.kalman import (
     DragKalman,
     FilterState,
 )
-from autopilot.core.drag_aware.model import RigidBodyModel
-from autopilot.core.drag_aware.problem import BlockedProblem
+from autopilot.core.control.drag_aware.model import RigidBodyModel
+from autopilot.core.control.drag_aware.problem import BlockedProblem
 
 try:
-    from autopilot.core.drag_aware import _kernels
+    from autopilot.core.control.drag_aware import _kernels
 except ImportError:
     _kernels = None  # type: ignore[assignment]
 

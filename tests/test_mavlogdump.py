@@ -21,7 +21,7 @@ from pathlib import Path
 import pymavlink
 import pytest
 
-from autopilot.core.mission import mission_id
+from autopilot.core.vehicle.mission import mission_id
 from autopilot.mavlink.dialect import NAME, definitions_dir
 from autopilot_tools.ground.missionfile import load_mission
 from tests.conftest import ROOT

@@ -7,8 +7,8 @@ from dataclasses import replace
 
 import pytest
 
-from autopilot.core import mission as m
-from autopilot.core.mission import MissionItem, check_item, check_mission, waypoint
+from autopilot.core.vehicle import mission as m
+from autopilot.core.vehicle.mission import MissionItem, check_item, check_mission, waypoint
 
 MAX_DEPTH_M = 4.0
 HOME = MissionItem(

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_DENIED,
     MAV_MISSION_OPERATION_CANCELLED,

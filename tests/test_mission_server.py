@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
-from autopilot.core import mission as m
-from autopilot.core.mission import MissionItem, as_transmitted, mission_id, waypoint
+from autopilot.core.vehicle import mission as m
+from autopilot.core.vehicle.mission import MissionItem, as_transmitted, mission_id, waypoint
 from autopilot.errors import MissionError
 from autopilot.mavlink import messages
 from autopilot.mavlink.dialect import delphin as common

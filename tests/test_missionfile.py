@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil, mavwp
 
-from autopilot.core import mission as m
-from autopilot.core.mission import MissionItem, as_transmitted, setpoints
+from autopilot.core.vehicle import mission as m
+from autopilot.core.vehicle.mission import MissionItem, as_transmitted, setpoints
 from autopilot.errors import MissionError
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.ground.missionfile.checks import MissionFileError, without_home

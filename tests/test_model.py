@@ -7,7 +7,7 @@ import pytest
 from scipy.signal import cont2discrete
 
 from autopilot.config import VehicleConfig
-from autopilot.core.model import augment, design_model, discretise_zoh, linear_model
+from autopilot.core.control.model import augment, design_model, discretise_zoh, linear_model
 from autopilot.errors import ModelError
 
 TOL = 1e-12

@@ -11,10 +11,10 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, SolverSettings, Tuning
-from autopilot.core.controller import Controller, make_mpc
-from autopilot.core.model import design_model
-from autopilot.core.mpc import ConstrainedMPC, MpcProblem, prediction_matrices
-from autopilot.core.qp_osqp import OsqpSolver
+from autopilot.core.control.controller import Controller, make_mpc
+from autopilot.core.control.model import design_model
+from autopilot.core.control.mpc import ConstrainedMPC, MpcProblem, prediction_matrices
+from autopilot.core.control.qp_osqp import OsqpSolver
 from autopilot.errors import ModelError
 from tests.conftest import LinearPlant
 

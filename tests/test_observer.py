@@ -8,8 +8,8 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from autopilot.config import VehicleConfig
-from autopilot.core.model import design_model
-from autopilot.core.observer import Observer, observer_gain
+from autopilot.core.control.model import design_model
+from autopilot.core.control.observer import Observer, observer_gain
 from autopilot.errors import ModelError
 
 GAIN_TOL = 1e-8

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core.events import Event, Ready
-from autopilot.core.mission import MissionItem
+from autopilot.core.vehicle.events import Event, Ready
+from autopilot.core.vehicle.mission import MissionItem
 from autopilot.runlog import Sample, read_run_log
 from autopilot.service.daemon import Autopilot
 from autopilot.service.stores import MissionStore

@@ -12,7 +12,7 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
-from autopilot.core.mission import MissionItem, waypoint
+from autopilot.core.vehicle.mission import MissionItem, waypoint
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.messages import mission_item_int
 from tests.flight import Flight, flight

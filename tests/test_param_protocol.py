@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core.params import ParamTable
+from autopilot.core.vehicle.params import ParamTable
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.param_server import (
     LIST_INTERVAL_S,

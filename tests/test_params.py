@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 from autopilot.config import VehicleConfig, load_config
 from autopilot.config.control import Tuning
 from autopilot.config.fields import param
-from autopilot.core.params import INT, TUNING_PARAM, ParamDef, ParamTable, field_params
+from autopilot.core.vehicle.params import INT, TUNING_PARAM, ParamDef, ParamTable, field_params
 from autopilot.errors import ConfigError
 from autopilot.service.params import build_controller
 from autopilot_tools.ground.gcs import GroundStation

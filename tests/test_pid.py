@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core.pid import CLIP_MAX, RATE, STATUS, PidController, PidGains, PidParams
 from autopilot.errors import ModelError
 from autopilot_tools.ground.missionfile.yamlfile import load_yaml_mission
+from autopilot_tools.pid import CLIP_MAX, RATE, STATUS, PidController, PidGains, PidParams
 from sitl.closed_loop import closed_loop
 from tests.conftest import ROOT, LinearPlant
 

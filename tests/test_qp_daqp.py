@@ -11,12 +11,12 @@ import pytest
 
 from autopilot.config import VehicleConfig, load_config
 from autopilot.config.control import SolverSettings
-from autopilot.core.controller import Controller, make_mpc
-from autopilot.core.model import design_model
-from autopilot.core.mpc import ConstrainedMPC
-from autopilot.core.qp import Vector
-from autopilot.core.qp_daqp import DaqpSolver
-from autopilot.core.qp_osqp import OsqpSolver
+from autopilot.core.control.controller import Controller, make_mpc
+from autopilot.core.control.model import design_model
+from autopilot.core.control.mpc import ConstrainedMPC
+from autopilot.core.control.qp import Vector
+from autopilot.core.control.qp_daqp import DaqpSolver
+from autopilot.core.control.qp_osqp import OsqpSolver
 from autopilot.errors import ConfigError, SolverError
 from tests.conftest import CONFIG_PATH, LinearPlant
 

@@ -14,10 +14,10 @@ from typing import Any
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core.board_sample import BoardSample
-from autopilot.core.failsafe import Fault
-from autopilot.core.modes import Mode
-from autopilot.core.sensing import pressure_from_depth
+from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.failsafe import Fault
+from autopilot.core.vehicle.modes import Mode
+from autopilot.core.vehicle.sensing import pressure_from_depth
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.service.daemon import Autopilot
 from autopilot.service.supervision import STALL_REPORT_S, WATCH_PERIOD_S

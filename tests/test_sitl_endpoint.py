@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core.controller import Controller
-from autopilot.core.mission import Progress, advance, setpoints, target
-from autopilot.core.sensing import depth_from_pressure
+from autopilot.core.control.controller import Controller
+from autopilot.core.vehicle.mission import Progress, advance, setpoints, target
+from autopilot.core.vehicle.sensing import depth_from_pressure
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.ground.missionfile.yamlfile import load_yaml_mission
 from tests.conftest import ROOT

@@ -14,8 +14,8 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.simulator import BuoyancyStep
-from autopilot.core.sensing import depth_from_pressure
-from autopilot.core.thrusters import ThrustMap
+from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.vehicle.sensing import depth_from_pressure
 from sitl.sensors import Sensors
 from sitl.vehicle import NO_COMMAND, Command, Delphin2, RigidBody, VehicleState
 

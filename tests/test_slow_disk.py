@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.core.mission import MAV_MISSION_ACCEPTED
+from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.ground.missionfile import load_mission
 from tests.conftest import ROOT

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core.thrusters import ThrustMap
+from autopilot.core.control.thrusters import ThrustMap
 
 
 @pytest.fixture

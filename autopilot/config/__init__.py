@@ -10,10 +10,10 @@ Table 2, its text, eq. (3), or "assumed" where the paper is silent (see
 Ranges are declared once, in each field's metadata, and read by the loader
 (:mod:`autopilot.typedyaml`). A field that a ground station can also change in flight names its
 MAVLink parameter(s) there (:func:`~autopilot.config.fields.param`);
-:mod:`autopilot.core.params` builds the parameter table from those declarations, and checks a
-parameter set with the same ``validate`` methods and :meth:`VehicleConfig.check_settings` as the
-loader, so a config that loads is one the parameter table accepts, and a new field is declared
-in one place.
+:mod:`autopilot.core.vehicle.params` builds the parameter table from those declarations, and checks
+a parameter set with the same ``validate`` methods and :meth:`VehicleConfig.check_settings` as the
+loader, so a config that loads is one the parameter table accepts, and a new field is declared in
+one place.
 """
 
 from __future__ import annotations

@@ -49,7 +49,7 @@ class Limits:
 
 FORMULATIONS = ("paper", "drag_aware")
 """The MPC formulations a tuning can select: section 3 as printed (the default), or the
-drag-aware one beyond the paper (``autopilot/core/drag_aware/``, docs/model.md)."""
+drag-aware one beyond the paper (``autopilot/core/control/drag_aware/``, docs/model.md)."""
 
 
 @dataclass(frozen=True)
@@ -130,7 +130,7 @@ class Tuning:
             "MPC_DOB_FN", "paper: disturbance option's d walk, N/sample (0 off)", ge=0.0, le=100.0
         ),
     )
-    """The paper's formulation's disturbance option (``autopilot/core/disturbance.py``): the
+    """The paper's formulation's disturbance option (``autopilot/core/control/disturbance.py``): the
     random walk of the heave force d per sample its Kalman filter assumes; 0 turns it off (as
     shipped, and as the paper flies). The drag-aware formulation estimates d itself."""
     dob_depth_noise_m: float = field(
@@ -141,7 +141,7 @@ class Tuning:
     drag_aware: DragAwareSettings | None = None
     """Required with ``formulation: drag_aware``; the paper's formulation ignores it, so that
     MPC_FORM can switch a tuning that has it back and forth (its parameters are the group
-    ``drag_aware`` of :mod:`autopilot.core.params`)."""
+    ``drag_aware`` of :mod:`autopilot.core.vehicle.params`)."""
 
     def validate(self) -> None:
         if self.nc > self.np:

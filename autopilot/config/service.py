@@ -29,7 +29,7 @@ class ServiceParams:
     gcs_links: tuple[str, ...]
     """Ground-station links; udpout:127.0.0.1:14550 is where ground stations listen."""
     surface_pressure_hpa: float | None = field(metadata=SURFACE_PRESSURE_HPA)
-    """Pressure at the surface; null: calibrate at the surface (autopilot/core/surface.py)."""
+    """Pressure at the surface; null: calibrate at the surface (docs/safety.md)."""
     calibration_samples: int = field(metadata={"ge": 1, "le": 1000})
     atmospheric_hpa: Pair = field(metadata=SURFACE_PRESSURE_HPA)
     """(low, high): a calibration mean outside this is not air pressure and is refused."""

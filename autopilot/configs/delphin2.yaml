@@ -72,7 +72,7 @@ controller:
         overshoot_margin_m: 0.021  # moving toward the set-point, plan no more past it
         drag_slope_speed_m_s: 0.1  # the drag's slope at this speed is in the QP's model
         iterations: 1            # one rollout and solve per sample (2 flew no better)
-  solver:                    # the QP solver; see autopilot/core/mpc.py and qp_daqp.py
+  solver:                    # the QP solver; see autopilot/core/control/mpc.py and qp_daqp.py
     backend: osqp            # the paper's formulation: osqp (ADMM) or daqp (exact active set, ~2x
                              # faster step, `make bench`); the drag_aware one always runs daqp
     eps_abs: 1.0e-6          # OSQP only: its default 1e-3 tolerances miss the 1e-3 N accuracy goal

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAV_FRAME_MISSION,
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_INVALID_PARAM5_X,

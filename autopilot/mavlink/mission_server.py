@@ -21,7 +21,7 @@ import math
 from collections.abc import Callable, Hashable, Iterable
 from typing import Any, ClassVar
 
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_DENIED,
     MAV_MISSION_ERROR,

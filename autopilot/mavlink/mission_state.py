@@ -11,7 +11,7 @@ from collections.abc import Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAV_CMD_NAV_IDENTIFY,
     MAV_CMD_NAV_WAYPOINT,
     MAV_MISSION_DENIED,

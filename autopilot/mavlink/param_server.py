@@ -1,4 +1,5 @@
-"""The vehicle side of the MAVLink parameter protocol, sans I/O, over :mod:`autopilot.core.params`.
+"""The vehicle side of the MAVLink parameter protocol, sans I/O, over
+:mod:`autopilot.core.vehicle.params`.
 
 Three sets of values matter, and only one is ever echoed:
 
@@ -37,7 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from autopilot.atomic import remove_stale_temporaries, write_atomic
-from autopilot.core.params import INT, ParamTable, Resolved
+from autopilot.core.vehicle.params import INT, ParamTable, Resolved
 from autopilot.errors import AutopilotError
 from autopilot.mavlink.dialect import delphin as mavlink2
 

@@ -18,8 +18,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from autopilot.core.board_sample import BoardSample
-from autopilot.core.thrusters import ThrustMap
+from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.vehicle.board_sample import BoardSample
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.peers import Message, Peer

@@ -1,7 +1,7 @@
 """The onboard service: the parts of the daemon, composed, and the one task group that runs them.
 
-Control follows sensor time: each board sample at a control instant runs the pure control
-sample (:mod:`autopilot.core.sample`) in the board link's receive callback, and its command goes
+Control follows sensor time: each board sample at a control instant runs the pure control sample
+(:mod:`autopilot.core.vehicle.sample`) in the board link's receive callback, and its command goes
 straight back to the board. Around it, each part owns its job and talks to the others through
 narrow interfaces:
 
@@ -31,9 +31,9 @@ from pathlib import Path
 
 from autopilot.aio import serve_until
 from autopilot.config import VehicleConfig
-from autopilot.core import sample as cs
-from autopilot.core.board_sample import BoardSample
-from autopilot.core.events import (
+from autopilot.core.vehicle import sample as cs
+from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.events import (
     CurrentItemChanged,
     Event,
     ItemReached,
@@ -42,9 +42,9 @@ from autopilot.core.events import (
     Severity,
     SurfaceCalibrated,
 )
-from autopilot.core.flight import Flight
-from autopilot.core.mission import setpoints
-from autopilot.core.params import Resolved, tuning_label
+from autopilot.core.vehicle.flight import Flight
+from autopilot.core.vehicle.mission import setpoints
+from autopilot.core.vehicle.params import Resolved, tuning_label
 from autopilot.mavlink import messages
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.peers import Message, Peer

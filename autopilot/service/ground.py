@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 
 from autopilot.config.service import ServiceParams
-from autopilot.core.events import Severity
+from autopilot.core.vehicle.events import Severity
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.messages import statustext_chunks

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from autopilot.config import load_config
 from autopilot.config.service import SIGNING_MODES
-from autopilot.core.drag_aware import kernels
+from autopilot.core.control.drag_aware import kernels
 from autopilot.errors import AutopilotError, ConfigError, LinkError
 from autopilot.linkurl import parse_url
 from autopilot.resources import DEFAULT_CONFIG

@@ -16,8 +16,8 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 
-from autopilot.core.flight import upload_refusal
-from autopilot.core.mission import MissionItem, setpoints
+from autopilot.core.vehicle.flight import upload_refusal
+from autopilot.core.vehicle.mission import MissionItem, setpoints
 from autopilot.errors import MissionError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link

@@ -1,10 +1,10 @@
 """Operator requests from ground stations: COMMAND_LONG, COMMAND_INT and SET_MODE, each answered.
 
-Every command gets a COMMAND_ACK: ACCEPTED; TEMPORARILY_REJECTED when it may succeed later
-(not calibrated yet, no mission yet); DENIED with a STATUSTEXT saying why; UNSUPPORTED for a
-command this vehicle does not implement. Parameters arrive as floats, possibly NaN or infinite
-from a hostile or broken sender: they are checked before use. The decisions are the pure
-transitions of :mod:`autopilot.core.flight`, applied by :class:`~autopilot.service.vehicle.Vehicle`.
+Every command gets a COMMAND_ACK: ACCEPTED; TEMPORARILY_REJECTED when it may succeed later (not
+calibrated yet, no mission yet); DENIED with a STATUSTEXT saying why; UNSUPPORTED for a command this
+vehicle does not implement. Parameters arrive as floats, possibly NaN or infinite from a hostile or
+broken sender: they are checked before use. The decisions are the pure transitions of
+:mod:`autopilot.core.vehicle.flight`, applied by :class:`~autopilot.service.vehicle.Vehicle`.
 """
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ import math
 from collections.abc import Callable
 from typing import Protocol
 
-from autopilot.core.events import Severity
-from autopilot.core.modes import Decision
+from autopilot.core.vehicle.events import Severity
+from autopilot.core.vehicle.modes import Decision
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.peers import Message, Peer

@@ -22,8 +22,8 @@ from collections.abc import Callable, Hashable
 from pathlib import Path
 
 from autopilot.config import VehicleConfig
-from autopilot.core.controller import Controller
-from autopilot.core.params import MAX_DEPTH_PARAM, ParamTable, Resolved
+from autopilot.core.control.controller import Controller
+from autopilot.core.vehicle.params import MAX_DEPTH_PARAM, ParamTable, Resolved
 from autopilot.errors import AutopilotError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link

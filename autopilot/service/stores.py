@@ -15,7 +15,7 @@ interrupted write are removed at start.
 Items are stored field for field as MISSION_ITEM_INT carries them, so a download after a restart
 returns exactly what was uploaded.
 
-The surface reference (:mod:`autopilot.core.surface`): ``surface.json``, the last pressure
+The surface reference (:mod:`autopilot.core.vehicle.surface`): ``surface.json``, the last pressure
 calibrated at the surface and when, so that a restart under water measures depth from it.
 """
 
@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from autopilot.atomic import remove_stale_temporaries, write_atomic
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAV_MISSION_ACCEPTED,
     MissionItem,
     check_mission,

@@ -1,8 +1,9 @@
 """Wall-clock supervision: a silent board, a lost ground station, a stalled loop, the watchdog.
 
-The control path runs on board samples; this part runs on a 10 Hz wall-clock tick and hands
-what it finds to the vehicle, whose pure core decides (:func:`autopilot.core.sample.board_silent`,
-:func:`~autopilot.core.sample.ground_station`, :func:`~autopilot.core.sample.loop_stalled`):
+The control path runs on board samples; this part runs on a 10 Hz wall-clock tick and hands what it
+finds to the vehicle, whose pure core decides (:func:`autopilot.core.vehicle.sample.board_silent`,
+:func:`~autopilot.core.vehicle.sample.ground_station`,
+:func:`~autopilot.core.vehicle.sample.loop_stalled`):
 
 * no board sample for FS_SENS_TOUT once controlling: the SENSOR failsafe, and the safe thrust
   sent at each tick in place of the samples that do not come (this tick is then the control

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from autopilot.core.modes import Mode
+from autopilot.core.vehicle.modes import Mode
 from autopilot.mavlink.dialect import delphin as mavlink2
 
 UINT16_MAX = 65535

@@ -1,12 +1,12 @@
 """The one owner of the vehicle's state in the service: every change is a pure core function.
 
-:class:`Vehicle` holds the :class:`~autopilot.core.sample.LoopState` and the
-:class:`~autopilot.core.sample.Context` (the controller and parameters in force). The other
-parts of the service never touch the state: the board part hands it board samples, the
-operator part requests, the supervision part wall-clock findings, the parameter part a new
-controller at a sample boundary; each call runs the matching function of
-:mod:`autopilot.core.sample` or :mod:`autopilot.core.flight` and performs what comes back
-through the :class:`Outbox` (thrust to the board, events to ground stations, rows to the log).
+:class:`Vehicle` holds the :class:`~autopilot.core.vehicle.sample.LoopState` and the
+:class:`~autopilot.core.vehicle.sample.Context` (the controller and parameters in force). The other
+parts of the service never touch the state: the board part hands it board samples, the operator part
+requests, the supervision part wall-clock findings, the parameter part a new controller at a sample
+boundary; each call runs the matching function of :mod:`autopilot.core.vehicle.sample` or
+:mod:`autopilot.core.vehicle.flight` and performs what comes back through the :class:`Outbox`
+(thrust to the board, events to ground stations, rows to the log).
 """
 
 from __future__ import annotations
@@ -15,16 +15,16 @@ import time
 from dataclasses import replace
 from typing import Protocol
 
-from autopilot.core import flight as fl
-from autopilot.core import sample as cs
-from autopilot.core import watch
-from autopilot.core.board_sample import BoardSample
-from autopilot.core.events import Event
-from autopilot.core.failsafe import Fault
-from autopilot.core.flight import Flight, Outcome
-from autopilot.core.mission import Setpoint
-from autopilot.core.modes import Decision
-from autopilot.core.params import Resolved
+from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle import sample as cs
+from autopilot.core.vehicle import watch
+from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.events import Event
+from autopilot.core.vehicle.failsafe import Fault
+from autopilot.core.vehicle.flight import Flight, Outcome
+from autopilot.core.vehicle.mission import Setpoint
+from autopilot.core.vehicle.modes import Decision
+from autopilot.core.vehicle.params import Resolved
 from autopilot.runlog import Sample
 
 

@@ -62,10 +62,10 @@ import numpy as np
 
 from autopilot.config.control import Limits
 from autopilot.config.simulator import BuoyancyStep
-from autopilot.core.mission import DEFAULT_BAND_M, Setpoint
-from autopilot.core.pid import CLIP_MAX, CLIP_MIN, RATE
+from autopilot.core.vehicle.mission import DEFAULT_BAND_M, Setpoint
 from autopilot.runlog import Sample
 from autopilot_tools.analysis.summary import LIMIT_TOL_N, TIME_TOL_S, limit_share, summarise
+from autopilot_tools.pid import CLIP_MAX, CLIP_MIN, RATE
 
 VIOLATION_TOL_N = LIMIT_TOL_N
 SOLVED = "solved"

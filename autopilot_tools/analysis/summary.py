@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.config.control import Limits, Tuning
-from autopilot.core.mission import DEFAULT_BAND_M
+from autopilot.core.vehicle.mission import DEFAULT_BAND_M
 from autopilot.runlog import Sample
 
 HOLD_WINDOW_S = 20.0

@@ -36,7 +36,7 @@ from importlib import metadata
 from pathlib import Path
 
 from autopilot.config import VehicleConfig, load_config
-from autopilot.core.drag_aware import kernels
+from autopilot.core.control.drag_aware import kernels
 from autopilot.errors import ConfigError
 from autopilot.resources import DEFAULT_CONFIG
 from autopilot_tools.bench import e2e as bench_e2e

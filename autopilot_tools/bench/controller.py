@@ -11,12 +11,12 @@ For each tuning (the paper's Table 2: Np = 60, 80, 100 with Nc = 8 and their own
    1 → 3 m step, with limits active about as often as over the whole run).
 
 Each row reports median, p99 and max of its timed call, the solver's own reported time, its
-iterations, the largest first-move error against the exact optimum over the samples it solved,
-how often a constraint is active at the exact optimum in those samples, and its median over our
-OSQP controller step's median on the same samples ("× ours"; the controller step also runs the
-observer and eq. (3), so the ratio is conservative for the peers' QP-only calls). The row
-``osqp-public`` replays the same QPs through OSQP's public ``update``/``solve`` instead of the
-bound solver the OSQP backend calls (the measurement behind that choice, autopilot/core/qp_osqp.py).
+iterations, the largest first-move error against the exact optimum over the samples it solved, how
+often a constraint is active at the exact optimum in those samples, and its median over our OSQP
+controller step's median on the same samples ("× ours"; the controller step also runs the observer
+and eq. (3), so the ratio is conservative for the peers' QP-only calls). The row ``osqp-public``
+replays the same QPs through OSQP's public ``update``/``solve`` instead of the bound solver the OSQP
+backend calls (the measurement behind that choice, autopilot/core/control/qp_osqp.py).
 
 A drag-aware tuning (``formulation: drag_aware``) gets one row instead: its controller step in
 the same closed loop (Kalman filter, drag rollout, one or two DAQP solves, eq. (3)), and its
@@ -34,11 +34,11 @@ from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import SolverSettings, Tuning
-from autopilot.core.controller import Controller, make_mpc
-from autopilot.core.model import design_model
-from autopilot.core.mpc import ConstrainedMPC, MpcProblem, Plan
-from autopilot.core.qp import Vector
-from autopilot.core.qp_osqp import OsqpSolver
+from autopilot.core.control.controller import Controller, make_mpc
+from autopilot.core.control.model import design_model
+from autopilot.core.control.mpc import ConstrainedMPC, MpcProblem, Plan
+from autopilot.core.control.qp import Vector
+from autopilot.core.control.qp_osqp import OsqpSolver
 from autopilot_tools.bench.peers import SolverFactory, backend_solver, cvxpy_solver, dompc_solver
 from autopilot_tools.bench.replay import (
     Exact,

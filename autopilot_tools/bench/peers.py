@@ -8,11 +8,11 @@ only. What each one times:
 * **ours** — ``ConstrainedMPC.solve`` of the OSQP or DAQP backend: the QP vectors, the solve, the
   first-move clip and the Plan, exactly what the controller calls.
 * **CVXPY + OSQP** — ``problem.solve`` of the same QP, min ½ zᵀHz + qᵀz s.t. l ≤ A z ≤ u, with
-  q, l and u as CVXPY Parameters (DPP: the problem is compiled once and each solve re-uses
-  OSQP's workspace warm). OSQP gets our settings (tolerances, no polishing, the termination
-  settings of :data:`autopilot.core.qp_osqp.OSQP_SETTINGS`), so the difference is CVXPY's own
-  cost. CVXPY splits the two-sided rows into 64 one-sided ones, so OSQP's iterations may
-  differ. Setting the Parameter values is outside the timed call.
+  q, l and u as CVXPY Parameters (DPP: the problem is compiled once and each solve re-uses OSQP's
+  workspace warm). OSQP gets our settings (tolerances, no polishing, the termination settings of
+  :data:`autopilot.core.control.qp_osqp.OSQP_SETTINGS`), so the difference is CVXPY's own cost.
+  CVXPY splits the two-sided rows into 64 one-sided ones, so OSQP's iterations may differ. Setting
+  the Parameter values is outside the timed call.
 * **do-mpc** — ``MPC.make_step`` on the same MPC written the way do-mpc is used: a discrete
   model with the augmented state (8)–(9) plus u as a state bounded by (17), Δu as the input
   bounded by (18), the same horizon Np and weights, stage cost ‖y − r‖²_Q + r_w‖Δu‖² and
@@ -40,9 +40,9 @@ from typing import Any
 import numpy as np
 
 from autopilot.config.control import SolverSettings
-from autopilot.core.mpc import ConstrainedMPC, MpcProblem
-from autopilot.core.qp import Vector
-from autopilot.core.qp_osqp import OSQP_SETTINGS
+from autopilot.core.control.mpc import ConstrainedMPC, MpcProblem
+from autopilot.core.control.qp import Vector
+from autopilot.core.control.qp_osqp import OSQP_SETTINGS
 from autopilot_tools.bench.replay import Outcome, Problem, SolveFn
 
 SolverFactory = Callable[[], SolveFn]

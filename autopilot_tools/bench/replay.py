@@ -25,10 +25,10 @@ from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import SolverSettings, Tuning
-from autopilot.core.controller import Controller, ControllerState, StepResult
-from autopilot.core.mission import MissionItem, waypoint
-from autopilot.core.observer import Observer
-from autopilot.core.qp import QpProblem
+from autopilot.core.control.controller import Controller, ControllerState, StepResult
+from autopilot.core.control.observer import Observer
+from autopilot.core.control.qp import QpProblem
+from autopilot.core.vehicle.mission import MissionItem, waypoint
 from autopilot.errors import SolverError
 from autopilot.runlog import Sample
 from sitl.closed_loop import closed_loop

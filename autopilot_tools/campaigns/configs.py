@@ -8,11 +8,11 @@ from dataclasses import replace
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Tuning
-from autopilot.core.pid import PidGains, PidParams
 from autopilot_tools.campaigns.schema import (
     DRAG_AWARE_KNOBS,
     Scenario,
 )
+from autopilot_tools.pid import PidGains, PidParams
 
 
 def design_config(

@@ -14,18 +14,21 @@ from pathlib import Path
 
 CODE_HEX_DIGITS = 12
 RUN_MODULES = (
-    "autopilot.core",
-    "autopilot.core.drag_aware",  # a package inside the core: its modules are not in core/*.py
+    "autopilot.core.control",
+    "autopilot.core.control.drag_aware",
+    "autopilot.core.vehicle",
     "autopilot.config",
     "autopilot.runlog",
     "autopilot_tools.analysis.summary",
     "autopilot_tools.analysis.metrics",
     "autopilot_tools.campaigns.runner",
+    "autopilot_tools.pid",
     "sitl.sensors",
     "sitl.closed_loop",
     "sitl.vehicle",
 )
-"""The source that decides what a run does and what its row says (a package: all its modules)."""
+"""The source that decides what a run does and what its row says (a package: the modules in its
+folder, not its subpackages, which are listed on their own)."""
 
 
 def _sources() -> list[tuple[str, Path]]:

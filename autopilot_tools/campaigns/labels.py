@@ -7,12 +7,12 @@ from collections.abc import Mapping
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Tuning
-from autopilot.core.disturbance import DisturbanceParams
-from autopilot.core.pid import PidParams
+from autopilot.core.control.disturbance import DisturbanceParams
 from autopilot_tools.campaigns.schema import (
     DRAG_AWARE_KNOBS,
     PID_REQUIRED,
 )
+from autopilot_tools.pid import PidParams
 
 
 def knob_text(value: float | str) -> str:

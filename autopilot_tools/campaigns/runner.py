@@ -19,17 +19,17 @@ import time
 from typing import Any
 
 from autopilot.config.control import Limits, Tuning
-from autopilot.core.controller import Controller
-from autopilot.core.mission import setpoints
-from autopilot.core.params import tuning_label
-from autopilot.core.pid import PidController
-from autopilot.core.sample import SampleController
+from autopilot.core.control.controller import Controller
+from autopilot.core.vehicle.mission import setpoints
+from autopilot.core.vehicle.params import tuning_label
+from autopilot.core.vehicle.sample import SampleController
 from autopilot.errors import ModelError
 from autopilot.runlog import Sample
 from autopilot.typedyaml.building import Invalid
 from autopilot_tools.analysis.metrics import run_metrics
 from autopilot_tools.campaigns.digest import code_digest
 from autopilot_tools.campaigns.spec import RunSpec
+from autopilot_tools.pid import PidController
 from sitl.closed_loop import RunOutcome, closed_loop
 
 STATUS_OK = "ok"

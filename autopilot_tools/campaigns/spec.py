@@ -25,9 +25,8 @@ from typing import Any
 
 from autopilot.config import VehicleConfig, load_config
 from autopilot.config.control import Tuning
-from autopilot.core.disturbance import DisturbanceParams
-from autopilot.core.mission import MAV_MISSION_ACCEPTED, MissionItem, check_mission
-from autopilot.core.pid import PidParams
+from autopilot.core.control.disturbance import DisturbanceParams
+from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED, MissionItem, check_mission
 from autopilot.errors import ConfigError, MissionError
 from autopilot.typedyaml import load_yaml_document
 from autopilot.typedyaml.building import Invalid, dump_dataclass
@@ -42,6 +41,7 @@ from autopilot_tools.campaigns.schema import (
     CampaignFile,
 )
 from autopilot_tools.ground.missionfile import load_mission
+from autopilot_tools.pid import PidParams
 
 KEY_HEX_DIGITS = 16
 

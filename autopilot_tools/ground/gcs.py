@@ -18,7 +18,7 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from autopilot.core.mission import MissionItem
+from autopilot.core.vehicle.mission import MissionItem
 from autopilot.errors import AutopilotError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.messages import item_from_message, mission_item_int

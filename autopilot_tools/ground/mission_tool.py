@@ -26,7 +26,7 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from autopilot.core.mission import MAV_MISSION_ACCEPTED, is_home, setpoints
+from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED, is_home, setpoints
 from autopilot.errors import AutopilotError, MissionError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.ground.gcs import GcsError, GroundStation

@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from autopilot.config import VehicleConfig
-from autopilot.core.sensing import depth_from_pressure
+from autopilot.core.vehicle.sensing import depth_from_pressure
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.runlog import read_run_log
 from autopilot_tools.identify import IdentifyError

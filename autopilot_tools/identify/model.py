@@ -8,12 +8,12 @@ heave drag ½ρV^(2/3)C_Dw, I_y, the restoring moment z_g·W, the quadratic pitc
 factor on eq. (3)'s thrust coefficient K_T. The lever arms x_Tvf, x_Tvr and the weight W are
 taken from the config (they are measured on the bench, not in the water).
 
-Thrust comes from the log: the ESCs' measured rpm (ESC_STATUS), interpolated across each sample
-as the simulator holds it per substep, or the commanded rpm through the simulator's ESC model
+Thrust comes from the log: the ESCs' measured rpm (ESC_STATUS), interpolated across each sample as
+the simulator holds it per substep, or the commanded rpm through the simulator's ESC model
 (:meth:`sitl.vehicle.Delphin2.rotor_speeds`). Either way eq. (3) is the simulator's
-(:class:`autopilot.core.thrusters.ThrustMap`) and the rigid body is :func:`sitl.vehicle.rk4_step`,
-run on numpy arrays: one batch holds every segment for every candidate parameter vector that a
-finite-difference Jacobian needs.
+(:class:`autopilot.core.control.thrusters.ThrustMap`) and the rigid body is
+:func:`sitl.vehicle.rk4_step`, run on numpy arrays: one batch holds every segment for every
+candidate parameter vector that a finite-difference Jacobian needs.
 """
 
 from __future__ import annotations

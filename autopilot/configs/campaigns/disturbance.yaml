@@ -1,5 +1,5 @@
 # Buoyancy steps during a hold (ArduSub's own tests use +-10 N), flown by the paper's three
-# tunings with and without the disturbance feedforward of autopilot/core/disturbance.py, and
+# tunings with and without the disturbance feedforward of autopilot/core/control/disturbance.py, and
 # by the two PID settings that paper_vs_pid.yaml selects. Run it with
 #
 #   autopilot-sitl sweep configs/campaigns/disturbance.yaml

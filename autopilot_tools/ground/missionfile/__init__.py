@@ -13,7 +13,7 @@ identically. How each format maps is in ``docs/missions.md``; in short:
         - {depth_m: 2.0, hold_s: 200.0, band_m: 0.5, identify: {sum_n: 1.2, difference_n: 1.0}}
 
   Each entry becomes a MAV_CMD_NAV_WAYPOINT in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT with
-  z = −depth (see :mod:`autopilot.core.mission`); one with ``identify`` becomes a
+  z = −depth (see :mod:`autopilot.core.vehicle.mission`); one with ``identify`` becomes a
   MAV_CMD_NAV_IDENTIFY in the same frame (:mod:`.yamlfile`).
 * QGC WPL 110, as MAVProxy and Mission Planner save it: a ``QGC WPL 110`` line, then one item
   per line, ``seq current frame command p1 p2 p3 p4 x y z autocontinue`` separated by tabs,
@@ -26,7 +26,7 @@ identically. How each format maps is in ``docs/missions.md``; in short:
 
 The file readers (``load_*``) refuse a file with no mission items (a home position alone is
 none): an upload of nothing would clear the stored mission, which ``autopilot-mission clear``
-does on purpose. Every reader refuses more than :data:`~autopilot.core.mission.MAX_ITEMS`
+does on purpose. Every reader refuses more than :data:`~autopilot.core.vehicle.mission.MAX_ITEMS`
 items (the vehicle's limit, far below what MISSION_COUNT's 16 bits can say), a file over
 :data:`~autopilot_tools.ground.missionfile.checks.MAX_FILE_BYTES`, and nesting deeper than
 :data:`~autopilot_tools.ground.missionfile.checks.MAX_NESTING` (YAML aliases count as
@@ -42,7 +42,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from autopilot.core.mission import MAX_ITEMS, MissionItem
+from autopilot.core.vehicle.mission import MAX_ITEMS, MissionItem
 from autopilot.errors import ConfigError
 from autopilot.typedyaml import parse_yaml_dataclass
 from autopilot_tools.ground.missionfile.checks import (

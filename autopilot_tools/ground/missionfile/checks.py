@@ -6,7 +6,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAX_ITEMS,
     MissionItem,
     is_home,

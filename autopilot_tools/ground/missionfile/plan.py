@@ -9,7 +9,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,

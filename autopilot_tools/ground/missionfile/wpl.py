@@ -7,7 +7,7 @@ import math
 import re
 from pathlib import Path
 
-from autopilot.core.mission import (
+from autopilot.core.vehicle.mission import (
     MAV_CMD_NAV_WAYPOINT,
     MAX_ITEMS,
     MissionItem,

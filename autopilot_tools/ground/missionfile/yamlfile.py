@@ -1,5 +1,5 @@
 """The project's YAML mission files: depth set-points, each a MAV_CMD_NAV_WAYPOINT in
-MAV_FRAME_GLOBAL_RELATIVE_ALT_INT with z = −depth (see :mod:`autopilot.core.mission`), and
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT with z = −depth (see :mod:`autopilot.core.vehicle.mission`), and
 identification manoeuvres (``identify: {sum_n, difference_n}``), each a MAV_CMD_NAV_IDENTIFY in
 the same frame: ``hold_s`` the time of its steps and ``band_m`` its safe band (param1, param2),
 ``sum_n`` and ``difference_n`` its steps (param3, param4)."""
@@ -10,8 +10,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from autopilot.core import excitation as ex
-from autopilot.core.mission import (
+from autopilot.core.vehicle import excitation as ex
+from autopilot.core.vehicle.mission import (
     DEFAULT_BAND_M,
     MAV_CMD_NAV_IDENTIFY,
     MAX_HOLD_S,
@@ -34,7 +34,7 @@ YAML_LIMITS = ParseLimits(max_bytes=1 << 20, max_depth=MAX_NESTING, max_nodes=10
 
 @dataclass(frozen=True)
 class YamlIdentify:
-    """The steps of an identification manoeuvre (:mod:`autopilot.core.excitation`), N."""
+    """The steps of an identification manoeuvre (:mod:`autopilot.core.vehicle.excitation`), N."""
 
     sum_n: float = field(metadata={"ge": 0.0, "le": ex.MAX_AMPLITUDE_N})
     difference_n: float = field(metadata={"ge": 0.0, "le": ex.MAX_AMPLITUDE_N})

@@ -1,7 +1,7 @@
 """Hydrostatic depth ↔ absolute pressure, p = p_surface + ρ g z, and stuck sensors (pure).
 
 The board reports depth as absolute pressure (SCALED_PRESSURE2.press_abs, hPa); the autopilot
-turns it back into depth with its surface reference (:mod:`autopilot.core.surface`), and the
+turns it back into depth with its surface reference (:mod:`autopilot.core.vehicle.surface`), and the
 SITL uses the same relation to produce the reading.
 
 A live sensor is never perfectly still: its noise floor (about 1 hPa for the SITL's 1 cm, a

@@ -1,6 +1,6 @@
 """What the board reports at one control instant, what the control sample makes of it (depth and
 the sensor checks, its step 2) and the run-log row it writes (its step 7). Pure, like
-:mod:`autopilot.core.sample`, which calls these."""
+:mod:`autopilot.core.vehicle.sample`, which calls these."""
 
 from __future__ import annotations
 
@@ -11,12 +11,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.config.failsafe import FailsafeParams
-from autopilot.core.controller import StepResult
-from autopilot.core.failsafe import sensor_problem
-from autopilot.core.flight import Flight
-from autopilot.core.mission import Setpoint
-from autopilot.core.sensing import Repeats, depth_from_pressure
-from autopilot.core.surface import SurfaceSettings
+from autopilot.core.control.controller import StepResult
+from autopilot.core.vehicle.failsafe import sensor_problem
+from autopilot.core.vehicle.flight import Flight
+from autopilot.core.vehicle.mission import Setpoint
+from autopilot.core.vehicle.sensing import Repeats, depth_from_pressure
+from autopilot.core.vehicle.surface import SurfaceSettings
 from autopilot.runlog import Sample
 
 Vector = NDArray[np.float64]

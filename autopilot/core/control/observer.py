@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import solve_discrete_are
 
-from autopilot.core.model import StateSpace
+from autopilot.core.control.model import StateSpace
 from autopilot.errors import ModelError
 
 Vector = NDArray[np.float64]

@@ -1,10 +1,11 @@
 """The thrust limits (17)–(18) applied to a command the MPC did not plan (pure).
 
 The MPC meets (17)–(18) inside its QP; a command that comes from elsewhere — the safe thrust of
-:mod:`autopilot.core.sample`, the identification steps of :mod:`autopilot.core.excitation` —
-meets them here, by one rule: the goal clipped to the amplitude limits (17), then at most one
-move toward it within the rate limits (18) per sample. From a u(k−1) inside (17) the result is
-inside (17) and (18) both. Thrust in N, (front, rear), positive pushing down.
+:mod:`autopilot.core.vehicle.sample`, the identification steps of
+:mod:`autopilot.core.vehicle.excitation` — meets them here, by one rule: the goal clipped to the
+amplitude limits (17), then at most one move toward it within the rate limits (18) per sample. From
+a u(k−1) inside (17) the result is inside (17) and (18) both. Thrust in N, (front, rear), positive
+pushing down.
 """
 
 from __future__ import annotations

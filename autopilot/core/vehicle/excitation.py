@@ -2,24 +2,24 @@
 
 Frame: z positive down, θ positive nose-up, thrust positive pushing the vehicle down.
 
-The mission item MAV_CMD_NAV_IDENTIFY (:mod:`autopilot.core.mission`) flies, at its depth z
+The mission item MAV_CMD_NAV_IDENTIFY (:mod:`autopilot.core.vehicle.mission`) flies, at its depth z
 and inside its band b, what the fit of docs/identification.md needs and a depth-and-pitch
 mission does not give: steps on the sum of the two thrusts (heave: m_z, B − W, C_Dw of (2)) and
 on their difference (pitch: I_y, z_g·W, C_Dq of (1)), held long enough for the drag to show.
 
-1. **Settle** (the sequencer, :func:`autopilot.core.mission.advance`): the MPC holds z until the
-   depth has stayed within :data:`SETTLE_BAND_M` (or b, if narrower) for :data:`SETTLE_S`. The
-   mean of its thrust over the last :data:`HOVER_S` of that is the hover thrust u_h (front,
-   rear): B − W, shared between the thrusters so that their moments cancel, as the vehicle itself
-   finds it (the MPC's integrator of (6)–(9) leaves no steady error).
+1. **Settle** (the sequencer, :func:`autopilot.core.vehicle.mission.advance`): the MPC holds z
+   until the depth has stayed within :data:`SETTLE_BAND_M` (or b, if narrower) for
+   :data:`SETTLE_S`. The mean of its thrust over the last :data:`HOVER_S` of that is the hover
+   thrust u_h (front, rear): B − W, shared between the thrusters so that their moments cancel, as
+   the vehicle itself finds it (the MPC's integrator of (6)–(9) leaves no steady error).
 2. **Excite** for the item's duration: u = u_h + ΔS·s + ΔD·d, where s = (−x_r, x_f)/(x_f − x_r)
    is the moment-free share of a change of the sum and d = (−½, ½) a nose-up change of the
-   difference T_r − T_f that leaves the sum alone; ΔS = ±A_S and ΔD = ±A_D follow two
-   maximal-length pseudo-random binary sequences (:func:`level`), held :data:`SUM_DWELL_S` and
-   :data:`DIFFERENCE_DWELL_S` per value. The command is clipped to (17) and slewed within (18)
-   from u(k−1) by the rule the safe thrust follows (:func:`autopilot.core.limits.toward`), and
-   the controller is told what was applied, so its observer (19) follows and the MPC can take
-   over at any sample from where the steps left the thrusters.
+   difference T_r − T_f that leaves the sum alone; ΔS = ±A_S and ΔD = ±A_D follow two maximal-length
+   pseudo-random binary sequences (:func:`level`), held :data:`SUM_DWELL_S` and
+   :data:`DIFFERENCE_DWELL_S` per value. The command is clipped to (17) and slewed within (18) from
+   u(k−1) by the rule the safe thrust follows (:func:`autopilot.core.control.limits.toward`), and
+   the controller is told what was applied, so its observer (19) follows and the MPC can take over
+   at any sample from where the steps left the thrusters.
 3. **Guards on the depth error** e = depth − z: beyond b/2 the sum's step is the one that pushes
    back toward z (the steps stay ±A_S; they only stop wandering off with the sequence's running
    sum); beyond 0.7 b (:data:`TAKEOVER_FRACTION`) the MPC flies z again, until the depth is
@@ -39,7 +39,7 @@ from functools import lru_cache
 
 from autopilot.config.control import Limits
 from autopilot.config.vehicle import VehicleParams
-from autopilot.core.limits import toward
+from autopilot.core.control.limits import toward
 
 SETTLE_S = 20.0
 """How long the depth must stay in the settle band before the steps start."""

@@ -1,7 +1,7 @@
 """The QP between an MPC formulation and its solver: what a solver needs of the problem
 (:class:`QpProblem`), what it returns (:class:`QpResult`), and a solver set up once and given new
-vectors per sample (:class:`QpSolver`: :class:`~autopilot.core.qp_osqp.OsqpSolver`,
-:class:`~autopilot.core.qp_daqp.DaqpSolver`)."""
+vectors per sample (:class:`QpSolver`: :class:`~autopilot.core.control.qp_osqp.OsqpSolver`,
+:class:`~autopilot.core.control.qp_daqp.DaqpSolver`)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ SOLVED = "solved"
 
 
 class QpProblem(Protocol):
-    """What a solver and :class:`~autopilot.core.mpc.ConstrainedMPC` need of an MPC's QP.
+    """What a solver and :class:`~autopilot.core.control.mpc.ConstrainedMPC` need of an MPC's QP.
 
     The QP is min ½ zᵀ H z + qᵀ z subject to l ≤ [I; A] z ≤ u: the first ``n_variables`` rows of
     ``constraints`` are the identity (simple bounds on z), the rest general rows.

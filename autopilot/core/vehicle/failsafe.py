@@ -18,9 +18,9 @@ thrust it rises):
                  FS_SENS_TOUT while armed, so the board went unanswered → SURFACE
 
 SENSOR also covers a reading that is frozen for FS_STUCK_TOUT while its timestamps advance
-(:class:`autopilot.core.sensing.Repeats`). Latching and clearing are
-:class:`autopilot.core.flight.Failsafes`; the decisions are made in the control sample
-(:mod:`autopilot.core.sample`).
+(:class:`autopilot.core.vehicle.sensing.Repeats`). Latching and clearing are
+:class:`autopilot.core.vehicle.flight.Failsafes`; the decisions are made in the control sample
+(:mod:`autopilot.core.vehicle.sample`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from enum import Enum
 
 from autopilot.config.control import Limits
 from autopilot.config.failsafe import FailsafeParams
-from autopilot.core.mission import DEFAULT_BAND_M
+from autopilot.core.vehicle.mission import DEFAULT_BAND_M
 
 PITCH_LIMIT_RAD = math.pi / 2
 DEPTH_SLACK_M = 1.0

@@ -1,8 +1,8 @@
 """The service's wall-clock checks, decided in the core: a silent board, a lost ground station,
 a stalled loop (pure).
 
-The control path runs on board samples (:mod:`autopilot.core.sample`); when they stop, or when
-the question is about wall time (a ground station's heartbeat, the autopilot's own loop), the
+The control path runs on board samples (:mod:`autopilot.core.vehicle.sample`); when they stop, or
+when the question is about wall time (a ground station's heartbeat, the autopilot's own loop), the
 service's supervision tick asks these instead, with the wall-clock finding as an argument. The
 faults and the safe thrust are the control sample's own, so the board hears one command.
 """
@@ -13,9 +13,16 @@ from dataclasses import replace
 
 import numpy as np
 
-from autopilot.core.events import Event, Say, Severity
-from autopilot.core.failsafe import Fault
-from autopilot.core.sample import Context, Effects, LoopState, apply_fault, pair, safe_thrust
+from autopilot.core.vehicle.events import Event, Say, Severity
+from autopilot.core.vehicle.failsafe import Fault
+from autopilot.core.vehicle.sample import (
+    Context,
+    Effects,
+    LoopState,
+    apply_fault,
+    pair,
+    safe_thrust,
+)
 
 
 def board_silent(

@@ -4,17 +4,18 @@ Every closed loop of the project runs through :func:`control_sample` — the ser
 board sample at a control instant (``autopilot/service``), the offline loop for each simulated
 sample (``sitl/closed_loop.py``), and so every campaign. Per sample, in this order:
 
-1. depth from pressure against the surface reference (:mod:`autopilot.core.surface`); until
+1. depth from pressure against the surface reference (:mod:`autopilot.core.vehicle.surface`); until
    that is known the thrusters stay stopped and nothing is logged;
 2. the sensor checks: a value that is not a number or impossible, attitude older than
-   FS_SENS_TOUT, a reading frozen for FS_STUCK_TOUT (:class:`~autopilot.core.sensing.Repeats`);
-   on bad data no observer update and no MPC, the SENSOR failsafe, the safe thrust;
+   FS_SENS_TOUT, a reading frozen for FS_STUCK_TOUT
+   (:class:`~autopilot.core.vehicle.sensing.Repeats`); on bad data no observer update and no MPC,
+   the SENSOR failsafe, the safe thrust;
 3. the DEPTH failsafe (deeper than FS_MAX_DEPTH);
 4. the set-point: the mission sequenced on the measured depth and the board's time, the held
-   depth, or none (:func:`autopilot.core.flight.reference`);
+   depth, or none (:func:`autopilot.core.vehicle.flight.reference`);
 5. the controller step (observer (19), QP of section 3, eq. (3)), the SOLVER failsafe when no
    plan is left — or, while an identification item steps, its thrust steps around hover
-   (:mod:`autopilot.core.excitation`) with the observer told what was applied; then the
+   (:mod:`autopilot.core.vehicle.excitation`) with the observer told what was applied; then the
    DISTURBANCE failsafe when the thrust sits on a limit losing ground, whoever set it;
 6. the thrust: the step's u(k) (16), the manoeuvre's, or :func:`safe_thrust` when the
    controller does not fly or is degraded, with the observer told what was applied;
@@ -23,7 +24,7 @@ sample (``sitl/closed_loop.py``), and so every campaign. Per sample, in this ord
 Nothing here reads a clock, a socket or a file: time is the board's ``time_boot_ms``, state is
 :class:`LoopState` (frozen) and what the caller must do comes back as :class:`Effects`.
 The service's wall-clock checks decide the same way, with the same safe thrust for the same
-state (:mod:`autopilot.core.watch`).
+state (:mod:`autopilot.core.vehicle.watch`).
 """
 
 from __future__ import annotations
@@ -37,20 +38,20 @@ from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits
-from autopilot.core import excitation as ex
-from autopilot.core import flight as fl
-from autopilot.core import surface as sf
-from autopilot.core.board_sample import BoardSample, Measured, log_row, measure
-from autopilot.core.controller import StepResult
-from autopilot.core.events import Event, Ready
-from autopilot.core.failsafe import DisturbanceWatch, Fault, action_for
-from autopilot.core.flight import Flight
-from autopilot.core.limits import slew
-from autopilot.core.mission import Progress, Setpoint
-from autopilot.core.modes import Mode
-from autopilot.core.params import Resolved
-from autopilot.core.sensing import Repeats
-from autopilot.core.thrusters import ThrustMap
+from autopilot.core.control.controller import StepResult
+from autopilot.core.control.limits import slew
+from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.vehicle import excitation as ex
+from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle import surface as sf
+from autopilot.core.vehicle.board_sample import BoardSample, Measured, log_row, measure
+from autopilot.core.vehicle.events import Event, Ready
+from autopilot.core.vehicle.failsafe import DisturbanceWatch, Fault, action_for
+from autopilot.core.vehicle.flight import Flight
+from autopilot.core.vehicle.mission import Progress, Setpoint
+from autopilot.core.vehicle.modes import Mode
+from autopilot.core.vehicle.params import Resolved
+from autopilot.core.vehicle.sensing import Repeats
 from autopilot.runlog import Sample
 
 Vector = NDArray[np.float64]
@@ -140,7 +141,7 @@ def context(
     """The context of a vehicle config: its sensing constants, surface settings and limits.
 
     ``surface_hpa`` is a known surface pressure (the config's, or a simulator's), or None to
-    calibrate (:mod:`autopilot.core.surface`).
+    calibrate (:mod:`autopilot.core.vehicle.surface`).
     """
     svc = config.service
     settings = sf.SurfaceSettings(

@@ -10,8 +10,8 @@ import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from autopilot.config.control import DragAwareSettings
-from autopilot.core.drag_aware import kernels
-from autopilot.core.drag_aware.model import Matrix, RigidBodyModel, Vector
+from autopilot.core.control.drag_aware import kernels
+from autopilot.core.control.drag_aware.model import Matrix, RigidBodyModel, Vector
 
 N_ESTIMATE = 8
 """ξ = [z, w, θ, q, d_F, d_M, δ_c, μ]."""
@@ -141,8 +141,8 @@ class DragKalman:
 
         Heave: the scalar update of (z, w, d_F, δ_c, μ) with the gain K = P[:, 0] / (P[0, 0] + r)
         and P − K S Kᵀ (the Joseph form's value for a scalar measurement, symmetric by
-        construction), δ_c and μ kept within ±:data:`PARAMETER_BOUND`. Pitch: its steady gain on
-        the pitch innovation. Computed by :func:`~autopilot.core.drag_aware.kernels.correct`.
+        construction), δ_c and μ kept within ±:data:`PARAMETER_BOUND`. Pitch: its steady gain on the
+        pitch innovation. Computed by :func:`~autopilot.core.control.drag_aware.kernels.correct`.
         """
         estimate = np.empty(N_ESTIMATE)
         covariance = np.empty((N_HEAVE, N_HEAVE))
@@ -168,7 +168,7 @@ class DragKalman:
         (B7) one step: z' = z + h w + ½h² a, w' = w + h a with a of :meth:`heave_acceleration`,
         pitch by its rows of (B2) with the moment d_M − c_q|q|q, δ_c and μ decaying by their
         memory; P' = J P Jᵀ + Q with J = ∂(z', w', d_F', δ_c', μ')/∂(z, w, d_F, δ_c, μ).
-        Computed by :func:`~autopilot.core.drag_aware.kernels.predict`.
+        Computed by :func:`~autopilot.core.control.drag_aware.kernels.predict`.
         """
         following = np.empty(N_ESTIMATE)
         propagated = np.empty((N_HEAVE, N_HEAVE))

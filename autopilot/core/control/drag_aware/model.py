@@ -9,7 +9,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.config.vehicle import VehicleParams
-from autopilot.core.model import N_INPUTS, N_STATES, StateSpace, discretise_zoh, linear_model
+from autopilot.core.control.model import (
+    N_INPUTS,
+    N_STATES,
+    StateSpace,
+    discretise_zoh,
+    linear_model,
+)
 
 Vector = NDArray[np.float64]
 Matrix = NDArray[np.float64]

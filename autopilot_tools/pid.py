@@ -3,7 +3,7 @@
 This is the kind of controller the Delphin2 flew before MPC (section 2: gain-scheduled PID with
 "a fixed value for the estimated buoyancy"; in hover there is one schedule point, so the gains
 here are fixed). It has the same ``start``/``step`` shape as
-:class:`autopilot.core.controller.Controller`, so the offline loop flies it unchanged.
+:class:`autopilot.core.control.controller.Controller`, so the offline loop flies it unchanged.
 
 Frame: z positive down, θ positive nose-up, thrust positive pushing the vehicle down.
 Per sample k, with e_z = z_ref − z and e_θ = θ_ref − θ:
@@ -44,9 +44,9 @@ from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits
-from autopilot.core.controller import StepResult
-from autopilot.core.mpc import Plan
-from autopilot.core.thrusters import ThrustMap
+from autopilot.core.control.controller import StepResult
+from autopilot.core.control.mpc import Plan
+from autopilot.core.control.thrusters import ThrustMap
 from autopilot.errors import ModelError
 
 Vector = NDArray[np.float64]

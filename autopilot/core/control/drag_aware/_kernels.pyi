@@ -1,6 +1,6 @@
 """Types of the compiled kernels of _kernels.c (built by setup.py); see that file."""
 
-from autopilot.core.drag_aware.model import Matrix, Vector
+from autopilot.core.control.drag_aware.model import Matrix, Vector
 
 def rollout(
     w0_m_s: float,

@@ -3,21 +3,21 @@
 Per sample k, given the measurement y(k), the set-point r(k) and the input applied at k−1:
 
 1. plan: solve the QP for ΔU from the estimate (section 3; or the drag-aware formulation of
-   :mod:`autopilot.core.drag_aware`, which first corrects its Kalman estimate with y(k));
+   :mod:`autopilot.core.control.drag_aware`, which first corrects its Kalman estimate with y(k));
 2. take its first move Δu(k) and apply u(k) = u(k−1) + Δu(k) (16) — or, when the solve failed,
    the next move of the last good plan, clipped to the limits (at most ``max_fallback`` samples;
    after that the result says ``degraded`` and the caller must go to its safe command);
 3. advance the observer with y(k) and the Δu(k) actually applied;
 4. convert u(k) to thruster rpm by eq. (3).
 
-The formulation is the tuning's (``Tuning.formulation``): ``paper``, the default, is section 3
-with the observer (19), its QP on the backend that ``controller.solver.backend`` names (OSQP,
-:mod:`autopilot.core.mpc`, or DAQP, :mod:`autopilot.core.qp_daqp`); ``drag_aware`` is solved by
-DAQP. Both return the same :class:`Plan` and keep the same :class:`ControllerState`, so
-whatever builds a Controller from a Tuning flies either unchanged, and a tuning change at a
-sample boundary hands the state over between them (:meth:`Controller.handover`).
+The formulation is the tuning's (``Tuning.formulation``): ``paper``, the default, is section 3 with
+the observer (19), its QP on the backend that ``controller.solver.backend`` names (OSQP,
+:mod:`autopilot.core.control.mpc`, or DAQP, :mod:`autopilot.core.control.qp_daqp`); ``drag_aware``
+is solved by DAQP. Both return the same :class:`Plan` and keep the same :class:`ControllerState`, so
+whatever builds a Controller from a Tuning flies either unchanged, and a tuning change at a sample
+boundary hands the state over between them (:meth:`Controller.handover`).
 
-Optionally (off by default) a disturbance feedforward (:mod:`autopilot.core.disturbance`)
+Optionally (off by default) a disturbance feedforward (:mod:`autopilot.core.control.disturbance`)
 adjusts the move of step 2 within the same limits before it is applied.
 
 Everything here is pure: time is the sample index, the caller owns the state.
@@ -32,25 +32,25 @@ from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, SolverSettings, Tuning
-from autopilot.core.disturbance import (
+from autopilot.core.control.disturbance import (
     DisturbanceFeedforward,
     DisturbanceParams,
     DisturbanceState,
 )
-from autopilot.core.drag_aware.kalman import (
+from autopilot.core.control.drag_aware.kalman import (
     DragKalman,
     FilterState,
     paper_layout,
     velocities_from_paper,
 )
-from autopilot.core.drag_aware.model import RigidBodyModel
-from autopilot.core.drag_aware.problem import BlockedProblem
-from autopilot.core.model import StateSpace, design_model
-from autopilot.core.mpc import ConstrainedMPC, MpcProblem, Plan
-from autopilot.core.observer import Observer, observer_gain
-from autopilot.core.qp import QpProblem, QpSolver
-from autopilot.core.qp_osqp import OsqpSolver
-from autopilot.core.thrusters import ThrustMap
+from autopilot.core.control.drag_aware.model import RigidBodyModel
+from autopilot.core.control.drag_aware.problem import BlockedProblem
+from autopilot.core.control.model import StateSpace, design_model
+from autopilot.core.control.mpc import ConstrainedMPC, MpcProblem, Plan
+from autopilot.core.control.observer import Observer, observer_gain
+from autopilot.core.control.qp import QpProblem, QpSolver
+from autopilot.core.control.qp_osqp import OsqpSolver
+from autopilot.core.control.thrusters import ThrustMap
 from autopilot.errors import SolverError
 
 Vector = NDArray[np.float64]
@@ -72,7 +72,7 @@ def make_solver(
         return OsqpSolver(problem, settings)
     if name == "daqp":
         try:
-            from autopilot.core.qp_daqp import DaqpSolver  # noqa: PLC0415 - DAQP only when chosen
+            from autopilot.core.control.qp_daqp import DaqpSolver  # noqa: PLC0415 - DAQP only when chosen
         except ImportError as exc:
             raise SolverError(f"QP backend 'daqp' needs the daqp package: {exc}") from exc
         return DaqpSolver(problem, settings)
@@ -93,8 +93,9 @@ class ControllerState:
 
     estimate: Vector
     """x̂(k) = [Δx̂_m(k); ŷ(k)] of eq. (19). The drag-aware formulation keeps it too, from its own
-    estimate (:func:`~autopilot.core.drag_aware.kalman.paper_layout`), so heave telemetry reads
-    ``estimate[0] / h`` either way and a handover to the paper's formulation starts from it."""
+    estimate (:func:`~autopilot.core.control.drag_aware.kalman.paper_layout`), so heave telemetry
+    reads ``estimate[0] / h`` either way and a handover to the paper's formulation starts from
+    it."""
     u_n: Vector
     """u(k−1), the thrust applied at the previous sample, (front, rear), N."""
     last_moves: NDArray[np.float64] | None = None
@@ -150,7 +151,7 @@ class _Paper:
 
 
 class _DragAware:
-    """The drag-aware formulation of :mod:`autopilot.core.drag_aware`."""
+    """The drag-aware formulation of :mod:`autopilot.core.control.drag_aware`."""
 
     def __init__(self, controller: Controller, settings: SolverSettings) -> None:
         tuning = controller.tuning

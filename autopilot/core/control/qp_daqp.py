@@ -1,6 +1,6 @@
-"""DAQP, an exact dual active-set QP solver, behind :class:`autopilot.core.qp.QpSolver`.
+"""DAQP, an exact dual active-set QP solver, behind :class:`autopilot.core.control.qp.QpSolver`.
 
-Any :class:`autopilot.core.qp.QpProblem` (the paper's ``MpcProblem``, the drag-aware
+Any :class:`autopilot.core.control.qp.QpProblem` (the paper's ``MpcProblem``, the drag-aware
 ``BlockedProblem``): its first ``n_variables`` constraint rows, the identity, go to DAQP as simple
 bounds (for the paper's QP the Nc·m move bounds (18)), the rest as general constraints (the
 Nc·m cumulative rows (17)).
@@ -21,7 +21,7 @@ Why OSQP is still the default (``controller.solver.backend``). On the recorded c
 samples is 17 iterations, and the whole controller step costs about half of OSQP's. The figures
 argue for DAQP. It is not the default for the paper's formulation because OSQP stops itself at
 ``time_limit_s`` while DAQP is checked afterwards; switching is one config line. The drag-aware
-formulation (:mod:`autopilot.core.drag_aware`) uses DAQP by default (docs/model.md).
+formulation (:mod:`autopilot.core.control.drag_aware`) uses DAQP by default (docs/model.md).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import daqp
 import numpy as np
 
 from autopilot.config.control import SolverSettings
-from autopilot.core.qp import SOLVED, QpProblem, QpResult, QpSolver, Vector
+from autopilot.core.control.qp import SOLVED, QpProblem, QpResult, QpSolver, Vector
 from autopilot.errors import SolverError
 
 # DAQP exit flags (its api constants) mapped to the names a Plan reports; OSQP's names where

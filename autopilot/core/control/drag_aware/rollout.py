@@ -8,9 +8,9 @@ import itertools
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.core.drag_aware import kernels
-from autopilot.core.drag_aware.blocks import rollout_windows
-from autopilot.core.drag_aware.model import N_U, RigidBodyModel, Vector
+from autopilot.core.control.drag_aware import kernels
+from autopilot.core.control.drag_aware.blocks import rollout_windows
+from autopilot.core.control.drag_aware.model import N_U, RigidBodyModel, Vector
 
 
 class DragRollout:
@@ -80,8 +80,8 @@ class DragRollout:
 
             r = c_s w − c(1 + δ_c)|w|w / (1 + μ) − μ/(1 + μ) · (F − (B − W) + d̂_F).
 
-        The recursion, sequential and so the one part of a sample that numpy cannot vectorise,
-        runs in :mod:`~autopilot.core.drag_aware.kernels` (compiled where the install built it);
+        The recursion, sequential and so the one part of a sample that numpy cannot vectorise, runs
+        in :mod:`~autopilot.core.control.drag_aware.kernels` (compiled where the install built it);
         it is written into ``out`` when given (the controller passes the QP input's slice), else
         into a new array.
         """

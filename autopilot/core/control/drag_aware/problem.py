@@ -7,10 +7,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.config.control import Limits, Tuning
-from autopilot.core.drag_aware.blocks import block_starts
-from autopilot.core.drag_aware.model import N_D, N_U, N_X, Matrix, RigidBodyModel, Vector
-from autopilot.core.drag_aware.rollout import DragRollout
-from autopilot.core.mpc import MoveClip
+from autopilot.core.control.drag_aware.blocks import block_starts
+from autopilot.core.control.drag_aware.model import N_D, N_U, N_X, Matrix, RigidBodyModel, Vector
+from autopilot.core.control.drag_aware.rollout import DragRollout
+from autopilot.core.control.mpc import MoveClip
 from autopilot.errors import ModelError
 
 

@@ -18,13 +18,14 @@ the amplitude bounds of move j are widened to what the rate limit can reach,
 lo_j = min(u_min, u(k−1) + (j+1)Δu_max) and hi_j = max(u_max, u(k−1) + (j+1)Δu_min),
 so the QP stays feasible and u slews back inside at the maximum allowed rate.
 
-Three parts, so that another formulation (:mod:`autopilot.core.drag_aware`) can reuse the rest:
+Three parts, so that another formulation (:mod:`autopilot.core.control.drag_aware`) can reuse
+the rest:
 
 * :class:`MpcProblem` builds the QP of one tuning and one set of limits, H and the constraint
   rows once, the vectors q, l, u per sample; it knows nothing of solvers;
-* :class:`~autopilot.core.qp.QpSolver` is any solver of a QP of that shape, set up once, given
-  new vectors per sample: :class:`autopilot.core.qp_osqp.OsqpSolver`,
-  :class:`autopilot.core.qp_daqp.DaqpSolver`;
+* :class:`~autopilot.core.control.qp.QpSolver` is any solver of a QP of that shape, set up once,
+  given new vectors per sample: :class:`autopilot.core.control.qp_osqp.OsqpSolver`,
+  :class:`autopilot.core.control.qp_daqp.DaqpSolver`;
 * :class:`ConstrainedMPC` puts a problem and a solver together and turns each solve into a
   :class:`Plan`.
 
@@ -43,8 +44,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.config.control import Limits, Tuning
-from autopilot.core.model import StateSpace
-from autopilot.core.qp import SOLVED, QpProblem, QpSolver, Vector
+from autopilot.core.control.model import StateSpace
+from autopilot.core.control.qp import SOLVED, QpProblem, QpSolver, Vector
 from autopilot.errors import ModelError
 
 

@@ -12,10 +12,10 @@ was sent) and flown as a list of :class:`Setpoint`. The conventions, after ArduS
   (section 4: ±0.2 m for 60 s); leaving the band restarts the clock. After the last item the
   vehicle holds its depth and the mission is complete;
 * MAV_CMD_NAV_IDENTIFY (the project's dialect) is the identification manoeuvre at a depth, in
-  the same frames with the same z: param1 = duration of the steps in s, param2 = the safe band in
-  m (0 means :data:`~autopilot.core.excitation.DEFAULT_BAND_M`), param3 and param4 = the steps on
-  the thrust sum and difference in N (:mod:`autopilot.core.excitation`). It settles, then steps
-  for its duration, and is reached when the duration is over.
+  the same frames with the same z: param1 = duration of the steps in s, param2 = the safe band in m
+  (0 means :data:`~autopilot.core.vehicle.excitation.DEFAULT_BAND_M`), param3 and param4 = the steps
+  on the thrust sum and difference in N (:mod:`autopilot.core.vehicle.excitation`). It settles, then
+  steps for its duration, and is reached when the duration is over.
 
 Float fields travel as float32 in MAVLink; :func:`as_transmitted` rounds an item the way the wire
 does, so an item read from a file equals the one the vehicle stores after an upload.
@@ -32,8 +32,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from autopilot.core import excitation as ex
-from autopilot.core.excitation import Excitation
+from autopilot.core.vehicle import excitation as ex
+from autopilot.core.vehicle.excitation import Excitation
 
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_NAV_IDENTIFY = 46100

@@ -1,12 +1,13 @@
 """The vehicle's operating state and every change an operator or a fault makes to it (pure).
 
-:class:`Flight` is frozen: armed or not, the mode (:mod:`autopilot.core.modes`), the held depth,
-the mission being flown (:mod:`autopilot.core.mission`) and the latched failsafes
-(:class:`Failsafes`). Each transition below takes a Flight and the facts it needs (the depth
-now, the maximum depth) and returns the new Flight, the answer to the request
-(:class:`~autopilot.core.modes.Decision`) and the :mod:`events <autopilot.core.events>` to
-announce. The service applies them to ground-station requests; the control sample applies
-:func:`fault` and :func:`advance`; the offline loop starts from :func:`flying`.
+:class:`Flight` is frozen: armed or not, the mode (:mod:`autopilot.core.vehicle.modes`), the held
+depth, the mission being flown (:mod:`autopilot.core.vehicle.mission`) and the latched failsafes
+(:class:`Failsafes`). Each transition below takes a Flight and the facts it needs (the depth now,
+the maximum depth) and returns the new Flight, the answer to the request
+(:class:`~autopilot.core.vehicle.modes.Decision`) and the :mod:`events
+<autopilot.core.vehicle.events>` to announce. The service applies them to ground-station requests;
+the control sample applies :func:`fault` and :func:`advance`; the offline loop starts from
+:func:`flying`.
 
 Faults latch (stay latched after their cause has gone) until an operator clears them with a
 mode change to STANDBY while disarmed; :meth:`Failsafes.clear` refuses while a cause is still
@@ -20,12 +21,12 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
-from autopilot.core.events import CurrentItemChanged, Event, ItemReached, Say, Severity
-from autopilot.core.failsafe import SEVERE, Action, Fault
-from autopilot.core.mission import Progress, Setpoint
-from autopilot.core.mission import advance as advance_progress
-from autopilot.core.mission import target as mission_target
-from autopilot.core.modes import Decision, Mode, can_arm, can_enter
+from autopilot.core.vehicle.events import CurrentItemChanged, Event, ItemReached, Say, Severity
+from autopilot.core.vehicle.failsafe import SEVERE, Action, Fault
+from autopilot.core.vehicle.mission import Progress, Setpoint
+from autopilot.core.vehicle.mission import advance as advance_progress
+from autopilot.core.vehicle.mission import target as mission_target
+from autopilot.core.vehicle.modes import Decision, Mode, can_arm, can_enter
 
 WHILE_ARMED = frozenset({Fault.SOLVER, Fault.DISTURBANCE, Fault.GCS})
 """Faults that can only be present while the vehicle is armed and controlling."""

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from autopilot.core.drag_aware.model import Matrix, Vector
+from autopilot.core.control.drag_aware.model import Matrix, Vector
 
 __all__ = [
     "IMPLEMENTATION",
@@ -198,7 +198,7 @@ def predict_py(
 
 
 try:
-    from autopilot.core.drag_aware._kernels import correct, predict, rollout
+    from autopilot.core.control.drag_aware._kernels import correct, predict, rollout
 
     IMPLEMENTATION = "compiled"
     """Which path the drag-aware MPC runs: ``compiled`` (_kernels.c) or ``Python``."""

@@ -1,7 +1,7 @@
 """The surface reference of the depth measurement, and how it survives a restart (pure).
 
-Depth is hydrostatic, z = (p − p_surface)/(ρ g) (:mod:`autopilot.core.sensing`), so every depth
-the autopilot measures — and the depth failsafe — rests on p_surface. Where it comes from:
+Depth is hydrostatic, z = (p − p_surface)/(ρ g) (:mod:`autopilot.core.vehicle.sensing`), so every
+depth the autopilot measures — and the depth failsafe — rests on p_surface. Where it comes from:
 
 1. ``service.surface_pressure_hpa`` in the config, if set: used as it is, never calibrated.
 2. Otherwise it is calibrated from the mean of ``calibration_samples`` readings, but only when
@@ -29,8 +29,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from autopilot.core.events import Event, Say, Severity, SurfaceCalibrated
-from autopilot.core.sensing import PA_PER_HPA
+from autopilot.core.vehicle.events import Event, Say, Severity, SurfaceCalibrated
+from autopilot.core.vehicle.sensing import PA_PER_HPA
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
-"""OSQP (ADMM) as the :class:`~autopilot.core.qp.QpSolver` of an MPC's QP: set up once per tuning,
-warm-started each sample with new q, l and u."""
+"""OSQP (ADMM) as the :class:`~autopilot.core.control.qp.QpSolver` of an MPC's QP: set up once per
+tuning, warm-started each sample with new q, l and u."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import osqp
 import scipy.sparse as sp
 
 from autopilot.config.control import SolverSettings
-from autopilot.core.qp import SOLVED, QpProblem, QpResult, QpSolver, Vector
+from autopilot.core.control.qp import SOLVED, QpProblem, QpResult, QpSolver, Vector
 from autopilot.errors import SolverError
 
 OSQP_STATUS_NAMES = {
