@@ -186,7 +186,7 @@ class PidController:
         integral = state.integral + np.where(inside, change, 0.0)
         du = u - state.u_n
         plan = Plan(True, status, du, None, 0, 0.0)
-        result = StepResult(plan, du, u, self.thrust_map.rpm_pair(u), False, False)
+        result = StepResult(plan, du, u, False, False)
         return result, PidState(u, integral, y.copy(), rate)
 
     def applied(self, state: PidState, u_n: Vector, y: Vector) -> PidState:

@@ -8,13 +8,16 @@ No network, no threads: per control sample k (t = k·h) the pipeline is
 with exactly the function the service runs for each board sample, so a tuning found here, and
 the failsafes it trips, carry over to the vehicle. Deterministic for a given config and seed.
 
-What crosses the link crosses it as MAVLink carries it: the readings the control sample gets
-and the command the ESCs get are rounded to float32 (SCALED_PRESSURE2, ATTITUDE,
-SET_ACTUATOR_CONTROL_TARGET), so a run here equals, row for row, the service flying the same
-samples (tests/test_one_sample.py). The surface pressure is known (as if the operator had
-configured the simulator's), and the run starts as an operator starts one: the first sample
-finds the vehicle disarmed and gives the first estimate (READY); then the operator's own
-transitions arm it and start the mission (:func:`autopilot.core.vehicle.flight.arm`,
+What crosses the link crosses it as MAVLink carries it: the readings are gathered into board
+samples by the service's own :class:`~autopilot.core.vehicle.board.BoardReadings`, rounded to
+float32 as SCALED_PRESSURE2, ATTITUDE and ESC_STATUS carry them, and the ESCs get the sample's
+:class:`~autopilot.core.control.thrusters.ActuatorCommand` as SET_ACTUATOR_CONTROL_TARGET carries
+it, so a run here equals, row for row, the service flying the same samples
+(tests/test_one_sample.py). The context is the service's assembly
+(:func:`autopilot.core.vehicle.assembly.assemble`). The surface pressure is known (as if the
+operator had configured the simulator's), and the run starts as an operator starts one: the
+first sample finds the vehicle disarmed and gives the first estimate (READY); then the
+operator's own transitions arm it and start the mission (:func:`autopilot.core.vehicle.flight.arm`,
 :func:`~autopilot.core.vehicle.flight.mission_start`). It ends when the mission completes,
 ``FAILSAFE_TAIL_S`` after a failsafe latched (the vehicle is then surfacing and the mission
 cannot complete), or at ``max_duration_s``.
@@ -36,13 +39,13 @@ import numpy as np
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, SolverSettings, Tuning
-from autopilot.core.control.controller import Controller
+from autopilot.core.control.thrusters import ActuatorCommand
+from autopilot.core.vehicle import assembly
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
-from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.board import BoardReadings, BoardSample
 from autopilot.core.vehicle.events import Say
 from autopilot.core.vehicle.mission import MissionItem, setpoints
-from autopilot.core.vehicle.params import Resolved, tuning_label
 from autopilot.runlog import Sample
 from sitl.sensors import Reading, Sensors
 from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState, command_from_controls
@@ -74,27 +77,17 @@ def wire(value: float) -> float:
     return float(np.float32(value))
 
 
-def board_sample(reading: Reading, truth: VehicleState) -> BoardSample:
-    """What the service decodes from the SITL board's datagram for this reading."""
-    return BoardSample(
-        t_ms=reading.time_boot_ms,
-        press_hpa=wire(reading.press_abs_hpa),
-        attitude_ms=reading.time_boot_ms,
-        pitch_rad=wire(reading.pitch_rad),
-        pitch_rate_rad_s=wire(reading.pitch_rate_rad_s),
-        true_depth_m=wire(truth.body.depth_m),
-        true_pitch_rad=wire(truth.body.pitch_rad),
-        buoyancy_surplus_n=truth.buoyancy_surplus_n,
-        esc_rpm=(float(round(reading.rpm[0])), float(round(reading.rpm[1]))),  # ESC_STATUS: int32
-    )
-
-
-def _name_of(design: VehicleConfig, tuning: Tuning) -> str:
-    """The name of ``tuning`` in the config (``custom`` if it is none of them)."""
-    if design.active_tuning() == tuning:
-        return design.controller.tuning
-    named = [n for n, t in design.controller.tunings.items() if t == tuning]
-    return named[0] if named else "custom"
+def board_sample(readings: BoardReadings, reading: Reading, truth: VehicleState) -> BoardSample:
+    """The board sample the service gathers from the SITL board's messages for this reading:
+    each value as its field carries it (float32 floats, ESC_STATUS's int32 rpm)."""
+    t_ms = reading.time_boot_ms
+    readings.attitude(t_ms, wire(reading.pitch_rad), wire(reading.pitch_rate_rad_s))
+    readings.esc(float(round(reading.rpm[0])), float(round(reading.rpm[1])))
+    readings.truth(wire(truth.body.depth_m), wire(truth.body.pitch_rad), truth.buoyancy_surplus_n)
+    sample = readings.pressure(t_ms, wire(reading.press_abs_hpa))
+    if sample is None:
+        raise ValueError(f"the reading at {t_ms} ms is not a control instant")
+    return sample
 
 
 def vehicle_context(
@@ -107,19 +100,14 @@ def vehicle_context(
     label: str | None = None,
 ) -> cs.Context:
     """The control sample's context: the MPC of ``tuning`` (or ``controller``) on ``design``."""
-    tuning = tuning if tuning is not None else design.active_tuning()
-    limits = limits if limits is not None else design.limits
     if solver is None:
         # The vehicle's wall-clock cap (20 ms) would make an offline run depend on how busy
         # the machine is: a solve preempted past it fails and the run takes the fallback.
         solver = replace(design.controller.solver, time_limit_s=OFFLINE_TIME_LIMIT_S)
-    name = _name_of(design, tuning)
-    if controller is None:
-        fallback = design.failsafe.solver_fallback_samples
-        controller = Controller(design, tuning, limits, solver, max_fallback=fallback)
-        label = label or tuning_label(name, tuning)
-    resolved = Resolved(name, tuning, limits, design.failsafe, solver)
-    return cs.context(design, controller, resolved, label or "", surface_hpa)
+    settings = assembly.resolved(design, tuning, limits, solver)
+    if controller is not None and label is None:
+        label = ""
+    return assembly.assemble(design, settings, surface_hpa, controller, label)
 
 
 def closed_loop(
@@ -153,6 +141,7 @@ def closed_loop(
     h = design.controller.sample_time_s
     vehicle = Delphin2(config.vehicle, config.thrusters, config.simulator)
     sensors = Sensors(sim, config.vehicle.rho_kg_m3)
+    readings = BoardReadings(h)
     body, command = vehicle.initial_state(), NO_COMMAND
     loop = cs.start(fl.Flight(plan=plan), ctx.surface, None)
     said: list[str] = []
@@ -161,14 +150,16 @@ def closed_loop(
     while k < round(max_duration_s / h) and not loop.flight.progress.complete:
         t_s = k * h
         started = clock() if clock is not None else 0.0
-        loop, effects = cs.control_sample(ctx, loop, board_sample(sensors.read(body), body))
+        loop, effects = cs.control_sample(
+            ctx, loop, board_sample(readings, sensors.read(body), body)
+        )
         if effects.row is not None and clock is not None:
             yield replace(effects.row, step_us=(clock() - started) * 1e6)
         elif effects.row is not None:
             yield effects.row
         said += [e.text for e in effects.events if isinstance(e, Say)]
         loop = _operator(loop, said)
-        command = _esc(ctx, effects, command, t_s)
+        command = _esc(effects.command, command, ctx.controller.thrust_map.max_rpm, t_s)
         body = vehicle.step(body, command, h)
         k += 1
         if loop.flight.failsafes.latched:
@@ -183,14 +174,12 @@ def closed_loop(
         outcome.append(RunOutcome(complete, k * h, k, failsafe, first_failsafe_t_s, tuple(said)))
 
 
-def _esc(ctx: cs.Context, effects: cs.Effects, last: Command, t_s: float) -> Command:
-    """The command the ESCs hold after this sample: the service's, as the link carries it."""
-    if effects.rpm is None:
+def _esc(sent: ActuatorCommand | None, last: Command, max_rpm: float, t_s: float) -> Command:
+    """The command the ESCs hold after this sample: the sample's, as the link carries it."""
+    if sent is None:
         return last
-    thrust_map = ctx.controller.thrust_map
-    controls = thrust_map.command(np.array(effects.rpm))
-    front, rear = wire(float(controls[0])), wire(float(controls[1]))
-    received = command_from_controls(front, rear, thrust_map.max_rpm, t_s)
+    front, rear = wire(sent.controls[0]), wire(sent.controls[1])
+    received = command_from_controls(front, rear, max_rpm, t_s)
     return received if received is not None else last
 
 

@@ -146,7 +146,7 @@ def excitation(true: VehicleConfig, believed: VehicleConfig, plan: Excitation) -
         u = np.clip(np.array([front, rear]), limits.u_min_n, limits.u_max_n)
         du = np.clip(u - u_prev, limits.du_min_n, limits.du_max_n)
         u = np.clip(u_prev + du, limits.u_min_n, limits.u_max_n)
-        rpm = thrust_map.rpm_pair(u)
+        rpm = thrust_map.actuate((float(u[0]), float(u[1]))).rpm
         samples.append(
             Sample(
                 t_s=k * h,

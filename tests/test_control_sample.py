@@ -14,10 +14,10 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.core.control.controller import Controller
+from autopilot.core.vehicle import assembly, watch
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
-from autopilot.core.vehicle import watch
-from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.board import BoardSample
 from autopilot.core.vehicle.events import Ready, Say, Severity, SurfaceCalibrated
 from autopilot.core.vehicle.failsafe import Fault
 from autopilot.core.vehicle.mission import Setpoint
@@ -33,7 +33,7 @@ SLEW_TOL_N = 1e-12
 def _context(config: VehicleConfig, surface_hpa: float | None = SURFACE_HPA) -> cs.Context:
     resolved, _ = ParamTable(config).build(ParamTable(config).defaults())
     assert resolved is not None
-    return cs.context(config, Controller(config), resolved, "test", surface_hpa)
+    return assembly.assemble(config, resolved, surface_hpa, Controller(config), "test")
 
 
 def _board(
@@ -78,7 +78,7 @@ def test_the_first_good_sample_gives_the_estimate_and_ready_and_disarmed_means_n
     assert [any(isinstance(e, Ready) for e in eff.events) for eff in effects] == [True] + [
         False
     ] * 4
-    assert all(eff.thrust_n == (0.0, 0.0) for eff in effects)
+    assert all(eff.command.thrust_n == (0.0, 0.0) for eff in effects)
     assert all(eff.row is not None and eff.row.mode == "DISARMED" for eff in effects)
     assert cs.not_ready(st) is None and st.samples == 5
 
@@ -90,7 +90,7 @@ def test_flying_a_set_point_stays_inside_the_limits_and_logs_each_sample(
     st = _flying(config, ctx)
     st, effects = _run(ctx, st, [_board(config, k, 0.0) for k in range(1, 30)])
     lim = config.limits
-    u = np.array([eff.thrust_n for eff in effects])
+    u = np.array([eff.command.thrust_n for eff in effects])
     assert np.all(u >= np.array(lim.u_min_n) - SLEW_TOL_N) and np.all(
         u <= np.array(lim.u_max_n) + SLEW_TOL_N
     )
@@ -116,7 +116,7 @@ def test_bad_data_latches_the_sensor_failsafe_and_slews_to_the_minimum_thrust(
     ctx = _context(config)
     st = _flying(config, ctx)
     st, good = _run(ctx, st, [_board(config, k, 0.5) for k in range(1, 10)])
-    u_before = good[-1].thrust_n
+    u_before = good[-1].command.thrust_n
     assert u_before is not None
     st, bad = _run(ctx, st, [_board(config, k, 0.5, **change) for k in range(10, 16)])
     assert st.flight.failsafes.is_latched(Fault.SENSOR) and st.flight.mode is Mode.SURFACE
@@ -126,8 +126,8 @@ def test_bad_data_latches_the_sensor_failsafe_and_slews_to_the_minimum_thrust(
     expected = u_before
     for eff in bad:
         expected = cs.slew(expected, config.limits.u_min_n, config.limits)
-        assert eff.thrust_n == pytest.approx(expected, abs=SLEW_TOL_N)
-    assert bad[-1].thrust_n == pytest.approx(config.limits.u_min_n)
+        assert eff.command.thrust_n == pytest.approx(expected, abs=SLEW_TOL_N)
+    assert bad[-1].command.thrust_n == pytest.approx(config.limits.u_min_n)
 
 
 def test_good_data_again_restarts_the_observer_from_the_thrust_applied(
@@ -214,15 +214,15 @@ def test_board_silence_and_the_control_sample_give_the_same_safe_command(
     tick = st
     for i in range(6):
         tick, effects = watch.board_silent(ctx, tick, 0.6 + 0.1 * i, "depth data")
-        ticks.append(effects.thrust_n)
+        ticks.append(effects.command.thrust_n)
     assert tick.flight.mode is Mode.SURFACE
-    expected = good[-1].thrust_n
+    expected = good[-1].command.thrust_n
     assert expected is not None
     for thrust in ticks:
         expected = cs.slew(expected, config.limits.u_min_n, config.limits)
         assert thrust == pytest.approx(expected, abs=SLEW_TOL_N)
     disarmed = replace(st, flight=fl.arm(st.flight, False, force=False, not_ready=None).flight)
-    assert watch.board_silent(ctx, disarmed, 1.0, "board data")[1].thrust_n == (0.0, 0.0)
+    assert watch.board_silent(ctx, disarmed, 1.0, "board data")[1].command.thrust_n == (0.0, 0.0)
 
 
 def test_a_stall_longer_than_the_sensor_timeout_latches_and_a_short_one_is_reported(
@@ -246,7 +246,7 @@ def test_calibration_waits_for_air_pressure_and_says_so_once(config: VehicleConf
     under = [_board(config, k, 1.82) for k in range(30)]
     st, effects = _run(ctx, st, under)
     assert st.surface.hpa is None and cs.not_ready(st) is not None
-    assert all(eff.thrust_n == (0.0, 0.0) and eff.row is None for eff in effects)
+    assert all(eff.command.thrust_n == (0.0, 0.0) and eff.row is None for eff in effects)
     refusals = [e for eff in effects for e in eff.events if isinstance(e, Say)]
     assert len(refusals) == 1 and refusals[0].severity is Severity.CRITICAL
     assert "not air pressure" in refusals[0].text

@@ -20,7 +20,7 @@ from autopilot.core.vehicle.mission import MissionItem, as_transmitted, mission_
 from autopilot.errors import MissionError
 from autopilot.mavlink import messages
 from autopilot.mavlink.dialect import delphin as common
-from autopilot.mavlink.mission_server import MissionServer
+from autopilot.mavlink.mission_server import Answer, MissionServer, Replaced, VehicleFacts
 from autopilot.mavlink.mission_state import (
     BROADCAST,
     DEFAULT_TIMEOUT_S,
@@ -46,9 +46,10 @@ MISSION, FENCE, RALLY, ALL = 0, 1, 2, 255
 
 
 class Vehicle:
-    """The server with the daemon's callbacks, decoding what it gets with its own codec.
+    """The server with what the service's mission part does around it, decoding what it gets
+    with its own codec: the vehicle's facts handed in, the answer's events applied.
 
-    It plays the daemon's part in storing too: a mission the server hands over
+    It plays the part's role in storing too: a mission the server hands over
     (``server.storing``) is written to the state directory, at once unless ``hold_writes``.
     """
 
@@ -61,16 +62,7 @@ class Vehicle:
         self.status = CurrentStatus(0, m.MISSION_STATE_NOT_STARTED)
         self.accept_set_current = True
         self.set_current_calls: list[int] = []
-        self.server = MissionServer(
-            SYSID,
-            COMPID,
-            self.store.load(MAX_DEPTH_M),
-            lambda: MAX_DEPTH_M,
-            upload_allowed=lambda: self.refusal,
-            on_mission_replaced=self.replaced.append,
-            set_current=self._set_current,
-            current_status=lambda: self.status,
-        )
+        self.server = MissionServer(SYSID, COMPID, self.store.load(MAX_DEPTH_M))
         self.rx = common.MAVLink(None)
         self.tx = common.MAVLink(None, srcSystem=SYSID, srcComponent=COMPID)
         self.stations: dict[Hashable, Gcs] = {}
@@ -82,9 +74,39 @@ class Vehicle:
             self.status = CurrentStatus(seq, m.MISSION_STATE_ACTIVE, MISSION_MODE_IN_MISSION)
         return self.accept_set_current
 
+    def facts(self) -> VehicleFacts:
+        return VehicleFacts(MAX_DEPTH_M, self.refusal, self.status)
+
+    def perform(self, answer: Answer, sent: list[Any] | None = None) -> bool:
+        """Deliver the answer's messages (or collect them in ``sent``) and apply its events;
+        False when a move was refused."""
+        out = list(answer.outgoing)
+        moved = True
+        for event in answer.events:
+            if isinstance(event, Replaced):
+                self.replaced.append(event.items)
+            else:
+                moved = self._set_current(event.seq)
+                if not moved:
+                    out += self.server.refused_move(event.seq)
+                    continue
+            out.append((self.server.mission_current(self.status), BROADCAST))
+        if sent is None:
+            self.deliver(out)
+        else:
+            sent += out
+        return moved
+
+    def set_current_command(self, param1: float, param2: float) -> tuple[int, list[Any]]:
+        """What the part answers to MAV_CMD_DO_SET_MISSION_CURRENT: the result, what it sent."""
+        sent: list[Any] = []
+        result, answer = self.server.set_current_command(param1, param2, self.status.seq)
+        moved = self.perform(answer, sent)
+        return (result if moved else MAV_RESULT_DENIED), sent
+
     def receive(self, frame: bytes, peer: Hashable) -> None:
         (msg,) = self.rx.parse_buffer(frame)
-        self.deliver(self.server.handle(msg, peer, self.now_s))
+        self.perform(self.server.handle(msg, peer, self.now_s, self.facts()))
         if not self.hold_writes:
             self.write()
 
@@ -98,7 +120,7 @@ class Vehicle:
             self.store.replace(storing.items, MAX_DEPTH_M)
         except (OSError, MissionError) as exc:
             error = str(exc)
-        self.deliver(self.server.stored(self.now_s, error))
+        self.perform(self.server.stored(self.now_s, error))
 
     def poll(self, now_s: float) -> None:
         self.now_s = now_s
@@ -723,7 +745,7 @@ def test_do_set_mission_current_command(
     vehicle: Vehicle, stored: tuple, param1: float, param2: float, result: int, calls: list[int]
 ) -> None:
     vehicle.status = CurrentStatus(2, m.MISSION_STATE_PAUSED)
-    got, out = vehicle.server.set_current_command(param1, param2)
+    got, out = vehicle.set_current_command(param1, param2)
     assert (got, vehicle.set_current_calls) == (result, calls)
     assert [(msg.get_type(), peer) for msg, peer in out] == [
         ("MISSION_CURRENT" if result == MAV_RESULT_ACCEPTED else "STATUSTEXT", BROADCAST)
@@ -732,14 +754,14 @@ def test_do_set_mission_current_command(
 
 def test_set_current_refused_by_the_sequencer_is_denied(vehicle: Vehicle, stored: tuple) -> None:
     vehicle.accept_set_current = False
-    result, out = vehicle.server.set_current_command(2.0, 0.0)
+    result, out = vehicle.set_current_command(2.0, 0.0)
     assert result == MAV_RESULT_DENIED
     assert out[0][0].get_type() == "STATUSTEXT"
 
 
 def test_mission_current_reports_no_mission_as_the_spec_says(vehicle: Vehicle, gcs: Gcs) -> None:
     gcs.inbox.clear()
-    vehicle.deliver([(vehicle.server.mission_current(), BROADCAST)])
+    vehicle.deliver([(vehicle.server.mission_current(vehicle.status), BROADCAST)])
     current = only(gcs.inbox, "MISSION_CURRENT")
     assert (current.total, current.mission_state) == (NO_MISSION_TOTAL, m.MISSION_STATE_NO_MISSION)
     assert messages.plan_id(current) == 0

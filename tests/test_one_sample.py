@@ -1,4 +1,4 @@
-"""Issue 11: the service and the offline loop fly the one control sample, row for row.
+"""The service and the offline loop fly the one control sample, row for row.
 
 The daemon (its real parts, over real UDP on 127.0.0.1) and the SITL board (lockstep) run in
 this test's event loop; the operator arms and starts the mission as soon as the first estimate
@@ -17,7 +17,9 @@ from pathlib import Path
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core.vehicle.events import Event, Ready
+from autopilot.core.control.thrusters import ActuatorCommand
+from autopilot.core.vehicle import sample as cs
+from autopilot.core.vehicle.board import BoardSample
 from autopilot.core.vehicle.mission import MissionItem
 from autopilot.runlog import Sample, read_run_log
 from autopilot.service.daemon import Autopilot
@@ -33,26 +35,25 @@ RUN_TIMEOUT_S = 120.0
 NOT_COMPARED = ("step_us", "solve_us", "buoyancy_surplus_n")
 
 
-class OperatedAutopilot(Autopilot):
-    """The daemon with an operator who arms and starts the mission at READY, then waits."""
+class Operator:
+    """Arms and starts the mission on the sample that gives the first estimate, exactly where the
+    offline loop's operator does, and counts the samples flown."""
 
-    def __init__(self, *args: object, rows: int, **kwargs: object) -> None:
-        super().__init__(*args, **kwargs)  # type: ignore[arg-type]
+    def __init__(self, daemon: Autopilot, rows: int) -> None:
+        self.vehicle = daemon.vehicle
+        self.fly = self.vehicle.sample
         self.wanted = rows
-        self.logged = 0
         self.enough = asyncio.Event()
 
-    def event(self, event: Event) -> None:
-        super().event(event)
-        if isinstance(event, Ready):
-            assert self.vehicle.arm(True).accepted
-            assert self.vehicle.mission_start(0).accepted
-
-    def row(self, sample: Sample) -> None:
-        super().row(sample)
-        self.logged += 1
-        if self.logged >= self.wanted:
+    def sample(self, board: BoardSample) -> ActuatorCommand | None:
+        command = self.fly(board)
+        vehicle = self.vehicle
+        if not vehicle.flight.armed and cs.not_ready(vehicle.state) is None:
+            assert vehicle.arm(True).accepted
+            assert vehicle.mission_start(0).accepted
+        if vehicle.state.samples >= self.wanted:
             self.enough.set()
+        return command
 
 
 async def _fly_service(config: VehicleConfig, tmp_path: Path, rows: int) -> None:
@@ -63,17 +64,18 @@ async def _fly_service(config: VehicleConfig, tmp_path: Path, rows: int) -> None
         while board.link.local_address is None:
             await asyncio.sleep(0.01)
         port = board.link.local_address[1]
-        daemon = OperatedAutopilot(
+        daemon = Autopilot(
             config,
             vehicle_url=f"udpout:127.0.0.1:{port}",
             gcs_urls=(),
             log_dir=tmp_path / "logs",
             state_dir=tmp_path / "state",
-            rows=rows,
         )
+        operator = Operator(daemon, rows)
+        daemon.vehicle.sample = operator.sample  # type: ignore[method-assign]
         group.create_task(daemon.run(daemon_stop))
         try:
-            await asyncio.wait_for(daemon.enough.wait(), RUN_TIMEOUT_S)
+            await asyncio.wait_for(operator.enough.wait(), RUN_TIMEOUT_S)
         finally:
             daemon_stop.set()
             board_stop.set()

@@ -25,9 +25,9 @@ from hypothesis import strategies as st
 from autopilot.config import VehicleConfig, load_config
 from autopilot.config.control import Tuning
 from autopilot.config.fields import param
+from autopilot.core.vehicle import assembly
 from autopilot.core.vehicle.params import INT, TUNING_PARAM, ParamDef, ParamTable, field_params
 from autopilot.errors import ConfigError
-from autopilot.service.params import build_controller
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile.yamlfile import load_yaml_mission
 from sitl.closed_loop import closed_loop
@@ -371,7 +371,7 @@ def test_a_model_value_at_its_bounds_loads_and_flies_or_is_refused(
         table = ParamTable(loaded)
         resolved, reason = table.build(table.defaults())
         assert resolved is not None, f"{path}={value}: {reason}"
-        build_controller(loaded, resolved)
+        assembly.controller(loaded, resolved)
         flown_s = FLY_SAMPLES * loaded.controller.sample_time_s
         samples = list(closed_loop(loaded, TANK_TEST, max_duration_s=flown_s))
         assert samples, f"{path}={value}"

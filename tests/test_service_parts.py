@@ -1,4 +1,4 @@
-"""The service's parts in-process, each against a link that records what it is asked to send.
+"""The service's parts in-process: each answers with what to send.
 
 No process and no socket: the composed daemon is built (its links are not opened), and its
 operator, supervision and board parts are driven directly, as the event loop would.
@@ -14,7 +14,7 @@ from typing import Any
 import pytest
 
 from autopilot.config import VehicleConfig
-from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.board import BoardSample
 from autopilot.core.vehicle.failsafe import Fault
 from autopilot.core.vehicle.modes import Mode
 from autopilot.core.vehicle.sensing import pressure_from_depth
@@ -26,15 +26,19 @@ SURFACE_HPA = 1013.25
 
 
 class RecordingLink:
-    """What a part sends, in order; enough of a Link for the parts that answer."""
+    """What a part answers, in order; enough of a Link for the parts that answer."""
 
     name = "test"
 
-    def __init__(self) -> None:
+    def __init__(self, service: Autopilot) -> None:
+        self.service = service
         self.sent: list[Any] = []
 
-    def send(self, msg: Any, peer: Any = None) -> None:
-        self.sent.append(msg)
+    def ask(self, msg: Any) -> None:
+        """The operator part's answer to ``msg``, as the ground link would deliver it."""
+        for reply in self.service.operator.handle(self, Peer(), msg):  # type: ignore[arg-type]
+            assert reply.to is None or reply.to[0] is self
+            self.sent.append(reply.msg)
 
     def of(self, kind: str) -> list[Any]:
         return [m for m in self.sent if m.get_type() == kind]
@@ -65,12 +69,12 @@ def _sample(service: Autopilot, k: int, depth_m: float = 0.0) -> None:
 
 
 def test_commands_are_acknowledged_with_the_result_the_core_decides(service: Autopilot) -> None:
-    link = RecordingLink()
+    link = RecordingLink(service)
     arm = _command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-    service.operator.on_command(link, Peer(), arm)  # type: ignore[arg-type]
+    link.ask(arm)
     assert link.of("COMMAND_ACK")[-1].result == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
     _sample(service, 0)
-    service.operator.on_command(link, Peer(), arm)  # type: ignore[arg-type]
+    link.ask(arm)
     assert link.of("COMMAND_ACK")[-1].result == mavlink2.MAV_RESULT_ACCEPTED
     assert service.vehicle.flight.armed
 
@@ -79,22 +83,22 @@ def test_commands_are_acknowledged_with_the_result_the_core_decides(service: Aut
 def test_mission_start_at_something_that_is_not_an_item_is_denied(
     service: Autopilot, first: float
 ) -> None:
-    """Issue 13: param1 1e10 used to start the mission at item 0."""
-    link = RecordingLink()
-    service.operator.on_command(link, Peer(), _command(mavlink2.MAV_CMD_MISSION_START, first))  # type: ignore[arg-type]
+    """param1 1e10 must not start the mission at item 0."""
+    link = RecordingLink(service)
+    link.ask(_command(mavlink2.MAV_CMD_MISSION_START, first))
     assert link.of("COMMAND_ACK")[-1].result == mavlink2.MAV_RESULT_DENIED
     assert service.vehicle.flight.mode is Mode.STANDBY
 
 
 def test_a_requested_message_is_acknowledged_then_sent(service: Autopilot) -> None:
-    link = RecordingLink()
+    link = RecordingLink(service)
     request = _command(
         mavlink2.MAV_CMD_REQUEST_MESSAGE, float(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
     )
-    service.operator.on_command(link, Peer(), request)  # type: ignore[arg-type]
+    link.ask(request)
     assert [m.get_type() for m in link.sent] == ["COMMAND_ACK", "AUTOPILOT_VERSION"]
     unknown = _command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 99999.0)
-    service.operator.on_command(link, Peer(), unknown)  # type: ignore[arg-type]
+    link.ask(unknown)
     assert link.of("COMMAND_ACK")[-1].result == mavlink2.MAV_RESULT_UNSUPPORTED
 
 
@@ -102,7 +106,7 @@ def test_the_supervision_tick_tells_a_stall_from_a_silent_board(service: Autopil
     _sample(service, 0)
     assert service.vehicle.arm(True).accepted
     assert service.vehicle.set_mode(int(Mode.DEPTH_HOLD)).accepted
-    now = service.board.last_sample_wall = 100.0
+    now = service.vehicle.last_sample_wall = 100.0
     stalled_s = WATCH_PERIOD_S + STALL_REPORT_S + 0.6
     service.supervision.check(now + stalled_s, stalled_s)
     flight = service.vehicle.flight

@@ -32,11 +32,12 @@ def test_round_trip_and_sign(thrust_map: ThrustMap) -> None:
     np.testing.assert_allclose(thrust_map.thrust(rpm), thrust, atol=1e-12)
     for value in (-3.0, -0.7, 0.0, 0.7, 10.0):
         assert thrust_map.thrust_scalar(thrust_map.rpm_scalar(value)) == pytest.approx(value)
-    pair = np.array([-2.5, 7.0])
-    np.testing.assert_allclose(thrust_map.rpm_pair(pair), thrust_map.rpm(pair))
+    command = thrust_map.actuate((-2.5, 7.0))
+    assert command.thrust_n == (-2.5, 7.0)
+    np.testing.assert_allclose(command.rpm, thrust_map.rpm(np.array([-2.5, 7.0])))
 
 
 def test_normalised_command(thrust_map: ThrustMap) -> None:
-    np.testing.assert_allclose(
-        thrust_map.command(np.array([1250.0, -5000.0])), [1250.0 / thrust_map.max_rpm, -1.0]
-    )
+    beyond = thrust_map.thrust_scalar(2.0 * thrust_map.max_rpm)
+    command = thrust_map.actuate((thrust_map.thrust_scalar(1250.0), -beyond))
+    np.testing.assert_allclose(command.controls, [1250.0 / thrust_map.max_rpm, -1.0])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from autopilot.core.vehicle.events import Severity
 from autopilot.core.vehicle.mission import (
     MAV_FRAME_MISSION,
     MAV_MISSION_ACCEPTED,
@@ -23,10 +24,6 @@ from autopilot.mavlink.dialect import delphin as mavlink2
 STATUSTEXT_LEN = 50
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
 DEG_E7 = 1e7
-
-MAV_SEVERITY_ERROR = 3
-MAV_SEVERITY_WARNING = 4
-MAV_SEVERITY_INFO = 6
 
 _PLAN_ID_FIELDS = {
     "MISSION_ACK": "opaque_id",
@@ -103,8 +100,14 @@ def mission_item_reached(seq: int) -> Any:
     return mavlink2.MAVLink_mission_item_reached_message(seq)
 
 
-def statustext_chunks(severity: int, text: str, chunk_id: int) -> list[Any]:
+def mav_severity(severity: Severity) -> int:
+    """The MAV_SEVERITY of the core's severity (the same names)."""
+    return int(getattr(mavlink2, f"MAV_SEVERITY_{severity.name}"))
+
+
+def statustext_chunks(level: Severity, text: str, chunk_id: int) -> list[Any]:
     """STATUSTEXT split into 50-byte chunks (MAVLink 2's id/chunk_seq), ASCII only."""
+    severity = mav_severity(level)
     data = text.encode("ascii", "replace")
     if len(data) <= STATUSTEXT_LEN:
         return [mavlink2.MAVLink_statustext_message(severity, data, 0, 0)]

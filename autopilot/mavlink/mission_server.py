@@ -1,13 +1,15 @@
 """The vehicle side of the MAVLink mission protocol, as a sans-IO state machine.
 
-No sockets, clocks or asyncio. The daemon passes each decoded mission message with the peer it
-came from (an opaque hashable for link and address; the sender's sysid/compid come from the
-message header) and the time, and sends what comes back: a list of (message, peer) pairs, where
-the peer :data:`~autopilot.mavlink.mission_state.BROADCAST` means every ground-station link.
-:meth:`MissionServer.poll` runs the timeouts and must be called regularly (every control sample
-is plenty). An accepted mission is acknowledged only once it is stored:
-:attr:`MissionServer.storing` hands it to the daemon, which writes it off the event loop and
-calls :meth:`MissionServer.stored`; meanwhile every other change is denied.
+No sockets, clocks, asyncio or callbacks. The service's mission part passes each decoded mission
+message with the peer it came from (an opaque hashable for link and address; the sender's
+sysid/compid come from the message header), the time and what the vehicle says now
+(:class:`VehicleFacts`: the deepest set-point allowed, why a change is refused, the sequencer's
+state), and performs the :class:`Answer`: it sends the (message, peer) pairs, the peer
+:data:`~autopilot.mavlink.mission_state.BROADCAST` meaning every ground-station link, and applies
+the events (:class:`Replaced`, :class:`MoveTo`) to the vehicle. :meth:`MissionServer.poll` runs the
+timeouts and must be called regularly. An accepted mission is acknowledged only once it is
+stored: :attr:`MissionServer.storing` hands it to the part, which writes it off the event loop
+and calls :meth:`MissionServer.stored`; meanwhile every other change is denied.
 
 What the spec (mavlink.io "Mission Protocol", common.xml) fixes and what is decided here where
 it is silent, one row each: docs/missions.md, "The mission protocol on the vehicle". Timeouts,
@@ -19,6 +21,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Hashable, Iterable
+from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from autopilot.core.vehicle.mission import (
@@ -42,7 +45,6 @@ from autopilot.core.vehicle.mission import (
 )
 from autopilot.mavlink import messages
 from autopilot.mavlink.mission_state import (
-    BROADCAST,
     DEFAULT_TIMEOUT_S,
     ITEM_TIMEOUT_S,
     MAV_RESULT_ACCEPTED,
@@ -67,38 +69,53 @@ from autopilot.mavlink.mission_state import (
 log = logging.getLogger(__name__)
 
 
+@dataclass(frozen=True)
+class VehicleFacts:
+    """What the vehicle says now, for one call: the deepest a set-point may be, why the mission
+    may not change now (None: it may), and the sequencer's state for MISSION_CURRENT."""
+
+    max_depth_m: float
+    refusal: str | None
+    status: CurrentStatus
+
+
+@dataclass(frozen=True)
+class Replaced:
+    """A new mission (possibly empty) is stored: the vehicle flies it from now on."""
+
+    items: tuple[MissionItem, ...]
+
+
+@dataclass(frozen=True)
+class MoveTo:
+    """A ground station asked the sequencer to fly item ``seq`` next (a valid, flown item)."""
+
+    seq: int
+
+
+MissionEvent = Replaced | MoveTo
+
+
+@dataclass(frozen=True)
+class Answer:
+    """What a call asks of the service: messages to send, events to apply to the vehicle."""
+
+    outgoing: list[Outgoing] = field(default_factory=list)
+    events: tuple[MissionEvent, ...] = ()
+
+
 class MissionServer:
     """The mission protocol of one vehicle component; see the module docstring."""
 
-    def __init__(
-        self,
-        system_id: int,
-        component_id: int,
-        items: tuple[MissionItem, ...],
-        max_depth_m: Callable[[], float],
-        *,
-        upload_allowed: Callable[[], str | None],
-        on_mission_replaced: Callable[[tuple[MissionItem, ...]], None],
-        set_current: Callable[[int], bool],
-        current_status: Callable[[], CurrentStatus],
-    ) -> None:
-        """``items`` is the stored mission; ``max_depth_m()`` the deepest set-point allowed now;
-        ``upload_allowed`` returns None, or the reason an upload or clear is refused now
-        (answered MAV_MISSION_DENIED); ``on_mission_replaced`` is called after a new mission
-        (possibly empty) is stored; ``set_current(seq)`` moves the sequencer to mission item
-        ``seq`` (an index into the stored items, never the home item) and says whether it did;
-        ``current_status`` gives the sequencer's state for MISSION_CURRENT."""
+    def __init__(self, system_id: int, component_id: int, items: tuple[MissionItem, ...]) -> None:
+        """``items`` is the stored mission."""
         self.system_id = system_id
         self.component_id = component_id
         self._items = items
         self._mission_id = mission_id(items)
-        self._max_depth_m = max_depth_m
         self.storing: Storing | None = None
-        """The accepted mission the daemon must write now, then call :meth:`stored`."""
-        self._upload_allowed = upload_allowed
-        self._on_mission_replaced = on_mission_replaced
-        self._set_current = set_current
-        self._current_status = current_status
+        """The accepted mission the part must write now, then call :meth:`stored`."""
+        self._facts = VehicleFacts(0.0, "no vehicle facts yet", CurrentStatus(0, 0))
         self._upload: Upload | None = None
         self._downloads = Downloads()
         self._finished: Finished | None = None
@@ -132,13 +149,17 @@ class MissionServer:
 
     # --- entry points ---------------------------------------------------------------------
 
-    def handle(self, msg: Any, peer: Hashable, now_s: float) -> list[Outgoing]:
-        """Answer one decoded message; messages of other protocols are ignored (empty list)."""
+    def handle(self, msg: Any, peer: Hashable, now_s: float, facts: VehicleFacts) -> Answer:
+        """Answer one decoded message; messages of other protocols are ignored (nothing sent)."""
         handler = self._HANDLERS.get(msg.get_type())
         if handler is None or not self._for_us(msg):
-            return []
+            return Answer()
+        self._facts = facts
         key: Key = (peer, msg.get_srcSystem(), msg.get_srcComponent())
-        return handler(self, msg, key, now_s)
+        outgoing = handler(self, msg, key, now_s)
+        if isinstance(outgoing, Answer):
+            return outgoing
+        return Answer(outgoing)
 
     def poll(self, now_s: float) -> list[Outgoing]:
         """Re-send a request whose item is late, cancel an upload out of retries, expire state."""
@@ -151,25 +172,32 @@ class MissionServer:
         return self._request_again(upload, now_s)
 
     def set_current_command(
-        self, seq_param: float, reset_param: float
-    ) -> tuple[int, list[Outgoing]]:
-        """MAV_CMD_DO_SET_MISSION_CURRENT: (MAV_RESULT for the COMMAND_ACK, messages to send).
+        self, seq_param: float, reset_param: float, current_seq: int
+    ) -> tuple[int, Answer]:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: (MAV_RESULT for the COMMAND_ACK if the vehicle agrees to
+        the :class:`MoveTo` in the answer, the answer).
 
-        param1 = -1 keeps the current item; param2 (reset) must be 0 or 1. These missions have
-        no jump counters, and moving the sequencer to an item restarts it there, so a reset
-        needs nothing more than the set itself.
+        param1 = -1 keeps the current item (``current_seq``); param2 (reset) must be 0 or 1. These
+        missions have no jump counters, and moving the sequencer to an item restarts it there,
+        so a reset needs nothing more than the set itself.
         """
         if reset_param not in (0.0, 1.0):
-            return MAV_RESULT_DENIED, self._say.tell(f"Set current: reset {reset_param} not 0 or 1")
+            told = self._say.tell(f"Set current: reset {reset_param} not 0 or 1")
+            return MAV_RESULT_DENIED, Answer(told)
         if seq_param == -1.0:
-            return self._do_set_current(self._current_status().seq)
+            return self._check_set_current(current_seq)
         if not (math.isfinite(seq_param) and seq_param >= 0 and seq_param == int(seq_param)):
-            return MAV_RESULT_DENIED, self._say.tell(f"Set current: {seq_param} is not an item")
-        return self._do_set_current(int(seq_param))
+            return MAV_RESULT_DENIED, Answer(
+                self._say.tell(f"Set current: {seq_param} is not an item")
+            )
+        return self._check_set_current(int(seq_param))
 
-    def mission_current(self) -> Any:
-        """MISSION_CURRENT for the daemon's 1 Hz stream (also sent when the current item moves)."""
-        status = self._current_status()
+    def refused_move(self, seq: int) -> list[Outgoing]:
+        """The vehicle refused the :class:`MoveTo` to ``seq``: say so (the result is DENIED)."""
+        return self._say.tell(f"Set current: item {seq} refused now")
+
+    def mission_current(self, status: CurrentStatus) -> Any:
+        """MISSION_CURRENT for the 1 Hz stream (also sent when the current item moves)."""
         total = len(self.items) - (1 if self.items and is_home(self.items[0]) else 0)
         if total == 0:
             return messages.mission_current(
@@ -234,7 +262,7 @@ class MissionServer:
         item, result = messages.item_from_message(msg)
         if item is None:
             return self._fail(upload, msg.seq, result, reason_text(result, msg.seq), now_s)
-        max_depth_m = self._max_depth_m()
+        max_depth_m = self._facts.max_depth_m
         result = check_item(item, max_depth_m)
         if result != MAV_MISSION_ACCEPTED:
             reason = reason_text(result, item.seq, item, max_depth_m)
@@ -251,7 +279,7 @@ class MissionServer:
         if result != MAV_MISSION_ACCEPTED:
             seq = index if index is not None else item.seq
             return self._fail(upload, item.seq, result, reason_text(result, seq), now_s)
-        refusal = self._upload_allowed()
+        refusal = self._facts.refusal
         if refusal is not None:
             return self._fail(upload, item.seq, MAV_MISSION_DENIED, refusal, now_s)
         return self._store(key, items, last_seq=item.seq)
@@ -292,25 +320,28 @@ class MissionServer:
         self.storing = Storing(key, items, last_seq, plan)
         return []
 
-    def stored(self, now_s: float, error: str | None) -> list[Outgoing]:
-        """The daemon wrote :attr:`storing` (``error`` None) or could not; answer its sender."""
+    def stored(self, now_s: float, error: str | None) -> Answer:
+        """The part wrote :attr:`storing` (``error`` None) or could not; answer its sender. The
+        :class:`Replaced` event comes first: MISSION_CURRENT follows once the vehicle flies it
+        (:meth:`mission_current`)."""
         storing, self.storing = self.storing, None
         if storing is None:
-            return []
+            return Answer()
         key, items = storing.key, storing.items
         if error is not None:
             log.error("could not store the mission from %s: %s", key, error)
-            return [
-                ack_to(key, MAV_MISSION_ERROR, storing.plan),
-                *self._say.tell("Mission not stored: state directory error", key[0]),
-            ]
+            return Answer(
+                [
+                    ack_to(key, MAV_MISSION_ERROR, storing.plan),
+                    *self._say.tell("Mission not stored: state directory error", key[0]),
+                ]
+            )
         self._items, self._mission_id = items, mission_id(items)
         self._downloads.forget(key)
         log.info("mission of %d items from %s stored, id %#010x", len(items), key, self._mission_id)
-        self._on_mission_replaced(items)
         ack = ack_to(key, MAV_MISSION_ACCEPTED, storing.plan, self._mission_id)
         self._finished = Finished(key, storing.last_seq, ack[0], now_s)
-        return [ack, (self.mission_current(), BROADCAST)]
+        return Answer([ack], (Replaced(items),))
 
     def _on_clear(self, msg: Any, key: Key, now_s: float) -> list[Outgoing]:
         plan = msg.mission_type
@@ -332,7 +363,7 @@ class MissionServer:
         upload = self._upload
         if upload is not None and upload.key != key and not upload.stalled(now_s):
             return "another ground station is uploading"
-        return self._upload_allowed()
+        return self._facts.refusal
 
     def _take_over(self, key: Key, now_s: float) -> list[Outgoing]:
         """Cancel another station's stalled upload for ``key``'s (checked by _refusal)."""
@@ -364,18 +395,19 @@ class MissionServer:
 
     # --- current item ---------------------------------------------------------------------
 
-    def _on_set_current(self, msg: Any, key: Key, now_s: float) -> list[Outgoing]:
-        return self._do_set_current(msg.seq)[1]
+    def _on_set_current(self, msg: Any, key: Key, now_s: float) -> Answer:
+        return self._check_set_current(msg.seq)[1]
 
-    def _do_set_current(self, seq: int) -> tuple[int, list[Outgoing]]:
+    def _check_set_current(self, seq: int) -> tuple[int, Answer]:
         items = self.items
         if not 0 <= seq < len(items):
-            return MAV_RESULT_FAILED, self._say.tell(f"Set current: no item {seq} of {len(items)}")
+            told = self._say.tell(f"Set current: no item {seq} of {len(items)}")
+            return MAV_RESULT_FAILED, Answer(told)
         if is_home(items[seq]):
-            return MAV_RESULT_FAILED, self._say.tell("Set current: item 0 is home, not flown")
-        if not self._set_current(seq):
-            return MAV_RESULT_DENIED, self._say.tell(f"Set current: item {seq} refused now")
-        return MAV_RESULT_ACCEPTED, [(self.mission_current(), BROADCAST)]
+            return MAV_RESULT_FAILED, Answer(
+                self._say.tell("Set current: item 0 is home, not flown")
+            )
+        return MAV_RESULT_ACCEPTED, Answer(events=(MoveTo(seq),))
 
     # --- helpers --------------------------------------------------------------------------
 
@@ -387,7 +419,9 @@ class MissionServer:
             self.component_id,
         )
 
-    _HANDLERS: ClassVar[dict[str, Callable[[MissionServer, Any, Key, float], list[Outgoing]]]] = {
+    _HANDLERS: ClassVar[
+        dict[str, Callable[[MissionServer, Any, Key, float], list[Outgoing] | Answer]]
+    ] = {
         "MISSION_COUNT": _on_count,
         "MISSION_ITEM_INT": _on_item,
         "MISSION_ITEM": _on_item,
@@ -398,3 +432,5 @@ class MissionServer:
         "MISSION_CLEAR_ALL": _on_clear,
         "MISSION_SET_CURRENT": _on_set_current,
     }
+    HANDLED: ClassVar[frozenset[str]] = frozenset(_HANDLERS)
+    """The message types the server answers."""

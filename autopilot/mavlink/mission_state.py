@@ -11,6 +11,7 @@ from collections.abc import Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
+from autopilot.core.vehicle.events import Severity
 from autopilot.core.vehicle.mission import (
     MAV_CMD_NAV_IDENTIFY,
     MAV_CMD_NAV_WAYPOINT,
@@ -135,9 +136,7 @@ class Teller:
 
     def tell(self, text: str, peer: Hashable = BROADCAST) -> list[Outgoing]:
         self._statustext_id = self._statustext_id % 255 + 1
-        chunks = messages.statustext_chunks(
-            messages.MAV_SEVERITY_WARNING, text, self._statustext_id
-        )
+        chunks = messages.statustext_chunks(Severity.WARNING, text, self._statustext_id)
         return [(chunk, peer) for chunk in chunks]
 
     def deny(self, key: Key, plan: int, reason: str) -> list[Outgoing]:

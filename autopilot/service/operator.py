@@ -11,13 +11,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import Protocol
+from typing import ClassVar
 
 from autopilot.core.vehicle.events import Severity
 from autopilot.core.vehicle.modes import Decision
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.peers import Message, Peer
+from autopilot.service.ground import GroundStations
+from autopilot.service.missions import Missions
+from autopilot.service.parts import Part, Reply
 from autopilot.service.vehicle import Vehicle
 
 FORCE_ARM_MAGIC = 21196
@@ -32,30 +35,27 @@ def whole(value: float) -> int | None:
     return int(value)
 
 
-class MissionCommands(Protocol):
-    """What the operator part needs of the mission part."""
-
-    def set_current_command(self, seq: float, reset: float) -> int: ...
-
-
-class Operator:
+class Operator(Part):
     """Answers the operator's commands; see the module docstring."""
+
+    handles: ClassVar[frozenset[str]] = frozenset({"COMMAND_LONG", "COMMAND_INT", "SET_MODE"})
 
     def __init__(
         self,
         vehicle: Vehicle,
-        missions: MissionCommands,
-        system_id: int,
+        missions: Missions,
+        ground: GroundStations,
         requested: Callable[[int], Message | None],
-        say: Callable[[Severity, str], None],
     ) -> None:
+        """``requested(msg_id)`` builds a message MAV_CMD_REQUEST_MESSAGE may ask for, or None."""
         self.vehicle = vehicle
         self.missions = missions
-        self.system_id = system_id
+        self.ground = ground
         self._requested = requested
-        self._say = say
 
-    def on_command(self, link: Link, peer: Peer, msg: Message) -> None:
+    def handle(self, link: Link, peer: Peer, msg: Message) -> list[Reply]:
+        if msg.get_type() == "SET_MODE":
+            return self._set_mode(link, peer, msg)
         command = int(msg.command)
         if msg.get_type() == "COMMAND_INT":  # x, y (int32) and z stand where param5..7 would
             params = [float(msg.param1), float(msg.param2), float(msg.param3)]
@@ -63,19 +63,19 @@ class Operator:
         else:
             params = [float(getattr(msg, f"param{i}")) for i in range(1, 8)]
         if command == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
-            self.ack_result(link, peer, command, self.missions.set_current_command(*params[:2]))
-            return
+            result, replies = self.missions.set_current_command(*params[:2])
+            return [self._ack(link, peer, command, result), *replies]
         if command in (
             mavlink2.MAV_CMD_REQUEST_MESSAGE,
             mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
         ):
-            self._request_message(link, peer, command, params[0])
-            return
+            return self._request_message(link, peer, command, params[0])
         decision = self._decide(command, params)
         if decision is None:
-            self.ack(link, peer, command, Decision(False, "unsupported"), unsupported=True)
-        else:
-            self.ack(link, peer, command, decision)
+            return self.answer(
+                link, peer, command, Decision(False, "unsupported"), unsupported=True
+            )
+        return self.answer(link, peer, command, decision)
 
     def _decide(self, command: int, params: list[float]) -> Decision | None:
         v = self.vehicle
@@ -101,29 +101,28 @@ class Operator:
             return v.change_depth(-params[0])
         return None
 
-    def on_set_mode(self, link: Link, peer: Peer, msg: Message) -> None:
+    def _set_mode(self, link: Link, peer: Peer, msg: Message) -> list[Reply]:
         """The deprecated SET_MODE message, still sent by some ground stations."""
-        if msg.target_system not in (0, self.system_id):
-            return
+        if msg.target_system not in (0, self.ground.system_id):
+            return []
         decision = self.vehicle.set_mode(int(msg.custom_mode))
-        self.ack(link, peer, mavlink2.MAV_CMD_DO_SET_MODE, decision)
+        return self.answer(link, peer, mavlink2.MAV_CMD_DO_SET_MODE, decision)
 
-    def _request_message(self, link: Link, peer: Peer, command: int, param1: float) -> None:
+    def _request_message(self, link: Link, peer: Peer, command: int, param1: float) -> list[Reply]:
         wanted: int | None = mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
         if command == mavlink2.MAV_CMD_REQUEST_MESSAGE:
             wanted = whole(param1)
         reply = self._requested(wanted) if wanted is not None else None
         if reply is None:
-            self.ack(
+            return self.answer(
                 link, peer, command, Decision(False, f"cannot send {wanted}"), unsupported=True
             )
-            return
-        self.ack(link, peer, command, Decision(True, ""))
-        link.send(reply, peer)
+        return [*self.answer(link, peer, command, Decision(True, "")), Reply(reply, (link, peer))]
 
-    def ack(
+    def answer(
         self, link: Link, peer: Peer, command: int, decision: Decision, unsupported: bool = False
-    ) -> None:
+    ) -> list[Reply]:
+        """COMMAND_ACK with the result of ``decision``; a refusal's reason as a STATUSTEXT."""
         if decision.accepted:
             result = mavlink2.MAV_RESULT_ACCEPTED
         elif unsupported:
@@ -132,14 +131,14 @@ class Operator:
             result = mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
         else:
             result = mavlink2.MAV_RESULT_DENIED
-        self.ack_result(link, peer, command, result)
+        ack = self._ack(link, peer, command, result)
         if not decision.accepted and decision.reason and not unsupported:
-            self._say(Severity.WARNING, decision.reason)
+            return [ack, *self.ground.statustext(Severity.WARNING, decision.reason)]
+        return [ack]
 
-    def ack_result(self, link: Link, peer: Peer, command: int, result: int) -> None:
-        link.send(
-            mavlink2.MAVLink_command_ack_message(
-                command, result, 0, 0, peer.system_id or 0, peer.component_id or 0
-            ),
-            peer,
+    @staticmethod
+    def _ack(link: Link, peer: Peer, command: int, result: int) -> Reply:
+        ack = mavlink2.MAVLink_command_ack_message(
+            command, result, 0, 0, peer.system_id or 0, peer.component_id or 0
         )
+        return Reply(ack, (link, peer))

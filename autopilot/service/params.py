@@ -1,13 +1,17 @@
-"""Live parameters: the protocol answers, and changes applied without a glitch.
+"""Live parameters: the protocol answered, and changes applied without a glitch.
 
-A PARAM_SET that the table accepts joins the pending assignments (each checked against the set
-the ones before it compose to; :mod:`autopilot.mavlink.param_server`). A worker takes every
-pending assignment as one batch, builds the new controller in a thread (the control loop keeps
-flying the old one), persists the set, hands the controller to the control loop, which installs
-it at its next sample boundary, and only then broadcasts PARAM_VALUE for each parameter set. So
-what is echoed is in force and on disk; a batch that cannot be persisted (a read-only or full
-state directory) is not installed, and its PARAM_VALUEs carry the values still in force. The
-rate limit carries across the swap because the new QP starts from u(k−1).
+A PARAM_SET takes one path: ground link → this part → vehicle. The sans-IO server
+(:mod:`autopilot.mavlink.param_server`) checks it against the set the pending assignments
+compose to; the mission in play is checked against it by the core's rule
+(:func:`autopilot.core.vehicle.params.mission_conflict`). An accepted one joins the pending
+assignments. A worker takes every pending assignment as one batch, assembles the new context
+(:func:`autopilot.core.vehicle.assembly.assemble`: the controller, built in a thread while the
+old one keeps flying), persists the set, offers the context to the vehicle, which puts it in
+force at its next sample boundary, and only then broadcasts PARAM_VALUE for each parameter set.
+So what is echoed is in force and on disk; a batch that cannot be persisted (a read-only or
+full state directory) is not installed, and its PARAM_VALUEs carry the values still in force.
+The rate limit carries across the swap because the new QP starts from u(k−1). The parameters
+in force have one owner, the vehicle (:attr:`~autopilot.service.vehicle.Vehicle.resolved`).
 
 Parameter lists go out paced (one per peer per second, a shared rate for all), from a second
 loop beside the worker.
@@ -18,183 +22,181 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from collections.abc import Callable, Hashable
-from pathlib import Path
+from collections.abc import Hashable
+from typing import ClassVar, Protocol
 
 from autopilot.config import VehicleConfig
-from autopilot.core.control.controller import Controller
-from autopilot.core.vehicle.params import MAX_DEPTH_PARAM, ParamTable, Resolved
+from autopilot.core.vehicle import assembly
+from autopilot.core.vehicle.events import Severity
+from autopilot.core.vehicle.params import MAX_DEPTH_PARAM, ParamTable, Resolved, mission_conflict
 from autopilot.errors import AutopilotError
-from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.messages import statustext_chunks
 from autopilot.mavlink.param_server import Batch, ParamServer, ParamStore, Proposal, Refusal
 from autopilot.mavlink.peers import Message, Peer
+from autopilot.service.ground import GroundStations
+from autopilot.service.parts import Part, Reply, Task
+from autopilot.service.vehicle import Vehicle
 
 log = logging.getLogger(__name__)
 
-Report = Callable[[int, str], None]
 LIST_TICK_S = 0.02
 """How often paced parameter lists are continued."""
 
 
-def build_controller(config: VehicleConfig, resolved: Resolved) -> Controller:
-    return Controller(
-        config,
-        tuning=resolved.tuning,
-        limits=resolved.limits,
-        solver=resolved.solver,
-        max_fallback=resolved.failsafe.solver_fallback_samples,
+class MissionDepth(Protocol):
+    """What the parameter part asks of the mission part."""
+
+    def deepest_in_play_m(self) -> float: ...
+
+
+def initial(
+    table: ParamTable, store: ParamStore | None
+) -> tuple[dict[str, float], Resolved, str | None]:
+    """The parameter set to start with: the stored one, else the config's, what it stands for,
+    and a note when the stored set could not be used as it was."""
+    values, note = store.load(table) if store is not None else (table.defaults(), None)
+    resolved, reason = table.build(values)
+    if resolved is None:  # the defaults come from a validated config, a stored set is checked
+        raise AutopilotError(f"parameters from the config are invalid: {reason}")
+    return values, resolved, note
+
+
+class LiveParams(Part):
+    """See the module docstring."""
+
+    handles: ClassVar[frozenset[str]] = frozenset(
+        {"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"}
     )
 
-
-Veto = Callable[[Resolved], str | None]
-"""The service's own objection to a parameter set (e.g. a maximum depth above the mission)."""
-
-
-class LiveParams:
     def __init__(
         self,
         config: VehicleConfig,
-        state_dir: Path | None,
-        report: Report,
-        veto: Veto = lambda resolved: None,
+        table: ParamTable,
+        values: dict[str, float],
+        store: ParamStore | None,
+        vehicle: Vehicle,
+        ground: GroundStations,
     ) -> None:
+        """``values`` is the parameter set in force (the vehicle's context is built from it);
+        ``store`` persists an accepted set (``save(values)``), or None."""
         self.config = config
-        self.table = ParamTable(config)
-        self.store = ParamStore(state_dir / "params.json") if state_dir is not None else None
-        if self.store is not None:
-            values, self.note = self.store.load(self.table)
-        else:
-            values, self.note = self.table.defaults(), None
-        resolved, reason = self.table.build(values)
-        if resolved is None:  # the defaults come from a validated config
-            raise AutopilotError(f"parameters from the config are invalid: {reason}")
-        self.resolved = resolved
-        self.server = ParamServer(self.table, values)
-        self.report = report
+        self.server = ParamServer(table, values)
+        self.store = store
+        self.vehicle = vehicle
+        self.ground = ground
+        self.missions: MissionDepth | None = None
+        """The mission part, whose missions in play every change is checked against."""
         self._work = asyncio.Event()
         self._lists_due = asyncio.Event()
         self._list_peers: dict[Hashable, tuple[Link, Peer]] = {}
-        self._broadcast: Callable[[Message], None] | None = None
-        self.pending: tuple[Controller, Resolved] | None = None
-        self.veto = veto
-        """Asked when a PARAM_SET arrives and again just before its batch is persisted."""
-        self._installed = asyncio.Event()
 
-    def handle(self, link: Link, peer: Peer, msg: Message) -> None:
+    def check_against(self, missions: MissionDepth) -> None:
+        self.missions = missions
+
+    def handle(self, link: Link, peer: Peer, msg: Message) -> list[Reply]:
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":
             key = (link.name, peer.address)
             if self.server.list_pending_for(key):
-                return  # the list on its way answers this request too: the cheap case of a flood
+                return []  # the list on its way answers this request too: a flood's cheap case
             if self.server.request_list(key, time.monotonic()):
                 self._list_peers[key] = (link, peer)
                 self._send_lists()
-        elif kind == "PARAM_REQUEST_READ":
+            return []
+        if kind == "PARAM_REQUEST_READ":
             reply = self.server.read(str(msg.param_id), int(msg.param_index))
-            if isinstance(reply, str):
-                for text in statustext_chunks(mavlink2.MAV_SEVERITY_WARNING, reply, 0):
-                    link.send(text, peer)  # to the asker only: nobody else asked
-            else:
-                link.send(reply, peer)
-        elif kind == "PARAM_SET":
-            outcome = self.server.propose(str(msg.param_id), float(msg.param_value))
-            if outcome is None:
-                return  # the spec: an unknown parameter is not answered
-            if isinstance(outcome, Proposal) and (veto := self.veto(outcome.resolved)):
-                outcome = Refusal(self.server.value_message(outcome.name), veto)
-            if isinstance(outcome, Refusal):
-                self._echo(link, outcome.reply)
-                self.report(mavlink2.MAV_SEVERITY_WARNING, f"refused {outcome.reason}")
-                return
-            self.server.accept(outcome)
-            self._work.set()
+            if isinstance(reply, str):  # to the asker only: nobody else asked
+                return [
+                    Reply(text, (link, peer))
+                    for text in statustext_chunks(Severity.WARNING, reply, 0)
+                ]
+            return [Reply(reply, (link, peer))]
+        outcome = self.server.propose(str(msg.param_id), float(msg.param_value))
+        if outcome is None:
+            return []  # the spec: an unknown parameter is not answered
+        if isinstance(outcome, Proposal) and (veto := self._veto(outcome.resolved)):
+            outcome = Refusal(self.server.value_message(outcome.name), veto)
+        if isinstance(outcome, Refusal):
+            return [
+                Reply(outcome.reply),
+                *self.ground.statustext(Severity.WARNING, f"refused {outcome.reason}"),
+            ]
+        self.server.accept(outcome)
+        self._work.set()
+        return []
 
-    def _echo(self, link: Link, msg: Message) -> None:
-        """PARAM_VALUE to every ground station (every peer of ``link`` before the worker runs)."""
-        if self._broadcast is not None:
-            self._broadcast(msg)
-        else:
-            link.send(msg)
+    def _veto(self, resolved: Resolved) -> str | None:
+        """A parameter set against every mission in play: flown, stored, being written or
+        being uploaded."""
+        flown = max((sp.deepest_m for sp in self.vehicle.flight.plan), default=0.0)
+        in_play = self.missions.deepest_in_play_m() if self.missions is not None else 0.0
+        return mission_conflict(resolved.failsafe.max_depth_m, max(flown, in_play))
 
-    def max_depth_m(self) -> float:
+    def strictest_max_depth_m(self) -> float:
         """The shallowest FS_MAX_DEPTH that is in force, committed (not yet installed at a
-        sample) or pending: what a mission uploaded now must respect (issue 13.2)."""
-        in_force = self.resolved.failsafe.max_depth_m
+        sample) or pending: what a mission uploaded now must respect."""
+        in_force = self.vehicle.max_depth_m
         return min(in_force, *self.server.strictest(MAX_DEPTH_PARAM))
 
-    def take_pending(self) -> tuple[Controller, Resolved] | None:
-        """For the control loop, at a sample boundary: the controller to switch to, if any."""
-        pending, self.pending = self.pending, None
-        if pending is not None:
-            self.resolved = pending[1]
-            self._installed.set()
-        return pending
+    def tasks(self) -> list[Task]:
+        return [self._apply_changes(), self._pace_lists()]
 
-    async def apply_changes(
-        self,
-        samples_flowing: Callable[[], bool],
-        install_now: Callable[[], None],
-        broadcast: Callable[[Message], None],
-    ) -> None:
-        """The worker, one batch at a time, built off the control path; and the paced lists."""
-        self._broadcast = broadcast
-        async with asyncio.TaskGroup() as group:
-            group.create_task(self._pace_lists(), name="param-lists")
-            while True:
-                await self._work.wait()
-                self._work.clear()
-                batch = self.server.take_batch()
-                if batch is not None:
-                    await self._apply(batch, samples_flowing, install_now, broadcast)
-                    self._work.set()  # whatever arrived meanwhile is the next batch
+    async def _apply_changes(self) -> None:
+        """The worker, one batch at a time, built off the control path."""
+        while True:
+            await self._work.wait()
+            self._work.clear()
+            batch = self.server.take_batch()
+            if batch is not None:
+                await self._apply(batch)
+                self._work.set()  # whatever arrived meanwhile is the next batch
 
-    async def _apply(
-        self,
-        batch: Batch,
-        samples_flowing: Callable[[], bool],
-        install_now: Callable[[], None],
-        broadcast: Callable[[Message], None],
-    ) -> None:
+    async def _apply(self, batch: Batch) -> None:
         names = ", ".join(batch.names)
-        veto = self.veto(batch.resolved)
+        veto = self._veto(batch.resolved)
         if veto is not None:
-            self._abandon(batch, broadcast, f"refused {veto}")
+            self._abandon(batch, f"refused {veto}")
             return
-        controller = None
-        if batch.resolved != self.resolved:
+        context = None
+        if batch.resolved != self.vehicle.resolved:
+            current = self.vehicle.context
             try:
-                controller = await asyncio.to_thread(build_controller, self.config, batch.resolved)
+                context = await asyncio.to_thread(
+                    assembly.assemble,
+                    self.config,
+                    batch.resolved,
+                    current.surface.configured_hpa,
+                )
             except Exception as exc:  # an OSQP setup failure must not end the worker
                 log.exception("controller for %s failed to build", batch.resolved)
-                self._abandon(batch, broadcast, f"refused {names}: {exc}")
+                self._abandon(batch, f"refused {names}: {exc}")
                 return
         if self.store is not None:
             try:
                 await asyncio.to_thread(self.store.save, batch.values)
             except OSError as exc:
-                self._abandon(batch, broadcast, f"not saved ({exc.strerror}): {names} unchanged")
+                self._abandon(batch, f"not saved ({exc.strerror}): {names} unchanged")
                 return
-        if controller is not None:
-            self._installed.clear()
-            self.pending = (controller, batch.resolved)
-            if not samples_flowing():
-                install_now()
-            await self._installed.wait()
+        if context is not None:
+            await self.vehicle.offer(context)
+            resolved = batch.resolved
+            log.info(
+                "controller now %s: %s, %s", resolved.tuning_name, resolved.tuning, resolved.limits
+            )
         for reply in self.server.commit(batch):
-            broadcast(reply)
+            self.ground.broadcast(reply)
         changes = ", ".join(f"{n}={batch.values[n]:g}" for n in batch.names)
-        self.report(mavlink2.MAV_SEVERITY_INFO, f"set {changes}")
+        self.ground.say(Severity.INFO, f"set {changes}")
 
-    def _abandon(self, batch: Batch, broadcast: Callable[[Message], None], reason: str) -> None:
+    def _abandon(self, batch: Batch, reason: str) -> None:
         echoed, refused = self.server.abandon(batch)
         for reply in echoed:
-            broadcast(reply)
-        self.report(mavlink2.MAV_SEVERITY_WARNING, f"params {reason}")
+            self.ground.broadcast(reply)
+        self.ground.say(Severity.WARNING, f"params {reason}")
         for refusal in refused:
-            broadcast(refusal.reply)
-            self.report(mavlink2.MAV_SEVERITY_WARNING, f"refused {refusal.reason}")
+            self.ground.broadcast(refusal.reply)
+            self.ground.say(Severity.WARNING, f"refused {refusal.reason}")
 
     def _send_lists(self) -> None:
         sent = self.server.list_values(time.monotonic())

@@ -11,8 +11,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import time
-from collections.abc import Callable, Coroutine
-from typing import Any
+from collections.abc import Callable
 
 from autopilot import __version__
 from autopilot.config import VehicleConfig
@@ -23,6 +22,7 @@ from autopilot.service.board import Board
 from autopilot.service.ground import GroundStations
 from autopilot.service.logs import FlightLogs
 from autopilot.service.missions import Missions
+from autopilot.service.parts import Part, Task
 from autopilot.service.sdnotify import Notifier
 from autopilot.service.telemetry import Snapshot
 from autopilot.service.vehicle import Vehicle
@@ -33,7 +33,7 @@ _MAJOR, _MINOR, _PATCH = (int(x) for x in __version__.split(".")[:3])
 SOFTWARE_VERSION = (_MAJOR, _MINOR, _PATCH)
 
 
-class Streams:
+class Streams(Part):
     """See the module docstring."""
 
     def __init__(
@@ -130,7 +130,7 @@ class Streams:
         self.ground.broadcast(telemetry.sys_status(self.snapshot()))
         self.ground.broadcast(self.missions.mission_current())
 
-    def jobs(self) -> list[Coroutine[Any, Any, None]]:
+    def tasks(self) -> list[Task]:
         svc = self.config.service
         return [
             every(1.0, self.heartbeats),

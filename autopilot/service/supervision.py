@@ -1,9 +1,7 @@
-"""Wall-clock supervision: a silent board, a lost ground station, a stalled loop, the watchdog.
+"""Wall-clock supervision: a silent board, a lost ground station, a stalled loop.
 
-The control path runs on board samples; this part runs on a 10 Hz wall-clock tick and hands what it
-finds to the vehicle, whose pure core decides (:func:`autopilot.core.vehicle.sample.board_silent`,
-:func:`~autopilot.core.vehicle.sample.ground_station`,
-:func:`~autopilot.core.vehicle.sample.loop_stalled`):
+The control path runs on board samples; this part runs on a 10 Hz wall-clock tick and hands
+what it finds to the vehicle, whose pure core decides (:mod:`autopilot.core.vehicle.watch`):
 
 * no board sample for FS_SENS_TOUT once controlling: the SENSOR failsafe, and the safe thrust
   sent at each tick in place of the samples that do not come (this tick is then the control
@@ -14,7 +12,7 @@ finds to the vehicle, whose pure core decides (:func:`autopilot.core.vehicle.sam
   FS_SENS_TOUT the STALL failsafe. Such a tick does not judge the board, whose samples are
   still queued in the socket.
 
-The systemd watchdog is pinged only from the control path (:meth:`Supervision.kick`), so a
+The systemd watchdog is pinged only from the control path (:meth:`Vehicle.controlled`), so a
 stalled loop stops the pings (autopilot/service/sdnotify.py).
 """
 
@@ -25,7 +23,7 @@ import time
 
 from autopilot.service.board import Board
 from autopilot.service.ground import GroundStations
-from autopilot.service.sdnotify import Notifier, WatchdogPolicy
+from autopilot.service.parts import Part, Task
 from autopilot.service.vehicle import Vehicle
 
 WATCH_PERIOD_S = 0.1
@@ -33,29 +31,15 @@ STALL_REPORT_S = 0.25
 """A tick this much later than due is reported as a stall of the event loop."""
 
 
-class Supervision:
+class Supervision(Part):
     """See the module docstring."""
 
-    def __init__(
-        self,
-        vehicle: Vehicle,
-        board: Board,
-        ground: GroundStations,
-        notifier: Notifier,
-        watchdog: WatchdogPolicy,
-    ) -> None:
+    def __init__(self, vehicle: Vehicle, board: Board, ground: GroundStations) -> None:
         self.vehicle = vehicle
         self.board = board
         self.ground = ground
-        self.notifier = notifier
-        self.watchdog = watchdog
         self.stalls = 0
         """Stalls of the event loop seen since start."""
-
-    def kick(self) -> None:
-        """WATCHDOG=1, only from the control path once its checks have run (see sdnotify)."""
-        if self.watchdog.should_ping(time.monotonic(), healthy=True):
-            self.notifier.watchdog()
 
     def check(self, now_s: float, since_last_tick_s: float) -> None:
         """One tick's checks at ``now_s`` (monotonic), ``since_last_tick_s`` after the last."""
@@ -65,14 +49,17 @@ class Supervision:
             vehicle.stalled(since_last_tick_s - WATCH_PERIOD_S)
             return
         if vehicle.controlling:
-            silent_s = now_s - self.board.last_sample_wall
-            timeout_s = vehicle.context.resolved.failsafe.sensor_timeout_s
+            silent_s = now_s - vehicle.last_sample_wall
+            timeout_s = vehicle.resolved.failsafe.sensor_timeout_s
             if silent_s > timeout_s:
-                vehicle.board_silent(silent_s, self.board.missing(now_s, timeout_s))
-                self.kick()
+                command = vehicle.board_silent(silent_s, self.board.missing(now_s, timeout_s))
+                self.board.send_command(vehicle.state.t_ms or 0, command)
         vehicle.ground_station(self.ground.quiet_s())
 
-    async def run(self) -> None:
+    def tasks(self) -> list[Task]:
+        return [self._run()]
+
+    async def _run(self) -> None:
         last = time.monotonic()
         while True:
             await asyncio.sleep(WATCH_PERIOD_S)

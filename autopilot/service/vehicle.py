@@ -1,50 +1,61 @@
-"""The one owner of the vehicle's state in the service: every change is a pure core function.
+"""The one owner of the vehicle's state in the service, and of the settings in force.
 
 :class:`Vehicle` holds the :class:`~autopilot.core.vehicle.sample.LoopState` and the
-:class:`~autopilot.core.vehicle.sample.Context` (the controller and parameters in force). The other
-parts of the service never touch the state: the board part hands it board samples, the operator part
-requests, the supervision part wall-clock findings, the parameter part a new controller at a sample
-boundary; each call runs the matching function of :mod:`autopilot.core.vehicle.sample` or
-:mod:`autopilot.core.vehicle.flight` and performs what comes back through the :class:`Outbox`
-(thrust to the board, events to ground stations, rows to the log).
+:class:`~autopilot.core.vehicle.sample.Context` (the controller and the parameters in force:
+whoever needs a setting asks the vehicle). Every change is a pure function of the core: the
+board link hands it board samples and gets the actuator command back
+(:meth:`Vehicle.sample`), the operator part requests, the supervision part wall-clock
+findings, the parameter part a new context, which is installed at a sample boundary
+(:meth:`Vehicle.offer`). Rows go to the run log at once; what the core announces is queued for
+the announcer (:mod:`autopilot.service.announce`), off the control path; the systemd watchdog
+is pinged from the control path only.
 """
 
 from __future__ import annotations
 
+import asyncio
 import time
 from dataclasses import replace
-from typing import Protocol
 
+from autopilot.core.control.thrusters import ActuatorCommand
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
 from autopilot.core.vehicle import watch
-from autopilot.core.vehicle.board_sample import BoardSample
+from autopilot.core.vehicle.board import BoardSample
 from autopilot.core.vehicle.events import Event
 from autopilot.core.vehicle.failsafe import Fault
 from autopilot.core.vehicle.flight import Flight, Outcome
 from autopilot.core.vehicle.mission import Setpoint
 from autopilot.core.vehicle.modes import Decision
 from autopilot.core.vehicle.params import Resolved
-from autopilot.runlog import Sample
+from autopilot.service.logs import FlightLogs
+from autopilot.service.sdnotify import Notifier, WatchdogPolicy
 
-
-class Outbox(Protocol):
-    """Where the vehicle's effects go (the daemon wires it to the links and the logs)."""
-
-    def thrust(self, t_ms: int, thrust_n: tuple[float, float]) -> None: ...
-
-    def event(self, event: Event) -> None: ...
-
-    def row(self, sample: Sample) -> None: ...
+SAMPLES_FLOWING_S = 0.5
+"""Board samples this recent mean a new context waits for the next sample boundary."""
 
 
 class Vehicle:
     """See the module docstring."""
 
-    def __init__(self, context: cs.Context, state: cs.LoopState, outbox: Outbox) -> None:
+    def __init__(
+        self,
+        context: cs.Context,
+        state: cs.LoopState,
+        logs: FlightLogs,
+        notifier: Notifier,
+        watchdog: WatchdogPolicy,
+    ) -> None:
         self._context = context
         self._state = state
-        self._outbox = outbox
+        self._logs = logs
+        self._notifier = notifier
+        self._watchdog = watchdog
+        self._pending: tuple[cs.Context, asyncio.Future[None]] | None = None
+        self.events: asyncio.Queue[Event] = asyncio.Queue()
+        """What the core announced, in order, for the announcer."""
+        self.last_sample_wall = -float("inf")
+        """Wall time (monotonic) of the last control sample."""
 
     @property
     def state(self) -> cs.LoopState:
@@ -55,6 +66,11 @@ class Vehicle:
         return self._context
 
     @property
+    def resolved(self) -> Resolved:
+        """The parameters in force."""
+        return self._context.resolved
+
+    @property
     def flight(self) -> Flight:
         return self._state.flight
 
@@ -63,19 +79,33 @@ class Vehicle:
         return self._context.resolved.failsafe.max_depth_m
 
     # ---- the control path -------------------------------------------------------------
-    def sample(self, board: BoardSample) -> None:
-        """One control sample; ``step_us`` in the log row is the wall time of the whole sample."""
+    def sample(self, board: BoardSample) -> ActuatorCommand | None:
+        """One control sample: the command for the board; ``step_us`` in the log row is the wall
+        time of the whole sample."""
         started = time.perf_counter()
+        if self._pending is not None:
+            self._install()  # a parameter change takes effect at this sample boundary
         self._state, effects = cs.control_sample(self._context, self._state, board)
         if effects.row is not None:
-            row = replace(effects.row, step_us=(time.perf_counter() - started) * 1e6)
-            self._perform(effects, row)
-        else:
-            self._perform(effects, None)
+            self._logs.write(replace(effects.row, step_us=(time.perf_counter() - started) * 1e6))
+        self._announce(effects.events)
+        self.last_sample_wall = time.monotonic()
+        if self.controlling:
+            self.controlled()
+        return effects.command
 
-    def board_silent(self, silent_s: float, missing: str) -> None:
+    def controlled(self) -> None:
+        """WATCHDOG=1 when due: only from the control path, once its checks have run."""
+        if self._watchdog.should_ping(time.monotonic(), healthy=True):
+            self._notifier.watchdog()
+
+    def board_silent(self, silent_s: float, missing: str) -> ActuatorCommand | None:
+        """No sample for ``silent_s``: the SENSOR failsafe and the safe command, to be sent in
+        place of the samples that do not come."""
         self._state, effects = watch.board_silent(self._context, self._state, silent_s, missing)
-        self._perform(effects, None)
+        self._announce(effects.events)
+        self.controlled()
+        return effects.command
 
     def ground_station(self, quiet_s: float | None) -> None:
         self._state, events = watch.ground_station(self._context, self._state, quiet_s)
@@ -85,24 +115,32 @@ class Vehicle:
         self._state, events = watch.loop_stalled(self._context, self._state, stalled_s)
         self._announce(events)
 
-    def install(self, controller: cs.SampleController, resolved: Resolved, label: str) -> None:
-        """A new controller and parameters from the next sample on (the estimate carries over)."""
-        self._context = replace(
-            self._context, controller=controller, resolved=resolved, label=label
-        )
-        if self._state.ctrl is not None:
-            self._state = replace(self._state, ctrl=controller.handover(self._state.ctrl))
+    def offer(self, context: cs.Context) -> asyncio.Future[None]:
+        """A new context (controller and parameters), in force from the next sample boundary,
+        or at once when no samples are flowing; the future is done once it is in force."""
+        done: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        if self._pending is not None:
+            self._pending[1].cancel()
+        self._pending = (context, done)
+        recent = time.monotonic() - self.last_sample_wall < SAMPLES_FLOWING_S
+        if not (self.controlling and recent):
+            self._install()
+        return done
 
-    def _perform(self, effects: cs.Effects, row: Sample | None) -> None:
-        if effects.thrust_n is not None:
-            self._outbox.thrust(self._state.t_ms or 0, effects.thrust_n)
-        self._announce(effects.events)
-        if row is not None:
-            self._outbox.row(row)
+    def _install(self) -> None:
+        if self._pending is None:
+            return
+        context, done = self._pending
+        self._pending = None
+        self._context = context
+        if self._state.ctrl is not None:
+            self._state = replace(self._state, ctrl=context.controller.handover(self._state.ctrl))
+        if not done.done():
+            done.set_result(None)
 
     def _announce(self, events: tuple[Event, ...]) -> None:
         for event in events:
-            self._outbox.event(event)
+            self.events.put_nowait(event)
 
     # ---- operator requests ------------------------------------------------------------
     def _request(self, outcome: Outcome) -> Decision:
@@ -136,6 +174,10 @@ class Vehicle:
     # ---- what the others read ---------------------------------------------------------
     def mission_state(self) -> tuple[int, fl.MissionState]:
         return fl.mission_state(self.flight)
+
+    def upload_refusal(self) -> str | None:
+        """Why the stored mission may not change now, or None."""
+        return fl.upload_refusal(self.flight)
 
     @property
     def controlling(self) -> bool:

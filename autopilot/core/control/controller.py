@@ -1,4 +1,4 @@
-"""One controller sample: the MPC of the tuning's formulation, its observer, eq. (16), eq. (3).
+"""One controller sample: the MPC of the tuning's formulation, its observer, eq. (16).
 
 Per sample k, given the measurement y(k), the set-point r(k) and the input applied at k−1:
 
@@ -7,8 +7,10 @@ Per sample k, given the measurement y(k), the set-point r(k) and the input appli
 2. take its first move Δu(k) and apply u(k) = u(k−1) + Δu(k) (16) — or, when the solve failed,
    the next move of the last good plan, clipped to the limits (at most ``max_fallback`` samples;
    after that the result says ``degraded`` and the caller must go to its safe command);
-3. advance the observer with y(k) and the Δu(k) actually applied;
-4. convert u(k) to thruster rpm by eq. (3).
+3. advance the observer with y(k) and the Δu(k) actually applied.
+
+The caller turns the u(k) it applies into thruster speeds by eq. (3), once
+(:meth:`~autopilot.core.control.thrusters.ThrustMap.actuate`).
 
 The formulation is the tuning's (``Tuning.formulation``): ``paper``, the default, is section 3 with
 the observer (19), its QP on the backend that ``controller.solver.backend`` names (OSQP,
@@ -115,7 +117,6 @@ class StepResult:
     plan: Plan
     du_n: Vector
     u_n: Vector
-    rpm: Vector
     fallback: bool
     """True when the solve failed and the last good plan supplied Δu(k)."""
     degraded: bool
@@ -334,8 +335,7 @@ class Controller:
             du, extra = self.disturbance.adjust(extra, y, state.u_n, du, self.mpc.clip_move)
         u = state.u_n + du
         estimate, kalman = self._core.advance(state, work, y, u, du)
-        rpm = self.thrust_map.rpm_pair(u)
-        result = StepResult(plan, du, u, rpm, fallback, degraded)
+        result = StepResult(plan, du, u, fallback, degraded)
         return result, ControllerState(estimate, u, remaining, count, extra, kalman)
 
     def heave_rate(self, state: ControllerState) -> float:

@@ -1,7 +1,10 @@
-"""Thrust ↔ thruster speed by eq. (3), n = 60·sqrt(T / (ρ K_T D⁴)), for signed thrust.
+"""Thrust ↔ thruster speed by eq. (3), n = 60·sqrt(T / (ρ K_T D⁴)), for signed thrust, and the
+actuator command a sample ends with.
 
 The sign carries through: a negative thrust (upward) is a negative rpm. Thrust is in N, speed
 in rev/min. ``max_rpm`` scales the normalised actuator command (±1) that the board takes.
+:meth:`ThrustMap.actuate` is the one place a sample's thrust becomes rpm: the board link
+encodes its :class:`ActuatorCommand`, the offline loop hands it to the simulated ESCs.
 """
 
 from __future__ import annotations
@@ -15,6 +18,20 @@ from numpy.typing import NDArray
 from autopilot.config.vehicle import ThrusterParams
 
 Vector = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """What a sample commands the thrusters: the thrust (front, rear) in N, the speeds eq. (3)
+    gives for it, and the normalised controls (rpm / max_rpm within ±1) the board is sent."""
+
+    thrust_n: tuple[float, float]
+    rpm: tuple[float, float]
+    controls: tuple[float, float]
+
+
+STOP = ActuatorCommand((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
+"""Thrusters stopped."""
 
 
 @dataclass(frozen=True)
@@ -45,16 +62,20 @@ class ThrustMap:
         thrust = np.asarray(thrust_n, dtype=float)
         return np.asarray(60.0 * np.sign(thrust) * np.sqrt(np.abs(thrust) / self.coefficient))
 
-    def rpm_pair(self, thrust_n: Vector) -> Vector:
-        """Eq. (3) for the two thrusters, without numpy's per-call overhead (the hot path)."""
-        scale = self._rpm_per_sqrt_n
+    def actuate(self, thrust_n: tuple[float, float]) -> ActuatorCommand:
+        """The command for a thrust pair: eq. (3) for each thruster, then the normalised
+        controls."""
+        scale, limit = self._rpm_per_sqrt_n, self.max_rpm
         front, rear = float(thrust_n[0]), float(thrust_n[1])
-        return np.array(
-            [
-                math.copysign(scale * math.sqrt(abs(front)), front),
-                math.copysign(scale * math.sqrt(abs(rear)), rear),
-            ]
+        rpm = (
+            math.copysign(scale * math.sqrt(abs(front)), front),
+            math.copysign(scale * math.sqrt(abs(rear)), rear),
         )
+        controls = (
+            min(max(rpm[0] / limit, -1.0), 1.0),
+            min(max(rpm[1] / limit, -1.0), 1.0),
+        )
+        return ActuatorCommand((front, rear), rpm, controls)
 
     def thrust(self, rpm: Vector) -> Vector:
         """Inverse of eq. (3): T = ρ K_T D⁴ (n/60)², signed by n."""
@@ -67,7 +88,3 @@ class ThrustMap:
     def thrust_scalar(self, rpm: float) -> float:
         rps = rpm / 60.0
         return math.copysign(self.coefficient * rps * rps, rps)
-
-    def command(self, rpm: Vector) -> Vector:
-        """The normalised actuator command: rpm / max_rpm, clipped to [−1, 1]."""
-        return np.asarray(np.clip(np.asarray(rpm, dtype=float) / self.max_rpm, -1.0, 1.0))

@@ -174,6 +174,14 @@ class Resolved:
     solver: SolverSettings
 
 
+def mission_conflict(max_depth_m: float, deepest_m: float) -> str | None:
+    """Why a maximum depth cannot stand beside a mission whose deepest set-point is
+    ``deepest_m`` (an identification item's band counted), or None."""
+    if max_depth_m < deepest_m:
+        return f"{MAX_DEPTH_PARAM} below the mission's {deepest_m:g} m set-point"
+    return None
+
+
 def tuning_label(name: str | None, tuning: Tuning) -> str:
     """How the run log's ``tuning`` column names a controller: the tuning's name (``*`` when
     modified from the preset), Np, Nc and the weights."""

@@ -18,11 +18,14 @@ sample (``sitl/closed_loop.py``), and so every campaign. Per sample, in this ord
    (:mod:`autopilot.core.vehicle.excitation`) with the observer told what was applied; then the
    DISTURBANCE failsafe when the thrust sits on a limit losing ground, whoever set it;
 6. the thrust: the step's u(k) (16), the manoeuvre's, or :func:`safe_thrust` when the
-   controller does not fly or is degraded, with the observer told what was applied;
+   controller does not fly or is degraded, with the observer told what was applied, and its
+   actuator command by eq. (3), computed once (:meth:`ThrustMap.actuate`);
 7. the run-log row.
 
 Nothing here reads a clock, a socket or a file: time is the board's ``time_boot_ms``, state is
-:class:`LoopState` (frozen) and what the caller must do comes back as :class:`Effects`.
+:class:`LoopState` (frozen) and what the caller must do comes back as :class:`Effects`: the
+command to send, what to announce, the row to log. What the board reported comes in as a
+:class:`~autopilot.core.vehicle.board.BoardSample` (:mod:`autopilot.core.vehicle.board`).
 The service's wall-clock checks decide the same way, with the same safe thrust for the same
 state (:mod:`autopilot.core.vehicle.watch`).
 """
@@ -36,22 +39,22 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits
+from autopilot.config.failsafe import FailsafeParams
 from autopilot.core.control.controller import StepResult
 from autopilot.core.control.limits import slew
-from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.control.thrusters import STOP, ActuatorCommand, ThrustMap
 from autopilot.core.vehicle import excitation as ex
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import surface as sf
-from autopilot.core.vehicle.board_sample import BoardSample, Measured, log_row, measure
+from autopilot.core.vehicle.board import BoardSample
 from autopilot.core.vehicle.events import Event, Ready
-from autopilot.core.vehicle.failsafe import DisturbanceWatch, Fault, action_for
+from autopilot.core.vehicle.failsafe import DisturbanceWatch, Fault, action_for, sensor_problem
 from autopilot.core.vehicle.flight import Flight
 from autopilot.core.vehicle.mission import Progress, Setpoint
 from autopilot.core.vehicle.modes import Mode
 from autopilot.core.vehicle.params import Resolved
-from autopilot.core.vehicle.sensing import Repeats
+from autopilot.core.vehicle.sensing import Repeats, depth_from_pressure
 from autopilot.runlog import Sample
 
 Vector = NDArray[np.float64]
@@ -77,7 +80,8 @@ class SampleController(Protocol):
 
 @dataclass(frozen=True)
 class Context:
-    """What a sample is computed with: the controller in force and the settings around it."""
+    """What a sample is computed with: the controller in force and the settings around it
+    (:func:`autopilot.core.vehicle.assembly.assemble` builds it from a config)."""
 
     controller: SampleController
     resolved: Resolved
@@ -122,38 +126,36 @@ class LoopState:
 
 @dataclass(frozen=True)
 class Effects:
-    """What the caller does with a sample: command ``thrust_n`` (eq. (3) gives ``rpm``), announce
-    ``events``, log ``row``. ``thrust_n`` None: no command."""
+    """What the caller does with a sample: send ``command`` (None: nothing to send), announce
+    ``events``, log ``row``."""
 
-    thrust_n: tuple[float, float] | None
-    rpm: tuple[float, float] | None
+    command: ActuatorCommand | None
     events: tuple[Event, ...] = ()
     row: Sample | None = None
 
 
-def context(
-    config: VehicleConfig,
-    controller: SampleController,
-    resolved: Resolved,
-    label: str,
-    surface_hpa: float | None,
-) -> Context:
-    """The context of a vehicle config: its sensing constants, surface settings and limits.
+@dataclass(frozen=True)
+class Measured:
+    """A sample's depth and its sensor checks (step 2)."""
 
-    ``surface_hpa`` is a known surface pressure (the config's, or a simulator's), or None to
-    calibrate (:mod:`autopilot.core.vehicle.surface`).
-    """
-    svc = config.service
-    settings = sf.SurfaceSettings(
-        configured_hpa=surface_hpa,
-        samples=svc.calibration_samples,
-        atmospheric_hpa=svc.atmospheric_hpa,
-        recalibrate_within_m=svc.recalibrate_within_m,
-        rho_kg_m3=config.vehicle.rho_kg_m3,
-        gravity_m_s2=svc.gravity_m_s2,
-    )
-    geometry = ex.Geometry.of(config.vehicle)
-    return Context(controller, resolved, settings, config.vehicle.depth_rating_m, label, geometry)
+    depth_m: float
+    pressure_repeats: Repeats
+    attitude_repeats: Repeats
+    problem: str | None
+
+
+@dataclass(frozen=True)
+class Flown:
+    """What steps 3 to 6 decided on good data."""
+
+    flight: Flight
+    ctrl: Any
+    u_n: tuple[float, float]
+    reference: Setpoint | None
+    result: StepResult | None
+    saturation: DisturbanceWatch
+    manoeuvre: ex.Manoeuvre | None
+    events: tuple[Event, ...]
 
 
 def start(flight: Flight, settings: sf.SurfaceSettings, stored_hpa: float | None) -> LoopState:
@@ -179,6 +181,80 @@ def apply_fault(
     )
 
 
+def measure(
+    ctx: Context, st: LoopState, bs: BoardSample, surface_hpa: float, fs: FailsafeParams
+) -> Measured:
+    """Step 2: depth from pressure, and the sensor checks."""
+    settings = ctx.surface
+    depth = depth_from_pressure(
+        bs.press_hpa, surface_hpa, settings.rho_kg_m3, settings.gravity_m_s2
+    )
+    age_s = (bs.t_ms - bs.attitude_ms) / 1000.0 if bs.attitude_ms is not None else math.inf
+    pressure_repeats = st.pressure_repeats.observe((bs.press_hpa,), bs.t_ms)
+    attitude_repeats = st.attitude_repeats
+    if bs.attitude_ms is not None:
+        attitude_repeats = attitude_repeats.observe(
+            (bs.pitch_rad, bs.pitch_rate_rad_s), bs.attitude_ms
+        )
+    problem = sensor_problem(
+        depth, bs.pitch_rad, abs(age_s), fs.sensor_timeout_s, ctx.plausible_depth_m
+    )
+    if problem is None and fs.stuck_timeout_s > 0.0:
+        problem = pressure_repeats.stuck("pressure", bs.t_ms, fs.stuck_timeout_s) or (
+            attitude_repeats.stuck("attitude", bs.t_ms, fs.stuck_timeout_s)
+        )
+    return Measured(depth, pressure_repeats, attitude_repeats, problem)
+
+
+def log_row(
+    ctx: Context,
+    bs: BoardSample,
+    flight: Flight,
+    depth_m: float,
+    reference: Setpoint | None,
+    command: ActuatorCommand,
+    result: StepResult | None,
+    status: str,
+    u_prev: tuple[float, float] | None = None,
+) -> Sample:
+    """Step 7: the run-log row; ``du`` is the plan's, or with ``u_prev`` the change that was
+    applied."""
+    u, rpm = command.thrust_n, command.rpm
+    du: tuple[float, float] | Vector
+    if result is not None:
+        du = result.du_n
+    elif u_prev is not None:
+        du = (u[0] - u_prev[0], u[1] - u_prev[1])
+    else:
+        du = NO_THRUST
+    plan = result.plan if result is not None else None
+    return Sample(
+        t_s=bs.t_ms / 1000.0,
+        depth_m=depth_m,
+        pitch_rad=bs.pitch_rad,
+        pitch_rate_rad_s=bs.pitch_rate_rad_s,
+        depth_ref_m=reference.depth_m if reference is not None else math.nan,
+        pitch_ref_rad=reference.pitch_rad if reference is not None else math.nan,
+        u_front_n=u[0],
+        u_rear_n=u[1],
+        du_front_n=float(du[0]),
+        du_rear_n=float(du[1]),
+        rpm_front=rpm[0],
+        rpm_rear=rpm[1],
+        solve_us=plan.solve_time_s * 1e6 if plan is not None else math.nan,
+        solver_status=plan.status if plan is not None else status,
+        mission_seq=reference.seq if reference is not None else -1,
+        iterations=plan.iterations if plan is not None else 0,
+        mode=flight.mode.name if flight.armed else "DISARMED",
+        true_depth_m=bs.true_depth_m,
+        true_pitch_rad=bs.true_pitch_rad,
+        buoyancy_surplus_n=bs.buoyancy_surplus_n,
+        tuning=ctx.label,
+        esc_rpm_front=bs.esc_rpm[0],
+        esc_rpm_rear=bs.esc_rpm[1],
+    )
+
+
 def _saturated(
     ctx: Context,
     watch: DisturbanceWatch,
@@ -200,40 +276,6 @@ def pair(values: Vector) -> tuple[float, float]:
     return (float(values[0]), float(values[1]))
 
 
-def _next(
-    st: LoopState,
-    bs: BoardSample,
-    m: Measured,
-    surface: sf.SurfaceRef,
-    flight: Flight,
-    ctrl: Any,
-    u_n: tuple[float, float],
-    stale: bool,
-    saturation: DisturbanceWatch,
-    heave_m_s: float,
-    samples: int,
-    manoeuvre: ex.Manoeuvre | None,
-) -> LoopState:
-    """The state after a sample, built once (the sample's hot path: no dataclasses.replace)."""
-    return LoopState(
-        flight,
-        surface,
-        ctrl,
-        u_n,
-        stale,
-        saturation,
-        m.pressure_repeats,
-        m.attitude_repeats,
-        bs.t_ms,
-        m.depth_m,
-        bs.pitch_rad,
-        bs.pitch_rate_rad_s,
-        heave_m_s,
-        samples,
-        manoeuvre,
-    )
-
-
 def _stepped(
     ctx: Context, st: LoopState, progress: Progress, reference: Setpoint, t_s: float, depth: float
 ) -> tuple[tuple[float, float] | None, ex.Manoeuvre | None]:
@@ -241,23 +283,20 @@ def _stepped(
     if reference.excite is None or progress.stepping_since_s is None:
         return None, st.manoeuvre if reference.excite is not None else None
     return ex.command(
-        st.manoeuvre, reference.excite, reference.seq, progress.stepping_since_s, t_s,
-        depth - reference.depth_m, reference.band_m, st.u_n, ctx.resolved.limits, ctx.geometry,
-    )  # fmt: skip
+        st.manoeuvre,
+        reference.excite,
+        reference.seq,
+        progress.stepping_since_s,
+        t_s,
+        depth - reference.depth_m,
+        reference.band_m,
+        st.u_n,
+        ctx.resolved.limits,
+        ctx.geometry,
+    )
 
 
-def _fly(
-    ctx: Context, st: LoopState, flight: Flight, ctrl: Any, y: Vector, t_s: float
-) -> tuple[
-    Flight,
-    Any,
-    tuple[float, float],
-    Setpoint | None,
-    StepResult | None,
-    DisturbanceWatch,
-    ex.Manoeuvre | None,
-    list[Event],
-]:
+def _fly(ctx: Context, st: LoopState, flight: Flight, ctrl: Any, y: Vector, t_s: float) -> Flown:
     """Steps 3 to 6 of the module docstring, on good data."""
     controller, fs, depth = ctx.controller, ctx.resolved.failsafe, float(y[0])
     events: list[Event] = []
@@ -273,7 +312,7 @@ def _fly(
     if reference is None:
         u = safe_thrust(flight, ctx.resolved.limits, st.u_n)
         ctrl = controller.applied(ctrl, np.array(u), y)
-        return flight, ctrl, u, None, None, saturation, None, events
+        return Flown(flight, ctrl, u, None, None, saturation, None, tuple(events))
     progress = flight.progress
     stepped, manoeuvre = _stepped(ctx, st, progress, reference, t_s, depth)
     if stepped is not None:
@@ -295,55 +334,100 @@ def _fly(
     if result is not None and result.degraded:  # already slewing toward (17): the safe one
         u = safe_thrust(flight, ctx.resolved.limits, st.u_n)
         ctrl = controller.applied(ctrl, np.array(u), y)
-    return flight, ctrl, u, reference, result, saturation, manoeuvre, events
+    return Flown(flight, ctrl, u, reference, result, saturation, manoeuvre, tuple(events))
 
 
 def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopState, Effects]:
     """One control sample; see the module docstring for what it does, in order."""
     surface, said = sf.observe(ctx.surface, st.surface, bs.press_hpa)
-    events: list[Event] = list(said)
     if surface.hpa is None:
-        return replace(st, surface=surface, t_ms=bs.t_ms), Effects(NO_THRUST, NO_THRUST, said)
-    fs = ctx.resolved.failsafe
-    m = measure(bs, surface.hpa, ctx.surface, fs, ctx.plausible_depth_m,
-                st.pressure_repeats, st.attitude_repeats)  # fmt: skip
-    y_pair = (m.depth_m, bs.pitch_rad)
-    y = np.array(y_pair)
+        return replace(st, surface=surface, t_ms=bs.t_ms), Effects(STOP, said)
+    events: list[Event] = list(said)
+    m = measure(ctx, st, bs, surface.hpa, ctx.resolved.failsafe)
     controller = ctx.controller
     ctrl = st.ctrl
     if ctrl is None:
         if m.problem is not None:
-            waiting = _next(st, bs, m, surface, st.flight, None, st.u_n, st.stale,
-                            st.saturation, st.heave_m_s, st.samples, st.manoeuvre)  # fmt: skip
-            return waiting, Effects(NO_THRUST, NO_THRUST, tuple(events))
-        ctrl = controller.start(y)
+            waiting = LoopState(
+                flight=st.flight,
+                surface=surface,
+                u_n=st.u_n,
+                stale=st.stale,
+                saturation=st.saturation,
+                pressure_repeats=m.pressure_repeats,
+                attitude_repeats=m.attitude_repeats,
+                t_ms=bs.t_ms,
+                depth_m=m.depth_m,
+                pitch_rad=bs.pitch_rad,
+                pitch_rate_rad_s=bs.pitch_rate_rad_s,
+                heave_m_s=st.heave_m_s,
+                samples=st.samples,
+                manoeuvre=st.manoeuvre,
+            )
+            return waiting, Effects(STOP, tuple(events))
+        ctrl = controller.start(np.array((m.depth_m, bs.pitch_rad)))
         events.append(Ready())
     flight, said = apply_fault(ctx, st.flight, Fault.SENSOR, m.problem, m.depth_m)
     events += said
     if m.problem is not None:
         # No MPC and no observer update on bad data; restart the observer when it is back.
-        u = safe_thrust(flight, ctx.resolved.limits, st.u_n)
-        rpm = pair(controller.thrust_map.rpm_pair(np.array(u)))
-        row = log_row(ctx.label, bs, flight, y_pair, None, u, rpm, None, "sensor_fault")
-        done = _next(st, bs, m, surface, flight, ctrl, u, True, st.saturation, st.heave_m_s,
-                     st.samples + 1, st.manoeuvre)  # fmt: skip
-        return done, Effects(u, rpm, tuple(events), row)
+        command = controller.thrust_map.actuate(safe_thrust(flight, ctx.resolved.limits, st.u_n))
+        row = log_row(ctx, bs, flight, m.depth_m, None, command, None, "sensor_fault")
+        faulty = LoopState(
+            flight=flight,
+            surface=surface,
+            ctrl=ctrl,
+            u_n=command.thrust_n,
+            stale=True,
+            saturation=st.saturation,
+            pressure_repeats=m.pressure_repeats,
+            attitude_repeats=m.attitude_repeats,
+            t_ms=bs.t_ms,
+            depth_m=m.depth_m,
+            pitch_rad=bs.pitch_rad,
+            pitch_rate_rad_s=bs.pitch_rate_rad_s,
+            heave_m_s=st.heave_m_s,
+            samples=st.samples + 1,
+            manoeuvre=st.manoeuvre,
+        )
+        return faulty, Effects(command, tuple(events), row)
+    y = np.array((m.depth_m, bs.pitch_rad))
     if st.stale:
         ctrl = controller.start(y, np.array(st.u_n))
-    flight, ctrl, u, reference, result, saturation, manoeuvre, flown = _fly(
-        ctx, st, flight, ctrl, y, bs.t_ms / 1000.0
-    )
-    events += flown
-    rpm = pair(controller.thrust_map.rpm_pair(np.array(u)))
+    flown = _fly(ctx, st, flight, ctrl, y, bs.t_ms / 1000.0)
+    events += flown.events
+    command = controller.thrust_map.actuate(flown.u_n)
     # No plan: the identification's step (whose change is logged as applied), or no set-point.
-    stepped = reference is not None and result is None
-    status = "excitation" if stepped else "idle"
-    row = log_row(ctx.label, bs, flight, y_pair, reference, u, rpm, result, status,
-               st.u_n if stepped else None)  # fmt: skip
-    heave = controller.heave_rate(ctrl)
-    done = _next(st, bs, m, surface, flight, ctrl, u, False, saturation, heave, st.samples + 1,
-                 manoeuvre)  # fmt: skip
-    return done, Effects(u, rpm, tuple(events), row)
+    stepped = flown.reference is not None and flown.result is None
+    row = log_row(
+        ctx,
+        bs,
+        flown.flight,
+        m.depth_m,
+        flown.reference,
+        command,
+        flown.result,
+        "excitation" if stepped else "idle",
+        st.u_n if stepped else None,
+    )
+    done = LoopState(
+        flight=flown.flight,
+        surface=surface,
+        ctrl=flown.ctrl,
+        u_n=command.thrust_n,
+        stale=False,
+        saturation=flown.saturation,
+        pressure_repeats=m.pressure_repeats,
+        attitude_repeats=m.attitude_repeats,
+        t_ms=bs.t_ms,
+        depth_m=m.depth_m,
+        pitch_rad=bs.pitch_rad,
+        pitch_rate_rad_s=bs.pitch_rate_rad_s,
+        heave_m_s=controller.heave_rate(flown.ctrl),
+        samples=st.samples + 1,
+        manoeuvre=flown.manoeuvre,
+    )
+    return done, Effects(command, tuple(events), row)
 
 
 def not_ready(st: LoopState) -> str | None:

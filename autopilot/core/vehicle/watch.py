@@ -11,8 +11,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import numpy as np
-
 from autopilot.core.vehicle.events import Event, Say, Severity
 from autopilot.core.vehicle.failsafe import Fault
 from autopilot.core.vehicle.sample import (
@@ -20,7 +18,6 @@ from autopilot.core.vehicle.sample import (
     Effects,
     LoopState,
     apply_fault,
-    pair,
     safe_thrust,
 )
 
@@ -34,9 +31,8 @@ def board_silent(
     flight, events = apply_fault(
         ctx, st.flight, Fault.SENSOR, f"no {missing} for {silent_s:.1f} s", st.depth_m
     )
-    u = safe_thrust(flight, ctx.resolved.limits, st.u_n)
-    rpm = pair(ctx.controller.thrust_map.rpm_pair(np.array(u)))
-    return replace(st, flight=flight, u_n=u, stale=True), Effects(u, rpm, events)
+    command = ctx.controller.thrust_map.actuate(safe_thrust(flight, ctx.resolved.limits, st.u_n))
+    return replace(st, flight=flight, u_n=command.thrust_n, stale=True), Effects(command, events)
 
 
 def ground_station(
