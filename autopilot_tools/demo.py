@@ -21,9 +21,10 @@ from pathlib import Path
 from typing import Any
 
 from autopilot.config import VehicleConfig, load_config
-from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED, MissionItem, Setpoint, setpoints
+from autopilot.core.vehicle.mission import Setpoint
 from autopilot.errors import AutopilotError, ConfigError, MissionError
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED, MissionItem, setpoints
 from autopilot.resources import DEFAULT_CONFIG, config_dir
 from autopilot.runlog import read_run_log
 from autopilot_tools.analysis.summary import format_summary, summarise

@@ -19,13 +19,13 @@ import time
 from pathlib import Path
 
 from autopilot.config import VehicleConfig, load_config
-from autopilot.core.vehicle.mission import (
+from autopilot.errors import ConfigError, MissionError
+from autopilot.mavlink.mission_items import (
     MAV_MISSION_ACCEPTED,
     MissionItem,
     check_mission,
     setpoints,
 )
-from autopilot.errors import ConfigError, MissionError
 from autopilot.resources import DEFAULT_CONFIG, resolve_mission
 from autopilot.runlog import RunLogWriter, Sample, read_run_log
 from autopilot_tools.analysis.summary import format_summary, summarise

@@ -45,7 +45,7 @@ from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
 from autopilot.core.vehicle.board import BoardReadings, BoardSample
 from autopilot.core.vehicle.events import Say
-from autopilot.core.vehicle.mission import MissionItem, setpoints
+from autopilot.mavlink.mission_items import MissionItem, setpoints
 from autopilot.runlog import Sample
 from sitl.sensors import Reading, Sensors
 from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState, command_from_controls

@@ -25,8 +25,8 @@ import numpy as np
 from autopilot.config import VehicleConfig
 from autopilot.config.vehicle import VehicleParams
 from autopilot.core.control.thrusters import ThrustMap
-from autopilot.core.vehicle.mission import setpoints
 from autopilot.core.vehicle.sensing import depth_from_pressure
+from autopilot.mavlink.mission_items import setpoints
 from autopilot.runlog import Sample
 from autopilot_tools.analysis.metrics import run_metrics
 from autopilot_tools.ground.missionfile.yamlfile import load_yaml_mission

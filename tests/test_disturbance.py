@@ -17,8 +17,8 @@ from autopilot.core.control.disturbance import (
     DisturbanceState,
     kalman_gain,
 )
-from autopilot.core.vehicle.mission import as_transmitted, waypoint
 from autopilot.errors import ModelError
+from autopilot.mavlink.mission_items import as_transmitted, waypoint
 from autopilot.runlog import Sample
 from sitl.closed_loop import closed_loop
 from tests.conftest import LinearPlant

@@ -17,8 +17,8 @@ from autopilot.core.vehicle.failsafe import (
     SaturationWatch,
     heave_limit,
 )
-from autopilot.core.vehicle.mission import waypoint
 from autopilot.core.vehicle.params import ParamTable, tuning_label
+from autopilot.mavlink.mission_items import waypoint
 from autopilot.runlog import Sample
 from sitl.closed_loop import RunOutcome, closed_loop
 

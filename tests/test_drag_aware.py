@@ -21,9 +21,9 @@ from autopilot.core.control.drag_aware.blocks import (
 from autopilot.core.control.drag_aware.kalman import N_ESTIMATE, DragKalman
 from autopilot.core.control.drag_aware.model import RigidBodyModel
 from autopilot.core.control.drag_aware.problem import BlockedProblem
-from autopilot.core.vehicle.mission import waypoint
 from autopilot.core.vehicle.params import ParamTable
 from autopilot.errors import ModelError
+from autopilot.mavlink.mission_items import waypoint
 from sitl.closed_loop import RunOutcome, closed_loop
 
 EXACT_TOL_N = 1e-6

@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig, load_config
-from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED
 from autopilot.runlog import Sample, write_run_log
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.identify import IdentifyError

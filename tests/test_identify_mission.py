@@ -17,9 +17,9 @@ import pytest
 from autopilot.config import VehicleConfig
 from autopilot.config.simulator import BuoyancyStep
 from autopilot.core.vehicle import excitation as ex
-from autopilot.core.vehicle import mission as m
-from autopilot.core.vehicle.mission import check_mission, setpoints
+from autopilot.mavlink import mission_items as m
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import check_mission, setpoints
 from autopilot.runlog import Sample
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.ground.missionfile.checks import MissionFileError

@@ -21,8 +21,8 @@ from pathlib import Path
 import pymavlink
 import pytest
 
-from autopilot.core.vehicle.mission import mission_id
 from autopilot.mavlink.dialect import NAME, definitions_dir
+from autopilot.mavlink.mission_items import mission_id
 from autopilot_tools.ground.missionfile import load_mission
 from tests.conftest import ROOT
 

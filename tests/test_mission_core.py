@@ -7,8 +7,9 @@ from dataclasses import replace
 
 import pytest
 
-from autopilot.core.vehicle import mission as m
-from autopilot.core.vehicle.mission import MissionItem, check_item, check_mission, waypoint
+from autopilot.core.vehicle import mission as flown
+from autopilot.mavlink import mission_items as m
+from autopilot.mavlink.mission_items import MissionItem, check_item, check_mission, waypoint
 
 MAX_DEPTH_M = 4.0
 HOME = MissionItem(
@@ -46,7 +47,7 @@ def good(seq: int = 1) -> MissionItem:
         ({"param1": -1.0}, m.MAV_MISSION_INVALID_PARAM1),
         ({"param1": math.nan}, m.MAV_MISSION_INVALID_PARAM1),
         ({"param1": math.inf}, m.MAV_MISSION_INVALID_PARAM1),
-        ({"param1": m.MAX_HOLD_S + 1.0}, m.MAV_MISSION_INVALID_PARAM1),
+        ({"param1": flown.MAX_HOLD_S + 1.0}, m.MAV_MISSION_INVALID_PARAM1),
         ({"param2": -0.1}, m.MAV_MISSION_INVALID_PARAM2),
         ({"param2": math.nan}, m.MAV_MISSION_INVALID_PARAM2),
         ({"param2": math.inf}, m.MAV_MISSION_INVALID_PARAM2),
@@ -82,7 +83,7 @@ def test_setpoints_skip_home_and_default_the_band() -> None:
     items = (HOME, replace(good(1), param2=0.0), good(2))
     plan = m.setpoints(items)
     assert [(sp.seq, sp.depth_m, sp.band_m) for sp in plan] == [
-        (1, 2.0, m.DEFAULT_BAND_M),
+        (1, 2.0, flown.DEFAULT_BAND_M),
         (2, 2.0, 0.2),
     ]
 

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-from autopilot.core.vehicle.mission import (
+from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_DENIED,
     MAV_MISSION_OPERATION_CANCELLED,
     MAX_ITEMS,
     waypoint,
 )
-from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.ground.missionfile import load_mission
 from tests.conftest import ROOT
 from tests.flight import Station, flight

@@ -15,11 +15,11 @@ from typing import Any
 
 import pytest
 
-from autopilot.core.vehicle import mission as m
-from autopilot.core.vehicle.mission import MissionItem, as_transmitted, mission_id, waypoint
 from autopilot.errors import MissionError
 from autopilot.mavlink import messages
+from autopilot.mavlink import mission_items as m
 from autopilot.mavlink.dialect import delphin as common
+from autopilot.mavlink.mission_items import MissionItem, as_transmitted, mission_id, waypoint
 from autopilot.mavlink.mission_server import Answer, MissionServer, Replaced, VehicleFacts
 from autopilot.mavlink.mission_state import (
     BROADCAST,

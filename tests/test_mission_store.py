@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 
 from autopilot.config import load_config
-from autopilot.core.vehicle.mission import as_transmitted, mission_id, waypoint
 from autopilot.core.vehicle.params import ParamTable
 from autopilot.errors import MissionError
+from autopilot.mavlink.mission_items import as_transmitted, mission_id, waypoint
 from autopilot.mavlink.param_server import ParamStore
 from autopilot.service.stores import MISSION_FILE, MissionStore, SurfaceStore
 from autopilot_tools.ground.missionfile import load_mission

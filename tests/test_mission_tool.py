@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.core.vehicle import mission as m
+from autopilot.mavlink import mission_items as m
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile import load_mission

@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil, mavwp
 
-from autopilot.core.vehicle import mission as m
-from autopilot.core.vehicle.mission import MissionItem, as_transmitted, setpoints
 from autopilot.errors import MissionError
+from autopilot.mavlink import mission_items as m
+from autopilot.mavlink.mission_items import MissionItem, as_transmitted, setpoints
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.ground.missionfile.checks import MissionFileError, without_home
 from autopilot_tools.ground.missionfile.plan import dump_plan, parse_plan, write_plan

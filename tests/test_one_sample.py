@@ -20,7 +20,7 @@ from autopilot.config import VehicleConfig
 from autopilot.core.control.thrusters import ActuatorCommand
 from autopilot.core.vehicle import sample as cs
 from autopilot.core.vehicle.board import BoardSample
-from autopilot.core.vehicle.mission import MissionItem
+from autopilot.mavlink.mission_items import MissionItem
 from autopilot.runlog import Sample, read_run_log
 from autopilot.service.daemon import Autopilot
 from autopilot.service.stores import MissionStore

@@ -12,9 +12,9 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
-from autopilot.core.vehicle.mission import MissionItem, waypoint
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.messages import mission_item_int
+from autopilot.mavlink.mission_items import MissionItem, waypoint
 from tests.flight import Flight, flight
 
 OLD = (waypoint(0, 1.0, 5.0, 0.2), waypoint(1, 1.5, 5.0, 0.2))

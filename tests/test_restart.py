@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED, waypoint
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED, waypoint
 from autopilot_tools.ground.gcs import GroundStation
 from tests.flight import READY_TIMEOUT_S, Flight, flight
 from tests.procs import running_daemon

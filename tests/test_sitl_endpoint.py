@@ -13,9 +13,10 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.core.control.controller import Controller
-from autopilot.core.vehicle.mission import Progress, advance, setpoints, target
+from autopilot.core.vehicle.mission import Progress, advance, target
 from autopilot.core.vehicle.sensing import depth_from_pressure
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import setpoints
 from autopilot_tools.ground.missionfile.yamlfile import load_yaml_mission
 from tests.conftest import ROOT
 from tests.procs import running_sitl

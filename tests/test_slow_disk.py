@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED
 from autopilot_tools.ground.missionfile import load_mission
 from tests.conftest import ROOT
 from tests.flight import flight

@@ -12,14 +12,14 @@ import math
 from typing import Any
 
 from autopilot.core.vehicle.events import Severity
-from autopilot.core.vehicle.mission import (
+from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import (
     MAV_FRAME_MISSION,
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_INVALID_PARAM5_X,
     MAV_MISSION_INVALID_PARAM6_Y,
     MissionItem,
 )
-from autopilot.mavlink.dialect import delphin as mavlink2
 
 STATUSTEXT_LEN = 50
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1

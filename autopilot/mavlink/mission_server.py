@@ -24,7 +24,8 @@ from collections.abc import Callable, Hashable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from autopilot.core.vehicle.mission import (
+from autopilot.mavlink import messages
+from autopilot.mavlink.mission_items import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_DENIED,
     MAV_MISSION_ERROR,
@@ -43,7 +44,6 @@ from autopilot.core.vehicle.mission import (
     is_home,
     mission_id,
 )
-from autopilot.mavlink import messages
 from autopilot.mavlink.mission_state import (
     DEFAULT_TIMEOUT_S,
     ITEM_TIMEOUT_S,

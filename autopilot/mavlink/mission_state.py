@@ -12,7 +12,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from autopilot.core.vehicle.events import Severity
-from autopilot.core.vehicle.mission import (
+from autopilot.mavlink import messages
+from autopilot.mavlink.mission_items import (
     MAV_CMD_NAV_IDENTIFY,
     MAV_CMD_NAV_WAYPOINT,
     MAV_MISSION_DENIED,
@@ -31,7 +32,6 @@ from autopilot.core.vehicle.mission import (
     MAV_MISSION_UNSUPPORTED_FRAME,
     MissionItem,
 )
-from autopilot.mavlink import messages
 
 log = logging.getLogger(__name__)
 

@@ -39,8 +39,8 @@ from autopilot.core.vehicle import assembly
 from autopilot.core.vehicle import sample as cs
 from autopilot.core.vehicle.events import Severity
 from autopilot.core.vehicle.flight import Flight
-from autopilot.core.vehicle.mission import setpoints
 from autopilot.core.vehicle.params import ParamTable
+from autopilot.mavlink.mission_items import setpoints
 from autopilot.mavlink.param_server import ParamStore
 from autopilot.mavlink.signing import SigningStore, keep_saved
 from autopilot.service.announce import Announcer

@@ -22,10 +22,10 @@ from collections import OrderedDict
 from collections.abc import Hashable
 from typing import ClassVar, Protocol
 
-from autopilot.core.vehicle.mission import MissionItem, setpoints
 from autopilot.errors import MissionError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
+from autopilot.mavlink.mission_items import MissionItem, setpoints
 from autopilot.mavlink.mission_server import Answer, MissionServer, MoveTo, Replaced, VehicleFacts
 from autopilot.mavlink.mission_state import BROADCAST, CurrentStatus
 from autopilot.mavlink.peers import Message, Peer

@@ -33,13 +33,13 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from autopilot.atomic import remove_stale_temporaries, write_atomic
-from autopilot.core.vehicle.mission import (
+from autopilot.errors import MissionError
+from autopilot.mavlink.mission_items import (
     MAV_MISSION_ACCEPTED,
     MissionItem,
     check_mission,
     mission_id,
 )
-from autopilot.errors import MissionError
 
 log = logging.getLogger(__name__)
 

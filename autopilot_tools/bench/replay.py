@@ -28,8 +28,8 @@ from autopilot.config.control import SolverSettings, Tuning
 from autopilot.core.control.controller import Controller, ControllerState, StepResult
 from autopilot.core.control.observer import Observer
 from autopilot.core.control.qp import QpProblem
-from autopilot.core.vehicle.mission import MissionItem, waypoint
 from autopilot.errors import SolverError
+from autopilot.mavlink.mission_items import MissionItem, waypoint
 from autopilot.runlog import Sample
 from sitl.closed_loop import closed_loop
 

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from autopilot.core.vehicle.mission import setpoints
+from autopilot.mavlink.mission_items import setpoints
 from autopilot.runlog import Sample
 from autopilot_tools.campaigns.report import PARETO_X, PARETO_Y, Ranking, Setting, pareto_front
 from autopilot_tools.campaigns.runner import fly

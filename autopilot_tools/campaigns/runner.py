@@ -20,10 +20,10 @@ from typing import Any
 
 from autopilot.config.control import Limits, Tuning
 from autopilot.core.control.controller import Controller
-from autopilot.core.vehicle.mission import setpoints
 from autopilot.core.vehicle.params import tuning_label
 from autopilot.core.vehicle.sample import SampleController
 from autopilot.errors import ModelError
+from autopilot.mavlink.mission_items import setpoints
 from autopilot.runlog import Sample
 from autopilot.typedyaml.building import Invalid
 from autopilot_tools.analysis.metrics import run_metrics

@@ -26,8 +26,8 @@ from typing import Any
 from autopilot.config import VehicleConfig, load_config
 from autopilot.config.control import Tuning
 from autopilot.core.control.disturbance import DisturbanceParams
-from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED, MissionItem, check_mission
 from autopilot.errors import ConfigError, MissionError
+from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED, MissionItem, check_mission
 from autopilot.typedyaml import load_yaml_document
 from autopilot.typedyaml.building import Invalid, dump_dataclass
 from autopilot_tools.campaigns.configs import design_config, pid_with, plant_config, tuning_with

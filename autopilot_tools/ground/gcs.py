@@ -18,10 +18,10 @@ from typing import Any
 
 from pymavlink import mavutil
 
-from autopilot.core.vehicle.mission import MissionItem
 from autopilot.errors import AutopilotError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.messages import item_from_message, mission_item_int
+from autopilot.mavlink.mission_items import MissionItem
 from autopilot.mavlink.signing import SigningState, Verdict, clock_timestamp
 
 Message = Any

@@ -26,9 +26,9 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from autopilot.core.vehicle.mission import MAV_MISSION_ACCEPTED, is_home, setpoints
 from autopilot.errors import AutopilotError, MissionError
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED, is_home, setpoints
 from autopilot_tools.ground.gcs import GcsError, GroundStation
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.ground.missionfile.plan import write_plan

@@ -42,8 +42,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from autopilot.core.vehicle.mission import MAX_ITEMS, MissionItem
 from autopilot.errors import ConfigError
+from autopilot.mavlink.mission_items import MAX_ITEMS, MissionItem
 from autopilot.typedyaml import parse_yaml_dataclass
 from autopilot_tools.ground.missionfile.checks import (
     MissionFileError,

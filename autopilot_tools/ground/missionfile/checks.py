@@ -6,12 +6,8 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from autopilot.core.vehicle.mission import (
-    MAX_ITEMS,
-    MissionItem,
-    is_home,
-)
 from autopilot.errors import ConfigError, MissionError
+from autopilot.mavlink.mission_items import MAX_ITEMS, MissionItem, is_home
 from autopilot.typedyaml.reading import read_text
 
 MAX_FILE_BYTES = 4 << 20

@@ -9,7 +9,8 @@ import re
 from pathlib import Path
 from typing import Any
 
-from autopilot.core.vehicle.mission import (
+from autopilot.errors import MissionError
+from autopilot.mavlink.mission_items import (
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
@@ -18,7 +19,6 @@ from autopilot.core.vehicle.mission import (
     MissionItem,
     float32,
 )
-from autopilot.errors import MissionError
 from autopilot_tools.ground.missionfile.checks import (
     MAX_NESTING,
     MissionFileError,

@@ -7,13 +7,8 @@ import math
 import re
 from pathlib import Path
 
-from autopilot.core.vehicle.mission import (
-    MAV_CMD_NAV_WAYPOINT,
-    MAX_ITEMS,
-    MissionItem,
-    float32,
-)
 from autopilot.errors import MissionError
+from autopilot.mavlink.mission_items import MAV_CMD_NAV_WAYPOINT, MAX_ITEMS, MissionItem, float32
 from autopilot_tools.ground.missionfile.checks import (
     MissionFileError,
     a_mission,

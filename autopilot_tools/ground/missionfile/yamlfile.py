@@ -11,17 +11,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from autopilot.core.vehicle import excitation as ex
-from autopilot.core.vehicle.mission import (
-    DEFAULT_BAND_M,
+from autopilot.core.vehicle.mission import DEFAULT_BAND_M, MAX_HOLD_S
+from autopilot.errors import ConfigError, MissionError
+from autopilot.mavlink.mission_items import (
     MAV_CMD_NAV_IDENTIFY,
-    MAX_HOLD_S,
     MAX_ITEMS,
     MissionItem,
     as_transmitted,
     identify,
     waypoint,
 )
-from autopilot.errors import ConfigError, MissionError
 from autopilot.typedyaml import load_yaml_dataclass
 from autopilot.typedyaml.building import Invalid
 from autopilot.typedyaml.reading import ParseLimits
