@@ -12,7 +12,7 @@ from scipy.linalg import expm
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Tuning
-from autopilot.core.control.controller import Controller, ControllerState
+from autopilot.core.control.controller import Controller
 from autopilot.core.control.drag_aware.blocks import (
     ROLLOUT_MAX_WINDOW,
     block_starts,
@@ -21,6 +21,7 @@ from autopilot.core.control.drag_aware.blocks import (
 from autopilot.core.control.drag_aware.kalman import N_ESTIMATE, DragKalman
 from autopilot.core.control.drag_aware.model import RigidBodyModel
 from autopilot.core.control.drag_aware.problem import BlockedProblem
+from autopilot.core.control.formulation import ControllerState
 from autopilot.core.vehicle.params import ParamTable
 from autopilot.errors import ModelError
 from autopilot.mavlink.mission_items import waypoint

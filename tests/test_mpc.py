@@ -11,7 +11,8 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, SolverSettings, Tuning
-from autopilot.core.control.controller import Controller, make_mpc
+from autopilot.core.control.controller import Controller
+from autopilot.core.control.formulation import make_mpc
 from autopilot.core.control.model import design_model
 from autopilot.core.control.mpc import ConstrainedMPC, MpcProblem, prediction_matrices
 from autopilot.core.control.qp_osqp import OsqpSolver

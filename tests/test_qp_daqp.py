@@ -11,7 +11,8 @@ import pytest
 
 from autopilot.config import VehicleConfig, load_config
 from autopilot.config.control import SolverSettings
-from autopilot.core.control.controller import Controller, make_mpc
+from autopilot.core.control.controller import Controller
+from autopilot.core.control.formulation import make_mpc
 from autopilot.core.control.model import design_model
 from autopilot.core.control.mpc import ConstrainedMPC
 from autopilot.core.control.qp import Vector

@@ -34,7 +34,8 @@ from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import SolverSettings, Tuning
-from autopilot.core.control.controller import Controller, make_mpc
+from autopilot.core.control.controller import Controller
+from autopilot.core.control.formulation import make_mpc
 from autopilot.core.control.model import design_model
 from autopilot.core.control.mpc import ConstrainedMPC, MpcProblem, Plan
 from autopilot.core.control.qp import Vector

@@ -25,7 +25,8 @@ from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import SolverSettings, Tuning
-from autopilot.core.control.controller import Controller, ControllerState, StepResult
+from autopilot.core.control.controller import Controller, StepResult
+from autopilot.core.control.formulation import ControllerState
 from autopilot.core.control.observer import Observer
 from autopilot.core.control.qp import QpProblem
 from autopilot.errors import SolverError
