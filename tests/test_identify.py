@@ -26,16 +26,14 @@ from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED
 from autopilot.runlog import Sample, write_run_log
 from autopilot_tools.ground.missionfile import load_mission
-from autopilot_tools.identify import IdentifyError
+from autopilot_tools.identify import FitOptions, IdentifyError
 from autopilot_tools.identify.cli import ballast
-from autopilot_tools.identify.fit import fit
+from autopilot_tools.identify.fit import fit, noise_floor
 from autopilot_tools.identify.fragment import check_fragment, merged_config, yaml_number
 from autopilot_tools.identify.logs import read_csv_run, tlog_frames
 from autopilot_tools.identify.model import initial_parameters, simulate
-from autopilot_tools.identify.options import FitOptions
 from autopilot_tools.identify.results import FitResult
 from autopilot_tools.identify.segments import make_segments
-from autopilot_tools.identify.stats import noise_floor
 from sitl.vehicle import BodyCoefficients, Command, Delphin2
 from tests.conftest import CONFIG_PATH, ROOT
 from tests.flight import flight

@@ -19,10 +19,9 @@ from autopilot.errors import MissionError
 from autopilot.mavlink import messages
 from autopilot.mavlink import mission_items as m
 from autopilot.mavlink.dialect import delphin as common
+from autopilot.mavlink.messages import BROADCAST
 from autopilot.mavlink.mission_items import MissionItem, as_transmitted, mission_id, waypoint
-from autopilot.mavlink.mission_server import Answer, MissionServer, Replaced, VehicleFacts
-from autopilot.mavlink.mission_state import (
-    BROADCAST,
+from autopilot.mavlink.mission_server import (
     DEFAULT_TIMEOUT_S,
     ITEM_TIMEOUT_S,
     MAV_RESULT_ACCEPTED,
@@ -31,7 +30,11 @@ from autopilot.mavlink.mission_state import (
     MAX_RETRIES,
     MISSION_MODE_IN_MISSION,
     NO_MISSION_TOTAL,
+    Answer,
     CurrentStatus,
+    MissionServer,
+    Replaced,
+    VehicleFacts,
 )
 from autopilot.service.stores import MissionStore
 from autopilot_tools.ground.missionfile import load_mission

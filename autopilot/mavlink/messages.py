@@ -1,4 +1,5 @@
-"""Pure builders and parsers of the mission-protocol messages (pymavlink message objects).
+"""Pure builders and parsers of the mission-protocol messages (pymavlink message objects), and how
+the sans-IO servers address what they send.
 
 The messages are the project dialect's (:mod:`autopilot.mavlink.dialect`), whose MISSION_ACK and
 MISSION_COUNT carry the current spec's ``opaque_id`` and whose MISSION_CURRENT carries
@@ -8,7 +9,9 @@ mavgen like every other field; pymavlink 2.4.50's common.xml lacks them).
 
 from __future__ import annotations
 
+import logging
 import math
+from collections.abc import Hashable
 from typing import Any
 
 from autopilot.core.vehicle.events import Severity
@@ -16,10 +19,14 @@ from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.mission_items import (
     MAV_FRAME_MISSION,
     MAV_MISSION_ACCEPTED,
+    MAV_MISSION_DENIED,
     MAV_MISSION_INVALID_PARAM5_X,
     MAV_MISSION_INVALID_PARAM6_Y,
+    MAV_MISSION_TYPE_MISSION,
     MissionItem,
 )
+
+log = logging.getLogger(__name__)
 
 STATUSTEXT_LEN = 50
 INT32_MIN, INT32_MAX = -(2**31), 2**31 - 1
@@ -157,3 +164,57 @@ def item_from_message(msg: Any) -> tuple[MissionItem | None, int]:
         mission_type=msg.mission_type,
     )
     return item, MAV_MISSION_ACCEPTED
+
+
+# --- addressing ---------------------------------------------------------------------------
+
+
+class _Broadcast:
+    def __repr__(self) -> str:
+        return "BROADCAST"
+
+
+BROADCAST: Hashable = _Broadcast()
+"""The peer of a message for every ground-station link."""
+
+Outgoing = tuple[Any, Hashable]
+"""(pymavlink message, peer): the daemon packs the message with its own MAVLink instance."""
+Key = tuple[Hashable, int, int]
+"""A conversation partner: (daemon's peer, sender sysid, sender compid)."""
+
+
+def ack_to(key: Key, result: int, plan: int, opaque_id: int = 0) -> Outgoing:
+    """MISSION_ACK to a conversation partner."""
+    return mission_ack(key[1], key[2], result, plan, opaque_id), key[0]
+
+
+def request_to(key: Key, seq: int) -> Outgoing:
+    """MISSION_REQUEST_INT for item ``seq`` of an upload."""
+    return mission_request_int(key[1], key[2], seq, MAV_MISSION_TYPE_MISSION), key[0]
+
+
+class Teller:
+    """The server's STATUSTEXTs (MAVLink 2 chunks when longer than one message carries) and the
+    refusals that go with one."""
+
+    def __init__(self) -> None:
+        self._statustext_id = 0
+
+    def tell(self, text: str, peer: Hashable = BROADCAST) -> list[Outgoing]:
+        self._statustext_id = self._statustext_id % 255 + 1
+        chunks = statustext_chunks(Severity.WARNING, text, self._statustext_id)
+        return [(chunk, peer) for chunk in chunks]
+
+    def deny(self, key: Key, plan: int, reason: str) -> list[Outgoing]:
+        log.info("mission change by %s denied: %s", key, reason)
+        return [
+            ack_to(key, MAV_MISSION_DENIED, plan),
+            *self.tell(f"Mission denied: {reason}", key[0]),
+        ]
+
+    def reject(self, key: Key, result: int, reason: str) -> list[Outgoing]:
+        log.info("upload by %s rejected (MAV_MISSION_RESULT %d): %s", key, result, reason)
+        return [
+            ack_to(key, result, MAV_MISSION_TYPE_MISSION),
+            *self.tell(f"Mission rejected: {reason}", key[0]),
+        ]

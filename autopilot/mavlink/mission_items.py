@@ -277,3 +277,29 @@ def _setpoint(item: MissionItem) -> Setpoint:
             item.seq, -item.z, item.param1, item.param2, item.param3, item.param4
         )
     return plan.waypoint_setpoint(item.seq, -item.z, item.param1, item.param2)
+
+
+def reason_text(
+    result: int, seq: int, item: MissionItem | None = None, max_depth_m: float = math.nan
+) -> str:
+    """A short operator-facing reason (one STATUSTEXT carries 50 characters; longer ones go in
+    chunks, which not every ground station joins)."""
+    if item is not None:
+        detail = {
+            MAV_MISSION_UNSUPPORTED: f"command {item.command} (only {MAV_CMD_NAV_WAYPOINT}, "
+            f"{MAV_CMD_NAV_IDENTIFY})",
+            MAV_MISSION_UNSUPPORTED_FRAME: f"frame {item.frame} (3 or 6)",
+            MAV_MISSION_INVALID_PARAM1: f"hold {item.param1:g} s",
+            MAV_MISSION_INVALID_PARAM2: f"band {item.param2:g} m",
+            MAV_MISSION_INVALID_PARAM3: "param3 infinite",
+            MAV_MISSION_INVALID_PARAM4: "param4 infinite",
+            MAV_MISSION_INVALID_PARAM7: f"depth {-item.z:g} m not 0..{max_depth_m:g}",
+        }.get(result)
+        if detail is not None:
+            return f"item {seq}: {detail}"
+    detail = {
+        MAV_MISSION_INVALID_PARAM5_X: "x not finite",
+        MAV_MISSION_INVALID_PARAM6_Y: "y not finite",
+        MAV_MISSION_INVALID_SEQUENCE: "out of sequence",
+    }.get(result, f"result {result}")
+    return f"item {seq}: {detail}"

@@ -12,8 +12,7 @@ stored: :attr:`MissionServer.storing` hands it to the part, which writes it off 
 and calls :meth:`MissionServer.stored`; meanwhile every other change is denied.
 
 What the spec (mavlink.io "Mission Protocol", common.xml) fixes and what is decided here where
-it is silent, one row each: docs/missions.md, "The mission protocol on the vehicle". Timeouts,
-state between messages, downloads and reasons: :mod:`autopilot.mavlink.mission_state`.
+it is silent, one row each: docs/missions.md, "The mission protocol on the vehicle".
 """
 
 from __future__ import annotations
@@ -25,6 +24,8 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from autopilot.mavlink import messages
+from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.messages import Key, Outgoing, Teller, ack_to, request_to
 from autopilot.mavlink.mission_items import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_DENIED,
@@ -33,7 +34,9 @@ from autopilot.mavlink.mission_items import (
     MAV_MISSION_NO_SPACE,
     MAV_MISSION_OPERATION_CANCELLED,
     MAV_MISSION_TYPE_ALL,
+    MAV_MISSION_TYPE_FENCE,
     MAV_MISSION_TYPE_MISSION,
+    MAV_MISSION_TYPE_RALLY,
     MAV_MISSION_UNSUPPORTED,
     MAX_ITEMS,
     MISSION_STATE_NO_MISSION,
@@ -43,30 +46,124 @@ from autopilot.mavlink.mission_items import (
     deepest_m,
     is_home,
     mission_id,
-)
-from autopilot.mavlink.mission_state import (
-    DEFAULT_TIMEOUT_S,
-    ITEM_TIMEOUT_S,
-    MAV_RESULT_ACCEPTED,
-    MAV_RESULT_DENIED,
-    MAV_RESULT_FAILED,
-    MAX_RETRIES,
-    NO_MISSION_TOTAL,
-    OTHER_PLAN_TYPES,
-    CurrentStatus,
-    Downloads,
-    Finished,
-    Key,
-    Outgoing,
-    Storing,
-    Teller,
-    Upload,
-    ack_to,
     reason_text,
-    request_to,
 )
 
 log = logging.getLogger(__name__)
+
+ITEM_TIMEOUT_S = 0.25
+"""The spec's timeout for a mission item request."""
+DEFAULT_TIMEOUT_S = 1.5
+"""The spec's default timeout."""
+MAX_RETRIES = 5
+"""The spec's maximum number of retries."""
+NO_MISSION_TOTAL = 65535
+"""MISSION_CURRENT.total when there is no mission (UINT16_MAX)."""
+
+
+MAV_RESULT_ACCEPTED: int = mavlink2.MAV_RESULT_ACCEPTED
+MAV_RESULT_DENIED: int = mavlink2.MAV_RESULT_DENIED
+MAV_RESULT_FAILED: int = mavlink2.MAV_RESULT_FAILED
+
+MISSION_MODE_UNKNOWN = 0
+MISSION_MODE_IN_MISSION = 1
+MISSION_MODE_SUSPENDED = 2
+
+OTHER_PLAN_TYPES = (MAV_MISSION_TYPE_FENCE, MAV_MISSION_TYPE_RALLY)
+
+
+@dataclass(frozen=True)
+class CurrentStatus:
+    """The sequencer's state for MISSION_CURRENT, supplied by the daemon."""
+
+    seq: int
+    mission_state: int
+    mission_mode: int = MISSION_MODE_UNKNOWN
+
+
+@dataclass
+class Upload:
+    key: Key
+    count: int
+    deadline_s: float
+    progress_s: float
+    """When the last expected item came (or the upload started): what the timeouts run from."""
+    items: list[MissionItem] = field(default_factory=list)
+    retries: int = 0
+
+    def stalled(self, now_s: float) -> bool:
+        """No expected item for the spec's item timeout: the uploader is late."""
+        return now_s - self.progress_s >= ITEM_TIMEOUT_S
+
+
+@dataclass
+class Download:
+    items: tuple[MissionItem, ...]
+    last_s: float
+
+
+@dataclass(frozen=True)
+class Storing:
+    """An accepted mission waiting to be written; ``items`` empty for a clear."""
+
+    key: Key
+    items: tuple[MissionItem, ...]
+    last_seq: int
+    plan: int
+
+
+@dataclass(frozen=True)
+class Finished:
+    key: Key
+    last_seq: int
+    ack: Any
+    at_s: float
+
+
+class Downloads:
+    """Each downloading peer's snapshot of the mission, kept until its ACK or the spec's 1.5 s
+    without a request, so that an upload by someone else mid-download cannot mix two missions."""
+
+    def __init__(self) -> None:
+        self._by_key: dict[Key, Download] = {}
+
+    def expire(self, now_s: float) -> None:
+        for key in [k for k, d in self._by_key.items() if now_s - d.last_s > DEFAULT_TIMEOUT_S]:
+            log.debug("download by %s timed out", key)
+            del self._by_key[key]
+
+    def forget(self, key: Key) -> None:
+        self._by_key.pop(key, None)
+
+    def request_list(
+        self, msg: Any, key: Key, now_s: float, items: tuple[MissionItem, ...], plan_id: int
+    ) -> list[Outgoing]:
+        """MISSION_REQUEST_LIST: MISSION_COUNT, and a snapshot for the requests to follow."""
+        plan = msg.mission_type
+        if plan in OTHER_PLAN_TYPES:
+            return [(messages.mission_count(key[1], key[2], 0, plan, 0), key[0])]
+        if plan != MAV_MISSION_TYPE_MISSION:
+            return [ack_to(key, MAV_MISSION_UNSUPPORTED, plan)]
+        self._by_key[key] = Download(items, now_s)
+        count = messages.mission_count(key[1], key[2], len(items), plan, plan_id)
+        return [(count, key[0])]
+
+    def request(
+        self, msg: Any, key: Key, now_s: float, items: tuple[MissionItem, ...]
+    ) -> list[Outgoing]:
+        """MISSION_REQUEST(_INT): the item from the peer's snapshot (else the stored mission)."""
+        plan = msg.mission_type
+        if plan in OTHER_PLAN_TYPES:
+            return [ack_to(key, MAV_MISSION_INVALID_SEQUENCE, plan)]
+        if plan != MAV_MISSION_TYPE_MISSION:
+            return [ack_to(key, MAV_MISSION_UNSUPPORTED, plan)]
+        download = self._by_key.get(key)
+        if download is not None:
+            download.last_s = now_s
+            items = download.items
+        if msg.seq >= len(items):
+            return [ack_to(key, MAV_MISSION_INVALID_SEQUENCE, plan)]
+        return [(messages.mission_item_int(key[1], key[2], items[msg.seq]), key[0])]
 
 
 @dataclass(frozen=True)

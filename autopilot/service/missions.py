@@ -25,9 +25,16 @@ from typing import ClassVar, Protocol
 from autopilot.errors import MissionError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
+from autopilot.mavlink.messages import BROADCAST
 from autopilot.mavlink.mission_items import MissionItem, setpoints
-from autopilot.mavlink.mission_server import Answer, MissionServer, MoveTo, Replaced, VehicleFacts
-from autopilot.mavlink.mission_state import BROADCAST, CurrentStatus
+from autopilot.mavlink.mission_server import (
+    Answer,
+    CurrentStatus,
+    MissionServer,
+    MoveTo,
+    Replaced,
+    VehicleFacts,
+)
 from autopilot.mavlink.peers import Message, Peer
 from autopilot.service.ground import GroundStations
 from autopilot.service.parts import Part, Reply, Task

@@ -1,4 +1,5 @@
-"""The summary's figures: the Pareto plot, each comparison row's traces, before/after overlays.
+"""A campaign's report on disk: ``summary.md`` (its text from :mod:`.report`) and the figures, the
+Pareto plot, each comparison row's traces and the before/after overlays (:func:`write_report`).
 
 Drawn with matplotlib's Agg canvas directly (no pyplot, no display), like
 :mod:`autopilot_tools.analysis.plot`.
@@ -16,12 +17,23 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from autopilot.atomic import write_atomic
 from autopilot.mavlink.mission_items import setpoints
 from autopilot.runlog import Sample
-from autopilot_tools.campaigns.report import PARETO_X, PARETO_Y, Ranking, Setting, pareto_front
+from autopilot_tools.campaigns.report import (
+    PARETO_X,
+    PARETO_Y,
+    Ranking,
+    Setting,
+    pareto_front,
+    ranking,
+    settings,
+    summary_text,
+)
+from autopilot_tools.campaigns.results import CampaignRun
 from autopilot_tools.campaigns.runner import fly
 from autopilot_tools.campaigns.schema import CompareRow, Overlay
-from autopilot_tools.campaigns.spec import RunSpec
+from autopilot_tools.campaigns.spec import Campaign, RunSpec
 
 FIGURE_DPI = 120
 
@@ -169,3 +181,19 @@ def overlay_figure(
         ax.grid(True, color="0.9")
     fig.suptitle(f"{overlay.scenario}: before (dashed) and after (solid), first seed")
     fig.savefig(path, format="png")
+
+
+def write_report(campaign: Campaign, result: CampaignRun, out_dir: Path, machine: str) -> str:
+    """Write summary.md, pareto.png and the trace figures; returns the summary text."""
+    all_settings = settings(campaign, result.rows)
+    text, picks = summary_text(campaign, result, all_settings, machine)
+    write_atomic(out_dir / "summary.md", text.encode("utf-8"))
+    pareto_figure(all_settings, ranking(campaign), picks, out_dir / "pareto.png")
+    drawn = campaign.spec.report.trace_rows
+    by_label = {row.label: (row, pick) for row, pick in picks}
+    traced = [by_label[label] for label in drawn] if drawn else list(picks)
+    for scenario in campaign.spec.report.traces:
+        traces_figure(traced, scenario, out_dir / f"traces_{scenario}.png")
+    for overlay in campaign.spec.report.overlays:
+        overlay_figure(overlay, picks, out_dir / f"overlay_{overlay.name}.png")
+    return text

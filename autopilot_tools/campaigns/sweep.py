@@ -323,7 +323,7 @@ def sweep(args: argparse.Namespace) -> int:
         return _fail(exc)
     finally:
         signal.signal(signal.SIGTERM, previous)
-    from autopilot_tools.campaigns.publish import write_report  # noqa: PLC0415 - matplotlib is the plot extra
+    from autopilot_tools.campaigns.figures import write_report  # noqa: PLC0415 - matplotlib is the plot extra
 
     text = write_report(campaign, result, out, machine())
     print(text, end="")

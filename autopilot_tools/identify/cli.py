@@ -21,9 +21,8 @@ from pathlib import Path
 from autopilot.config import VehicleConfig, load_config
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.resources import DEFAULT_CONFIG
-from autopilot_tools.identify import IdentifyError
+from autopilot_tools.identify import FitOptions, IdentifyError
 from autopilot_tools.identify.logs import Run, read_runs
-from autopilot_tools.identify.options import FitOptions
 from sitl.args import positive_float
 
 EXIT_OK = 0

@@ -27,7 +27,7 @@ from scipy import sparse
 from scipy.optimize import least_squares
 
 from autopilot.config import VehicleConfig
-from autopilot_tools.identify import IdentifyError
+from autopilot_tools.identify import FitOptions, IdentifyError
 from autopilot_tools.identify.logs import Run
 from autopilot_tools.identify.model import (
     PARAMETERS,
@@ -39,12 +39,32 @@ from autopilot_tools.identify.model import (
     physical_jacobian,
     simulate,
 )
-from autopilot_tools.identify.options import FitOptions
 from autopilot_tools.identify.results import ChannelFit, Estimate, FitResult
 from autopilot_tools.identify.segments import initial_states, make_segments
-from autopilot_tools.identify.stats import correlation_widening, noise_floor
 
 Array = npt.NDArray[np.float64]
+
+MAX_LAG1 = 0.95
+"""Residuals correlated beyond this say the model does not fit; the widening stops growing."""
+
+
+def correlation_widening(lag1: float) -> float:
+    """√((1 + ρ)/(1 − ρ)): how much wider an interval must be when the residuals are AR(1) with
+    lag-one correlation ρ > 0 (an effective sample size of n(1 − ρ)/(1 + ρ)). White residuals,
+    as an exact model with white sensor noise gives, leave the intervals as they are."""
+    rho = min(max(lag1, 0.0), MAX_LAG1) if math.isfinite(lag1) else 0.0
+    return math.sqrt((1.0 + rho) / (1.0 - rho))
+
+
+def noise_floor(values: Array) -> float:
+    """The white-noise level of a smooth signal from its second differences (robust: MAD)."""
+    finite = values[np.isfinite(values)]
+    if len(finite) < 5:
+        return math.nan
+    second = np.diff(finite, 2)
+    mad = float(np.median(np.abs(second - np.median(second))))
+    return 1.482602218505602 * mad / math.sqrt(6.0)
+
 
 CHANNELS = ("depth_m", "pitch_rad", "pitch_rate_rad_s")
 FD_STEP = 1e-6

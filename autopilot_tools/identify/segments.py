@@ -11,14 +11,13 @@ import numpy as np
 import numpy.typing as npt
 
 from autopilot.config import VehicleConfig
-from autopilot_tools.identify import IdentifyError
+from autopilot_tools.identify import FitOptions, IdentifyError
 from autopilot_tools.identify.logs import Run
 from autopilot_tools.identify.model import (
     Segments,
     coarsen,
     substep_thrust,
 )
-from autopilot_tools.identify.options import FitOptions
 
 Array = npt.NDArray[np.float64]
 DT_TOL = 0.05
