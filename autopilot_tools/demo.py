@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import signal
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -30,7 +29,7 @@ from autopilot.runlog import read_run_log
 from autopilot_tools.analysis.summary import format_summary, summarise
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile import load_mission
-from autopilot_tools.processes import start_daemon, start_sitl, stop
+from autopilot_tools.processes import Process, start_daemon, start_sitl, stop
 
 DEFAULT_MISSION = config_dir() / "missions" / "tank_test.yaml"
 START_TIMEOUT_S = 60.0
@@ -86,10 +85,10 @@ class Processes:
     def __init__(self, config: Path, out: Path) -> None:
         self.config = config
         self.out = out
-        self.children: list[tuple[str, subprocess.Popen[str]]] = []
+        self.children: list[tuple[str, Process]] = []
 
     def start_sitl(self) -> int:
-        proc, port = start_sitl("--lockstep", config=self.config, log=self.out / "sitl.log")
+        proc, port = start_sitl(config=self.config, log=self.out / "sitl.log")
         self.children.append(("SITL", proc))
         return port
 

@@ -14,8 +14,8 @@ from typing import Any
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.runlog import Sample, read_run_log
 from autopilot_tools.ground.gcs import GroundStation
+from autopilot_tools.processes import Process, running_daemon, running_sitl, stop_cleanly
 from tests.conftest import CONFIG_PATH
-from tests.procs import Process, running_daemon, running_sitl, stop_cleanly
 
 READY_TIMEOUT_S = 30.0
 

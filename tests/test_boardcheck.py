@@ -21,8 +21,8 @@ from autopilot_tools.boardcheck.rules import (
     Recording,
     check,
 )
+from autopilot_tools.processes import Process, running_sitl, sitl_args
 from tests.conftest import ROOT
-from tests.procs import Process, running_sitl, sitl_args
 from tests.test_serial import BAUD, SITL_READY, Cable
 
 PHASES = ("--idle-s", "0.5", "--commanded-s", "2.0", "--silent-s", "2.0")

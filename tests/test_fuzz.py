@@ -40,10 +40,10 @@ from autopilot.mavlink.peers import LinkStats, Peer
 from autopilot.mavlink.udp import MAX_DATAGRAM_BYTES
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile import load_mission
+from autopilot_tools.processes import Process, running_daemon, running_sitl
 from tests import mavfuzz
 from tests.conftest import ROOT
 from tests.flight import READY_TIMEOUT_S, Flight
-from tests.procs import Process, running_daemon, running_sitl
 
 SCALE = float(os.environ.get("FUZZ_SCALE", "1"))
 """Multiplies every strategy's example count: FUZZ_SCALE=20 for a long campaign."""

@@ -14,9 +14,9 @@ import numpy as np
 
 from autopilot.runlog import read_run_log
 from autopilot_tools.ground.missionfile.wpl import load_waypoints
+from autopilot_tools.processes import running_daemon, running_sitl, stop_cleanly
 from tests.conftest import ROOT
 from tests.mavproxy import MAVProxy
-from tests.procs import running_daemon, running_sitl, stop_cleanly
 
 WAYPOINTS = ROOT / "configs" / "missions" / "tank_test.waypoints"
 BOUND_TOL_N = 1e-9

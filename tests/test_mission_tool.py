@@ -15,9 +15,9 @@ from autopilot.mavlink import mission_items as m
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile import load_mission
+from autopilot_tools.processes import running_daemon, running_sitl, stop_cleanly
 from tests.conftest import ROOT
 from tests.flight import flight
-from tests.procs import running_daemon, running_sitl, stop_cleanly
 from tests.test_mavproxy import free_udp_port
 
 MISSIONS = ROOT / "configs" / "missions"

@@ -30,9 +30,9 @@ from autopilot.core.vehicle.params import INT, TUNING_PARAM, ParamDef, ParamTabl
 from autopilot.errors import ConfigError
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile.yamlfile import load_yaml_mission
+from autopilot_tools.processes import running_daemon, stop_cleanly
 from sitl.closed_loop import closed_loop
 from tests.conftest import CONFIG_PATH, ROOT
-from tests.procs import running_daemon, stop_cleanly
 
 GOOD = CONFIG_PATH.read_text()
 BASE = yaml.safe_load(GOOD)

@@ -14,8 +14,8 @@ import pytest
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED, waypoint
 from autopilot_tools.ground.gcs import GroundStation
+from autopilot_tools.processes import running_daemon
 from tests.flight import READY_TIMEOUT_S, Flight, flight
-from tests.procs import running_daemon
 
 DEPTH_M = 2.0
 DEPTH_TOL_M = 0.05

@@ -23,8 +23,8 @@ from autopilot.errors import LinkError
 from autopilot.linkurl import parse_url
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.ground.gcs import GroundStation
+from autopilot_tools.processes import Process, running_daemon, sitl_args
 from tests.flight import READY_TIMEOUT_S, Flight
-from tests.procs import Process, running_daemon, sitl_args
 
 BAUD = 115200
 SAMPLE_S = 0.1

@@ -13,8 +13,8 @@ from pathlib import Path
 
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.ground.gcs import GroundStation
+from autopilot_tools.processes import Process, daemon_args, running_sitl, stop_cleanly
 from tests.flight import Flight, flight
-from tests.procs import Process, daemon_args, running_sitl, stop_cleanly
 
 WATCHDOG_USEC = 2_000_000
 """2 s, as the shipped unit: the daemon pings every 1 s (half of it)."""

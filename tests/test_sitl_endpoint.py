@@ -18,8 +18,8 @@ from autopilot.core.vehicle.sensing import depth_from_pressure
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.mission_items import setpoints
 from autopilot_tools.ground.missionfile.yamlfile import load_yaml_mission
+from autopilot_tools.processes import running_sitl
 from tests.conftest import ROOT
-from tests.procs import running_sitl
 
 RPM_TOL = 40.0
 """Sensor noise (5 rpm) plus the rounding of ESC_STATUS to whole rpm, with margin."""

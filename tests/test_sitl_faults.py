@@ -11,8 +11,8 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot_tools.processes import running_sitl
 from sitl.faults import Fault, FaultSet, parse_fault, parse_sensor_fault
-from tests.procs import running_sitl
 from tests.test_sitl_endpoint import Client, samples
 
 FAULT_AT_S = 2.0

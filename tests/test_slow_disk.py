@@ -19,9 +19,9 @@ import pytest
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED
 from autopilot_tools.ground.missionfile import load_mission
+from autopilot_tools.processes import stop_cleanly
 from tests.conftest import ROOT
 from tests.flight import flight
-from tests.procs import stop_cleanly
 
 SLOW_FSYNC_S = 1.5
 """The issue's slow disk: 1.5 s per fsync."""

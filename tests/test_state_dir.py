@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
+from autopilot_tools.processes import child_env
 from tests.conftest import ROOT
-from tests.procs import _env
 
 START_TIMEOUT_S = 60.0
 WARNING = "cannot be written"
@@ -31,7 +31,7 @@ def _autopilot(state_dir: Path, tmp_path: Path) -> list[str]:
 
 def _run(args: list[str]) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        args, capture_output=True, text=True, timeout=START_TIMEOUT_S, cwd=ROOT, env=_env(),
+        args, capture_output=True, text=True, timeout=START_TIMEOUT_S, cwd=ROOT, env=child_env(),
         check=False,
     )  # fmt: skip
 
@@ -93,7 +93,12 @@ def test_a_read_only_state_dir_is_reported_and_the_service_runs(tmp_path: Path) 
     prepare = f"mkdir {state_dir} && echo '{{' > {state_dir}/.mission.json.abc.tmp"
     command = _in_read_only_mount(mount, _autopilot(state_dir, tmp_path), prepare)
     proc = subprocess.Popen(
-        command, stderr=subprocess.PIPE, text=True, cwd=ROOT, env=_env(), start_new_session=True
+        command,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
+        env=child_env(),
+        start_new_session=True,
     )
     try:
         assert proc.stderr is not None

@@ -37,7 +37,7 @@ def lockstep_mission(runs: int = 3) -> dict[str, object]:
     rates, walls, simulated = [], [], []
     for _ in range(runs):
         with tempfile.TemporaryDirectory() as tmp:
-            sitl, port = start_sitl("--lockstep")
+            sitl, port = start_sitl()
             gcs = GroundStation()
             daemon = start_daemon(port, gcs.port, Path(tmp))
             try:
@@ -96,7 +96,7 @@ def footprint(window_s: float = 30.0) -> dict[str, object]:
         notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
         notify.bind(str(work / "notify.sock"))
         notify.settimeout(30.0)
-        sitl, port = start_sitl("--realtime")
+        sitl, port = start_sitl(lockstep=False)
         gcs = GroundStation()
         launched = time.perf_counter()
         daemon = start_daemon(
@@ -160,7 +160,7 @@ def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, obje
 
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        sitl, port = start_sitl("--realtime", log=work / "sitl.log")
+        sitl, port = start_sitl(lockstep=False, log=work / "sitl.log")
         gcs = GroundStation()
         daemon = start_daemon(port, gcs.port, work, log=work / "daemon.log")
         hog = subprocess.Popen([sys.executable, "-c", HOG])

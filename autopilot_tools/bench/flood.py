@@ -157,7 +157,7 @@ def run_scenario(name: str, rate: float, seconds: float, workdir: Path) -> Figur
     kind, sources, share = SCENARIOS[name]
     workdir.mkdir(parents=True, exist_ok=True)
     python = sys.executable
-    sitl, port = start_sitl("--realtime", log=workdir / "sitl.log")
+    sitl, port = start_sitl(lockstep=False, log=workdir / "sitl.log")
     gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     gcs.bind(("127.0.0.1", 0))
     gcs.settimeout(SETTLE_TIMEOUT_S)
