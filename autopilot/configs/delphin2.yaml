@@ -55,7 +55,7 @@ controller:
       r_w: 8.0               # Table 2 (the caption of Fig. 6 says 12.0; Table 2 is used)
       r_o: 50.0
       output_weights: [1.0, 1.0]
-    drag_aware:              # beyond the paper: docs/model.md (B1)-(B9), issue 12
+    drag_aware:              # beyond the paper: docs/model.md (B1)-(B9)
       formulation: drag_aware
       np: 140                # 14 s: sees the whole braking of a 2 m descent
       nc: 13                 # move blocks spanning Np, from 1 sample, growing geometrically

@@ -233,7 +233,7 @@ class MissionServer:
     def deepest_in_play_m(self) -> float:
         """The deepest set-point of the stored mission, of one accepted and being written, and
         of the items an upload has received so far: what a lower FS_MAX_DEPTH must not cut
-        under (issue 13.2; home items carry no depth; an identification item's band counts)."""
+        under (home items carry no depth; an identification item's band counts)."""
         groups: list[Iterable[MissionItem]] = [self._items]
         if self.storing is not None:
             groups.append(self.storing.items)

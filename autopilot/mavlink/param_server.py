@@ -145,7 +145,7 @@ class ParamServer:
     def strictest(self, name: str) -> tuple[float, float]:
         """``name``'s value in force and its value once the batch in flight and every pending
         assignment are applied: a check of something else (a mission against FS_MAX_DEPTH)
-        must hold against both, or a change already echoed could undo it (issue 13.2)."""
+        must hold against both, or a change already echoed could undo it."""
         return self.values[name], self._latest[name]
 
     # ---- answers -----------------------------------------------------------------------

@@ -23,7 +23,7 @@ scenarios:
   tank_heavier:                # 1 N heavier at 50 s: B - W = 3 N, hover at 1.41/1.59 N
     mission: ../missions/tank_test.yaml
     buoyancy_steps: [{time_s: 50.0, change_n: -1.0}]
-  # The vehicle is not what the controller believes (issue 12's goal: drag +-30 %, mass +-10 %).
+  # The vehicle is not what the controller believes (drag +-30 %, mass +-10 %).
   # The two corners a search is judged on: braking weakest, and drag strongest with the mass.
   heavy_low_drag:
     mission: ../missions/tank_test.yaml
@@ -223,7 +223,7 @@ report:
       judged_on: [tank]
     - {label: "PID fastest, 5 seeds", study: pid_fastest}
     - {label: "PID within limits, 5 seeds", study: pid_within_limits}
-    # Beyond the paper. The search's pick: fastest settling within issue 12's goals, judged on
+    # Beyond the paper. The search's pick: fastest settling within the drag-aware goals (docs/campaigns.md), judged on
     # the nominal test and both mismatch corners at their worst, with some margin for five
     # seeds (overshoot 0.14 m for the goal's 0.15 at the corners, recovery 6.5 s for its 7 s);
     # it is the shipped drag_aware tuning (configs/delphin2.yaml, rounded to 3 digits).

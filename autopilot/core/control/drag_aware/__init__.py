@@ -5,7 +5,7 @@ x = [z, w, θ, q] (m, m/s, rad, rad/s), inputs u = [T_vf, T_vr] (N), outputs y =
 
 The paper's formulation (section 3) misjudges this vehicle's braking (its velocity-form model
 folds the quadratic heave drag into a constant offset), freezes its plan after N_c samples, and
-lets the depth noise drive plans onto the thrust floor, which biases the hold (issue 12). This
+lets the depth noise drive plans onto the thrust floor, which biases the hold. This
 one, derived in docs/model.md:
 
 * (B1) thrust levels U_b held over blocks that grow geometrically from one sample and span N_p;
