@@ -79,13 +79,9 @@ class Board:
         if kind == "SCALED_PRESSURE2":
             self.peer = peer
             sample = readings.pressure(int(msg.time_boot_ms), float(msg.press_abs))
-            if readings.restarted is not None:
-                restart, readings.restarted = readings.restarted, None
-                log.warning(
-                    "board time went back from %d to %d ms: board restarted",
-                    restart.from_ms,
-                    restart.to_ms,
-                )
+            if readings.notes:
+                self.vehicle.note(tuple(readings.notes))
+                readings.notes.clear()
             if sample is not None:
                 self.send_command(sample.t_ms, self.vehicle.sample(sample))
         elif kind == "ATTITUDE":

@@ -107,6 +107,10 @@ class Vehicle:
         self.controlled()
         return effects.command
 
+    def note(self, events: tuple[Event, ...]) -> None:
+        """What the board link found (its rate, its clock's discontinuities), to announce."""
+        self._announce(events)
+
     def ground_station(self, quiet_s: float | None) -> None:
         self._state, events = watch.ground_station(self._context, self._state, quiet_s)
         self._announce(events)

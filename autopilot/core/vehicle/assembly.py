@@ -90,4 +90,5 @@ def assemble(
         plausible_depth_m=config.vehicle.depth_rating_m,
         label=label,
         geometry=ex.Geometry.of(config.vehicle),
+        sample_time_s=config.controller.sample_time_s,
     )

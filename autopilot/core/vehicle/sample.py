@@ -47,7 +47,7 @@ from autopilot.core.control.thrusters import STOP, ActuatorCommand, ThrustMap
 from autopilot.core.vehicle import excitation as ex
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import surface as sf
-from autopilot.core.vehicle.board import BoardSample
+from autopilot.core.vehicle.board import BoardSample, slow_board
 from autopilot.core.vehicle.events import Event, Ready
 from autopilot.core.vehicle.failsafe import DisturbanceWatch, Fault, action_for, sensor_problem
 from autopilot.core.vehicle.flight import Flight
@@ -93,6 +93,8 @@ class Context:
     """Names the controller in the run log's ``tuning`` column."""
     geometry: ex.Geometry
     """How the identification steps split onto the thrusters (the lever arms of Table 1)."""
+    sample_time_s: float
+    """h: the controller's sample time, which the board must keep up with."""
 
 
 @dataclass(frozen=True)
@@ -198,7 +200,7 @@ def measure(
         )
     problem = sensor_problem(
         depth, bs.pitch_rad, abs(age_s), fs.sensor_timeout_s, ctx.plausible_depth_m
-    )
+    ) or slow_board(bs, ctx.sample_time_s)
     if problem is None and fs.stuck_timeout_s > 0.0:
         problem = pressure_repeats.stuck("pressure", bs.t_ms, fs.stuck_timeout_s) or (
             attitude_repeats.stuck("attitude", bs.t_ms, fs.stuck_timeout_s)
@@ -229,7 +231,7 @@ def log_row(
         du = NO_THRUST
     plan = result.plan if result is not None else None
     return Sample(
-        t_s=bs.t_ms / 1000.0,
+        t_s=bs.time_s,
         depth_m=depth_m,
         pitch_rad=bs.pitch_rad,
         pitch_rate_rad_s=bs.pitch_rate_rad_s,
@@ -394,7 +396,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
     y = np.array((m.depth_m, bs.pitch_rad))
     if st.stale:
         ctrl = controller.start(y, np.array(st.u_n))
-    flown = _fly(ctx, st, flight, ctrl, y, bs.t_ms / 1000.0)
+    flown = _fly(ctx, st, flight, ctrl, y, bs.time_s)
     events += flown.events
     command = controller.thrust_map.actuate(flown.u_n)
     # No plan: the identification's step (whose change is logged as applied), or no set-point.

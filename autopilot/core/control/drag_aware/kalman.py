@@ -57,11 +57,11 @@ class DragKalman:
     extended Kalman filter of (z, w, d_F, δ_c, μ) with the measured depth: the true drag
     coefficient is C_Dw(1 + δ_c) and the true mass m_z(1 + μ), so an error in either is learned
     as what it is, a force that grows with w² or with the acceleration, instead of a constant
-    force that the prediction would carry into the braking (the paper formulation's first error). δ_c and μ
-    are first-order Gauss–Markov processes of correlation time :data:`PARAMETER_MEMORY_S`, whose
-    stationary spread is the configured uncertainty: at hover they are unobservable and keep
-    what was learned while moving. Pitch (θ, q, d_M), whose drag is small, runs on the
-    steady-state gain of its hover model.
+    force that the prediction would carry into the braking (the paper formulation's first
+    error). δ_c and μ are first-order Gauss–Markov processes of correlation time
+    :data:`PARAMETER_MEMORY_S`, whose stationary spread is the configured uncertainty: at hover
+    they are unobservable and keep what was learned while moving. Pitch (θ, q, d_M), whose drag
+    is small, runs on the steady-state gain of its hover model.
     """
 
     def __init__(self, model: RigidBodyModel, settings: DragAwareSettings) -> None:
