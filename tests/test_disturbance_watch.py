@@ -170,3 +170,37 @@ def test_the_unholdable_disturbance_is_detected_with_the_feedforward_on(
     assert old_latched_at is None, "the old decision misses it (the case this fixes)"
     assert latched_at is not None and latched_at < 50.0 + TIMEOUT_S + 8.0
     assert SATURATION_MARGIN_N < 0.71, "a holdable hover (1.41 N front at B − W = 3 N) is not on it"
+
+
+def test_a_new_set_point_restarts_the_clock_of_a_vehicle_rising_at_minimum_thrust(
+    config: VehicleConfig,
+) -> None:
+    """An item at 3.0 m ends on its first sample in band while the vehicle overshoots to 3.24 m
+    on minimum thrust; the next item is at 1.0 m, and the vehicle rises at minimum thrust toward
+    it, 3.24 → 2.51 m in 10 s. Judged against the clock and the error the overshoot started,
+    that is a vehicle losing ground (the error went from +0.24 to +2.2 m) and DISTURBANCE
+    latches; judged against the new set-point, it is an ascent that is recovering."""
+    floor = (0.7, 0.7)
+    overshoot = [(k * H_S, 3.24, 3.0) for k in range(20)]
+    rising = [(2.0 + k * H_S, 3.24 - 0.073 * k * H_S, 1.0) for k in range(101)]
+    samples = overshoot + rising
+
+    def latched(with_setpoint: bool) -> list[str]:
+        watch = DisturbanceWatch()
+        reasons = []
+        for t, depth, setpoint in samples:
+            reason = watch.update(
+                t,
+                floor,
+                depth - setpoint,
+                BAND_M,
+                config.limits,
+                TIMEOUT_S,
+                setpoint if with_setpoint else None,
+            )
+            if reason is not None:
+                reasons.append(reason)
+        return reasons
+
+    assert latched(with_setpoint=False), "the clock carried across the set-point latches"
+    assert not latched(with_setpoint=True), "a new set-point restarts it"

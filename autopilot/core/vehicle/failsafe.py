@@ -81,21 +81,36 @@ def sensor_problem(
 
 @dataclass
 class SaturationWatch:
-    """Tracks how long the thrust has sat on one limit while the depth error is not shrinking."""
+    """Tracks how long the thrust has sat on one limit while the depth error is not shrinking.
+
+    The error is judged against the set-point it started on: a new set-point (``setpoint_m``)
+    restarts the clock, so that the vehicle rising at minimum thrust toward a shallower item,
+    its error growing by the step and then shrinking, is not taken for one losing ground.
+    """
 
     since_s: float | None = None
     error_at_start_m: float = 0.0
+    setpoint_m: float | None = None
 
-    def update(self, t_s: float, saturated: bool, error_m: float, band_m: float) -> float:
+    def update(
+        self,
+        t_s: float,
+        saturated: bool,
+        error_m: float,
+        band_m: float,
+        setpoint_m: float | None = None,
+    ) -> float:
         """Seconds saturated and losing ground (0 when not)."""
         losing = saturated and abs(error_m) > band_m
         if not losing:
             self.since_s = None
             return 0.0
-        if self.since_s is None or abs(error_m) < self.error_at_start_m - band_m:
-            # started, or the error is shrinking noticeably: still recovering, restart the clock
+        moved = setpoint_m != self.setpoint_m
+        if self.since_s is None or moved or abs(error_m) < self.error_at_start_m - band_m:
+            # started, a new set-point, or the error is shrinking noticeably: restart the clock
             self.since_s = t_s
             self.error_at_start_m = abs(error_m)
+            self.setpoint_m = setpoint_m
         return t_s - self.since_s
 
 
@@ -165,8 +180,10 @@ class DisturbanceWatch:
         band_m: float,
         limits: Limits,
         timeout_s: float,
+        setpoint_m: float | None = None,
     ) -> str | None:
-        """The reason to latch DISTURBANCE at time ``t_s``, or None; ``error_m`` = z − z_ref."""
+        """The reason to latch DISTURBANCE at time ``t_s``, or None; ``error_m`` = z − z_ref, on
+        the set-point ``setpoint_m`` (a new one restarts the clock, :class:`SaturationWatch`)."""
         thrust = tuple(float(u) for u in u_n)
         if self.filtered_n is None or self.last_t_s is None:
             self.filtered_n = thrust
@@ -177,7 +194,9 @@ class DisturbanceWatch:
             )
         self.last_t_s = t_s
         side = heave_limit(self.filtered_n, limits, error_m)
-        held_s = self.watch.update(t_s, side is not None, error_m, max(band_m, DEFAULT_BAND_M))
+        held_s = self.watch.update(
+            t_s, side is not None, error_m, max(band_m, DEFAULT_BAND_M), setpoint_m
+        )
         if side is None or held_s < timeout_s:
             return None
         return f"thrust on its {side} {held_s:.0f} s, depth off {error_m:+.2f} m"

@@ -262,15 +262,23 @@ def _saturated(
     watch: DisturbanceWatch,
     t_s: float,
     u: tuple[float, float],
-    error_m: float,
-    band_m: float,
+    reference: Setpoint,
+    depth_m: float,
 ) -> tuple[DisturbanceWatch, str | None]:
     """The DISTURBANCE failsafe's test (:class:`DisturbanceWatch`): the heave force on a limit,
     judged on the low-passed thrust, while the depth error is not shrinking."""
     # DisturbanceWatch updates itself: work on a copy, so the state passed in stays as it was.
     watch = DisturbanceWatch(replace(watch.watch), watch.filtered_n, watch.last_t_s)
     r = ctx.resolved
-    losing = watch.update(t_s, u, error_m, band_m, r.limits, r.failsafe.saturation_timeout_s)
+    losing = watch.update(
+        t_s,
+        u,
+        depth_m - reference.depth_m,
+        reference.band_m,
+        r.limits,
+        r.failsafe.saturation_timeout_s,
+        reference.depth_m,
+    )
     return watch, losing
 
 
@@ -328,9 +336,7 @@ def _fly(ctx: Context, st: LoopState, flight: Flight, ctrl: Any, y: Vector, t_s:
         events += said
         if reference.excite is not None and progress.stepping_since_s is None:
             manoeuvre = ex.settling(manoeuvre, reference.seq, progress.inside_since_s, t_s, u)
-    saturation, losing = _saturated(
-        ctx, saturation, t_s, u, depth - reference.depth_m, reference.band_m
-    )
+    saturation, losing = _saturated(ctx, saturation, t_s, u, reference, depth)
     flight, said = apply_fault(ctx, flight, Fault.DISTURBANCE, losing, depth)
     events += said
     if result is not None and result.degraded:  # already slewing toward (17): the safe one
