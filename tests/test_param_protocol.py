@@ -171,7 +171,7 @@ def test_stale_temporaries_of_an_interrupted_save_are_removed_at_start(
         path.write_text("{half a fi")
     unrelated = tmp_path / "notes.tmp"
     unrelated.write_text("kept")
-    ParamStore(tmp_path / "params.json")
+    ParamStore(tmp_path / "params.json").load(ParamTable(config))
     SigningStore(tmp_path)
     assert not stale[0].exists(), "the parameter store's own leftovers are removed"
     assert not stale[1].exists(), "and the signing store's"

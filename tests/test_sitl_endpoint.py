@@ -144,7 +144,8 @@ def fly_tank_test_over_udp(port: int, config: VehicleConfig) -> tuple[list[float
         assert current is not None
         state = controller.start(y) if state is None else state
         result, state = controller.step(state, y, np.array([current.depth_m, 0.0]))
-        client.command(t_ms, float(result.rpm[0]), float(result.rpm[1]), config.thrusters.max_rpm)
+        rpm = controller.thrust_map.actuate((float(result.u_n[0]), float(result.u_n[1]))).rpm
+        client.command(t_ms, rpm[0], rpm[1], config.thrusters.max_rpm)
         depths.append(-group["SIM_STATE"].alt)
     client.close()
     return depths, progress.complete, time.perf_counter() - started
