@@ -171,6 +171,8 @@ def _set(data: dict[str, Any], d: ParamDef, value: float) -> None:
         node = node[key]
     if d.choices:
         as_file: Any = d.choices[int(value)] if value in range(len(d.choices)) else value
+    elif d.flag:
+        as_file = bool(value) if value in (0.0, 1.0) else value
     elif d.kind == INT and float(value).is_integer():
         as_file = int(value)
     else:

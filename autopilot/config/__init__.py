@@ -71,6 +71,24 @@ class VehicleConfig:
                         f"{THRUSTERS[i]} {value:g} N is beyond the {max_thrust:.2f} N the "
                         f"thruster gives at max_rpm {rpm:g} by eq. (3)",
                     )
+        if failsafe.reverse_thrust_n > max_thrust:
+            raise Invalid(
+                "failsafe.reverse_thrust_n",
+                f"{failsafe.reverse_thrust_n:g} N is beyond the {max_thrust:.2f} N the thrusters "
+                f"give in reverse at max_rpm {rpm:g} by eq. (3)",
+            )
+        if 0.0 < failsafe.battery_low_v < failsafe.battery_critical_v:
+            raise Invalid(
+                "failsafe.battery_critical_v",
+                f"critical {failsafe.battery_critical_v:g} V is above low "
+                f"{failsafe.battery_low_v:g} V",
+            )
+        if failsafe.surface_depth_m >= failsafe.max_depth_m:
+            raise Invalid(
+                "failsafe.surface_depth_m",
+                f"{failsafe.surface_depth_m:g} m is not shallower than max_depth_m "
+                f"{failsafe.max_depth_m:g} m",
+            )
         rating = self.vehicle.depth_rating_m
         if failsafe.max_depth_m > rating:
             raise Invalid(

@@ -126,3 +126,36 @@ failsafe:                    # each is also a MAVLink parameter (FS_*); see docs
   solver_fallback_samples: 5 # fly the last good plan this many samples after a failed solve
   saturation_timeout_s: 10.0 # a thrust limit held this long while the error grows: report it
   stuck_timeout_s: 2.0       # a reading repeated exactly this long is a stuck sensor (0: off)
+  glitch_m: 0.3              # assumed: a depth this far from the sample's prediction is a glitch (1 cm noise; 1.5 m/s * h)
+  glitch_max: 5              # assumed: this many glitches in a row are the sensor failsafe (half a second)
+  # The board's health (docs/board.md; docs/safety.md lists each threshold's source)
+  health_timeout_s: 3.0      # assumed: battery, leak and hull reports lost after three of the board's 1 s
+  leak_action: surface       # ArduSub FS_LEAK_ENABLE 2: surface on a leak
+  battery_low_v: 20.0        # Delphin2 software: no mission starts below 20 V of motor voltage
+  battery_critical_v: 19.0   # Delphin2 software: a mission in progress aborts below 19 V
+  battery_timer_s: 10.0      # ArduPilot BATT_LOW_TIMER default: below the level for 10 s
+  battery_low_action: surface       # end the mission and surface
+  battery_critical_action: ascent   # surface with the emergency ascent from its first step
+  temperature_max_c: 45.0    # Delphin2 software: abort above 45 degC inside the pressure vessel (ArduSub: 62)
+  temperature_action: surface
+  thruster_action: surface   # a thruster that does not follow: surface on the other (the failed one stopped)
+  thruster_rpm_min: 300.0    # assumed: judged while commanded above 300 rpm (the 0.7 N floor is 500 rpm)
+  thruster_follow: 0.5       # assumed: below half the commanded speed, in its direction, it does not follow
+  thruster_timeout_s: 2.0    # assumed: for 2 s (the SITL's ESCs follow a step within 0.5 s)
+  thruster_check_required: false  # arming needs a passed pre-dive thruster check (MAV_CMD_DO_MOTOR_TEST)
+  # The operating envelope
+  pitch_max_deg: 45.0        # Delphin2 software: abort beyond |pitch| 45 deg
+  roll_max_deg: 30.0         # Delphin2 software: abort beyond |roll| 20-30 deg
+  vertical_rate_max_m_s: 1.0 # assumed: twice the fastest descent of the tank test (0: off)
+  envelope_timeout_s: 1.0    # assumed: beyond a limit for 1 s, not one noisy sample
+  dive_time_max_s: 600.0     # Delphin2 software: abort a mission after 5-10 min (0: off)
+  item_timeout_s: 180.0      # assumed: a set-point not reached within 3 min of becoming current (0: off)
+  estimator_error_m: 0.5     # assumed: the depth 0.5 m from the estimate's prediction ...
+  estimator_timeout_s: 2.0   # ... for 2 s: the estimate no longer follows the vehicle
+  log_action: surface        # never dive unlogged
+  # The emergency ascent
+  ascent_rate_m_s: 0.1       # LSTS DUNE: a vehicle rising slower than 0.1 m/s after an abort is not rising
+  ascent_window_s: 10.0      # assumed: judged over 10 s (DUNE: 60 s; a leak gains weight as it waits)
+  reverse_thrust_n: 10.0     # assumed: each thruster may push up as hard as it pushes down (1800 rpm by eq. (3))
+  drop_weight: true          # release the drop-weight if reverse thrust does not bring it up
+  surface_depth_m: 0.3       # assumed: shallower than this the vehicle is at the surface

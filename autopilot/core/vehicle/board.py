@@ -38,9 +38,10 @@ from dataclasses import dataclass
 from autopilot.core.vehicle.events import Say, Severity
 
 CLOCK_JUMP_MS = 1000
-"""Board time this far from the last reading, forward or back, is a discontinuity of the board's
-clock, not a late or reordered datagram (a board silent this long has also tripped the sensor
-timeout of wall time)."""
+"""Board time this far ahead of the last reading (or :data:`JUMP_SAMPLES` sample times, if more)
+is a discontinuity of the board's clock, not a late datagram (a board silent this long has also
+tripped the sensor timeout of wall time)."""
+JUMP_SAMPLES = 10
 REORDER_PERIODS = 2.0
 """A reading at most this many board periods older than the last is a reordered or repeated
 datagram; further back, the board's clock stepped back."""
@@ -90,6 +91,7 @@ class BoardReadings:
 
     def __init__(self, sample_time_s: float) -> None:
         self._h_ms = round(sample_time_s * 1000.0)
+        self._jump_ms = max(CLOCK_JUMP_MS, JUMP_SAMPLES * self._h_ms)
         self.pressure_ms: int | None = None
         """Board time of the last pressure reading accepted."""
         self._due_ms: int | None = None
@@ -124,9 +126,9 @@ class BoardReadings:
         """An attitude reading; its stamp must be in the pressure readings' time base, or be the
         second of a new one (a stamp far from it once is a bad stamp, kept out)."""
         base = self.pressure_ms if self.pressure_ms is not None else self.attitude_ms
-        if base is not None and abs(t_ms - base) > CLOCK_JUMP_MS:
+        if base is not None and abs(t_ms - base) > self._jump_ms:
             candidate, self._attitude_candidate = self._attitude_candidate, t_ms
-            if candidate is None or not 0 < t_ms - candidate <= CLOCK_JUMP_MS:
+            if candidate is None or not 0 < t_ms - candidate <= self._jump_ms:
                 return
         self._attitude_candidate = None
         self.attitude_ms = t_ms
@@ -148,7 +150,7 @@ class BoardReadings:
         if last is None:
             return self._instant(t_ms, press_hpa, rebase=True)
         step = t_ms - last
-        if step > CLOCK_JUMP_MS or step < -self._reorder_ms():
+        if step > self._jump_ms or step < -self._reorder_ms():
             return self._discontinuity(t_ms, press_hpa)
         if self._candidate is not None:
             self._note(Severity.WARNING, self._spike(self._offset_ms(self._candidate)))
@@ -181,7 +183,7 @@ class BoardReadings:
     def _discontinuity(self, t_ms: int, press_hpa: float) -> BoardSample | None:
         candidate = self._candidate
         self._candidate = t_ms
-        if candidate is None or not 0 < t_ms - candidate <= CLOCK_JUMP_MS:
+        if candidate is None or not 0 < t_ms - candidate <= self._jump_ms:
             return None  # wait for the next reading to say what this one was
         # The readings go on from the new time base: the clock jumped or the board restarted.
         jump_s = self._offset_ms(candidate) / 1000.0
