@@ -199,6 +199,14 @@ class PidController:
     def handover(self, state: PidState) -> PidState:
         return state
 
+    def predicted(self, state: PidState) -> tuple[float, float]:
+        """The output this sample, extrapolated from the last one at the filtered rate."""
+        h = self.h_s
+        return (
+            float(state.previous_y[0] + h * state.rate[0]),
+            float(state.previous_y[1] + h * state.rate[1]),
+        )
+
     def heave_rate(self, state: PidState) -> float:
         """The filtered measured heave rate, m/s."""
         return float(state.rate[0])

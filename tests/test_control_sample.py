@@ -14,6 +14,7 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.core.control.controller import Controller
+from autopilot.core.control.limits import slew
 from autopilot.core.vehicle import assembly, watch
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
@@ -55,11 +56,14 @@ def _run(
     return st, out
 
 
-def _flying(config: VehicleConfig, ctx: cs.Context, depth_m: float = 1.0) -> cs.LoopState:
-    """A loop that has started and is armed in AUTO on a one-item mission at ``depth_m``."""
+def _flying(
+    config: VehicleConfig, ctx: cs.Context, depth_m: float = 1.0, start_m: float = 0.0
+) -> cs.LoopState:
+    """A loop that has started at ``start_m`` and is armed in AUTO on a one-item mission at
+    ``depth_m``."""
     plan = fl.Flight(plan=(Setpoint(0, depth_m, 600.0, 0.2),))
     st = cs.start(plan, ctx.surface, None)
-    st, _ = cs.control_sample(ctx, st, _board(config, 0, 0.0))
+    st, _ = cs.control_sample(ctx, st, _board(config, 0, start_m))
     flight = fl.arm(st.flight, True, force=False, not_ready=cs.not_ready(st)).flight
     flight = fl.mission_start(flight, 0).flight
     return replace(st, flight=flight)
@@ -114,7 +118,7 @@ def test_bad_data_latches_the_sensor_failsafe_and_slews_to_the_minimum_thrust(
     config: VehicleConfig, change: dict[str, object], words: str
 ) -> None:
     ctx = _context(config)
-    st = _flying(config, ctx)
+    st = _flying(config, ctx, start_m=0.5)
     st, good = _run(ctx, st, [_board(config, k, 0.5) for k in range(1, 10)])
     u_before = good[-1].command.thrust_n
     assert u_before is not None
@@ -125,7 +129,7 @@ def test_bad_data_latches_the_sensor_failsafe_and_slews_to_the_minimum_thrust(
     # The one safe command: toward u_min at the rate limit, no MPC on bad data.
     expected = u_before
     for eff in bad:
-        expected = cs.slew(expected, config.limits.u_min_n, config.limits)
+        expected = slew(expected, config.limits.u_min_n, config.limits)
         assert eff.command.thrust_n == pytest.approx(expected, abs=SLEW_TOL_N)
     assert bad[-1].command.thrust_n == pytest.approx(config.limits.u_min_n)
 
@@ -134,19 +138,19 @@ def test_good_data_again_restarts_the_observer_from_the_thrust_applied(
     config: VehicleConfig,
 ) -> None:
     ctx = _context(config)
-    st = _flying(config, ctx)
+    st = _flying(config, ctx, start_m=0.2)
     st, _ = _run(ctx, st, [_board(config, 1, 0.2, press_hpa=math.nan)])
     assert st.stale
     st, after = _run(ctx, st, [_board(config, 2, 0.2)])
     assert not st.stale and after[0].row is not None
-    assert after[0].row.solver_status == "idle", "SURFACE: no MPC even on good data"
+    assert after[0].row.solver_status == "gentle", "SURFACE: no MPC even on good data"
 
 
 def test_a_frozen_pressure_reading_is_a_sensor_fault_after_the_stuck_timeout(
     config: VehicleConfig,
 ) -> None:
     ctx = _context(config)
-    st = _flying(config, ctx)
+    st = _flying(config, ctx, start_m=1.18)
     frozen = _board(config, 1, 1.18).press_hpa
     timeout_s = ctx.resolved.failsafe.stuck_timeout_s
     n = round(timeout_s * 1000 / H_MS)
@@ -161,7 +165,7 @@ def test_a_frozen_attitude_is_a_sensor_fault_but_a_repeated_timestamp_is_not(
     config: VehicleConfig,
 ) -> None:
     ctx = _context(config)
-    st = _flying(config, ctx)
+    st = _flying(config, ctx, start_m=0.3)
     # The board sends attitude at half the pressure rate: the same reading seen twice is fine.
     slow = [_board(config, k, 0.3, attitude_ms=(k // 2) * 2 * H_MS) for k in range(1, 60)]
     st, effects = _run(ctx, st, [replace(s, pitch_rad=1e-5 * (s.attitude_ms or 0)) for s in slow])
@@ -180,8 +184,8 @@ def test_a_frozen_attitude_is_a_sensor_fault_but_a_repeated_timestamp_is_not(
 
 def test_deeper_than_the_maximum_depth_surfaces(config: VehicleConfig) -> None:
     ctx = _context(config)
-    st = _flying(config, ctx, depth_m=3.5)
     max_depth = ctx.resolved.failsafe.max_depth_m
+    st = _flying(config, ctx, depth_m=3.5, start_m=max_depth - 0.2)
     st, effects = _run(ctx, st, [_board(config, k, max_depth + 0.05) for k in range(1, 4)])
     assert st.flight.failsafes.is_latched(Fault.DEPTH) and st.flight.mode is Mode.SURFACE
     assert "FAILSAFE depth" in _said(effects)[0]
@@ -191,7 +195,7 @@ def test_a_disturbance_the_thrust_cannot_hold_latches_after_its_timeout(
     config: VehicleConfig,
 ) -> None:
     ctx = _context(config)
-    st = _flying(config, ctx, depth_m=1.0)
+    st = _flying(config, ctx, depth_m=1.0, start_m=2.0)
     timeout_s = ctx.resolved.failsafe.saturation_timeout_s
     # Measured ever deeper although the thrust sits on its floor: lost buoyancy beyond its range.
     # The watch judges the thrust low-passed over THRUST_FILTER_S, so the clock starts once the
@@ -208,7 +212,7 @@ def test_board_silence_and_the_control_sample_give_the_same_safe_command(
 ) -> None:
     """Depth stops while armed: the wall-clock tick takes over with the same single command."""
     ctx = _context(config)
-    st = _flying(config, ctx)
+    st = _flying(config, ctx, start_m=0.5)
     st, good = _run(ctx, st, [_board(config, k, 0.5) for k in range(1, 10)])
     ticks = []
     tick = st
@@ -219,7 +223,7 @@ def test_board_silence_and_the_control_sample_give_the_same_safe_command(
     expected = good[-1].command.thrust_n
     assert expected is not None
     for thrust in ticks:
-        expected = cs.slew(expected, config.limits.u_min_n, config.limits)
+        expected = slew(expected, config.limits.u_min_n, config.limits)
         assert thrust == pytest.approx(expected, abs=SLEW_TOL_N)
     disarmed = replace(st, flight=fl.arm(st.flight, False, force=False, not_ready=None).flight)
     assert watch.board_silent(ctx, disarmed, 1.0, "board data")[1].command.thrust_n == (0.0, 0.0)

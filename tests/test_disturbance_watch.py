@@ -153,7 +153,8 @@ def test_the_unholdable_disturbance_is_detected_with_the_feedforward_on(
     config: VehicleConfig,
 ) -> None:
     samples = unholdable_flight(config)
-    assert samples[-1].true_depth_m > 3.5, "the vehicle sinks to the tank floor"
+    assert max(s.true_depth_m for s in samples) > 1.5, "the vehicle sinks, heavier than it holds"
+    assert samples[-1].u_front_n < 0.0 and samples[-1].u_rear_n < 0.0, "then reverse thrust"
     watch, old = DisturbanceWatch(), SaturationWatch()
     latched_at = old_latched_at = None
     bumps = 0

@@ -151,6 +151,9 @@ class TimedController:
     def heave_rate(self, state: ControllerState) -> float:
         return self.inner.heave_rate(state)
 
+    def predicted(self, state: ControllerState) -> tuple[float, float]:
+        return self.inner.predicted(state)
+
 
 def _rebuild(observer: Observer, run: Sequence[Sample]) -> list[Problem]:
     """The QP inputs of every sample the MPC flew, from the log and the observer (19)."""

@@ -170,6 +170,13 @@ class Controller:
             return float(state.kalman.estimate[1])
         return float(state.estimate[0]) / self.config.controller.sample_time_s
 
+    def predicted(self, state: ControllerState) -> tuple[float, float]:
+        """The output (depth m, pitch rad) the estimate predicts for this sample, before y(k):
+        C x̂(k) of the observer (19), or the drag-aware filter's ξ̂(k|k−1)."""
+        if state.kalman is not None:
+            return float(state.kalman.estimate[0]), float(state.kalman.estimate[2])
+        return float(state.estimate[4]), float(state.estimate[5])
+
     def applied(self, state: ControllerState, u_n: Vector, y: Vector) -> ControllerState:
         """Advance the observer when the caller applied ``u_n`` itself (safe command, manual)."""
         u = np.asarray(u_n, dtype=float).copy()

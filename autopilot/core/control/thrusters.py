@@ -28,6 +28,8 @@ class ActuatorCommand:
     thrust_n: tuple[float, float]
     rpm: tuple[float, float]
     controls: tuple[float, float]
+    drop_weight: bool = False
+    """Release the drop-weight (the emergency ascent's last step; docs/board.md)."""
 
 
 STOP = ActuatorCommand((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
@@ -62,7 +64,7 @@ class ThrustMap:
         thrust = np.asarray(thrust_n, dtype=float)
         return np.asarray(60.0 * np.sign(thrust) * np.sqrt(np.abs(thrust) / self.coefficient))
 
-    def actuate(self, thrust_n: tuple[float, float]) -> ActuatorCommand:
+    def actuate(self, thrust_n: tuple[float, float], drop_weight: bool = False) -> ActuatorCommand:
         """The command for a thrust pair: eq. (3) for each thruster, then the normalised
         controls."""
         scale, limit = self._rpm_per_sqrt_n, self.max_rpm
@@ -75,7 +77,7 @@ class ThrustMap:
             min(max(rpm[0] / limit, -1.0), 1.0),
             min(max(rpm[1] / limit, -1.0), 1.0),
         )
-        return ActuatorCommand((front, rear), rpm, controls)
+        return ActuatorCommand((front, rear), rpm, controls, drop_weight)
 
     def thrust(self, rpm: Vector) -> Vector:
         """Inverse of eq. (3): T = ρ K_T D⁴ (n/60)², signed by n."""

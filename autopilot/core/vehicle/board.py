@@ -80,6 +80,17 @@ class BoardSample:
     restarts (None: the board's ``t_ms``, for a sample made by hand)."""
     period_ms: float = math.nan
     """The board's measured sampling period (NaN until measured)."""
+    roll_rad: float = 0.0
+    battery_v: float = math.nan
+    """The battery's voltage (BATTERY_STATUS); NaN until reported."""
+    battery_a: float = math.nan
+    """Its current, positive discharging."""
+    leak: bool | None = None
+    """The leak detector: True wet, False dry, None none reported (SYS_STATUS)."""
+    hull_temp_c: float = math.nan
+    """The hull's internal temperature (SCALED_PRESSURE)."""
+    health_ms: int | None = None
+    """Board time of the last health report (battery, leak or hull); None: none yet."""
 
     @property
     def time_s(self) -> float:
@@ -105,6 +116,12 @@ class BoardReadings:
         self.attitude_ms: int | None = None
         self.pitch_rad = 0.0
         self.pitch_rate_rad_s = 0.0
+        self.roll_rad = 0.0
+        self.battery_v = math.nan
+        self.battery_a = math.nan
+        self.leak: bool | None = None
+        self.hull_temp_c = math.nan
+        self.health_ms: int | None = None
         self._attitude_candidate: int | None = None
         self.esc_rpm: tuple[float, float] = (math.nan, math.nan)
         self.true_depth_m = math.nan
@@ -122,7 +139,9 @@ class BoardReadings:
         """The board's sampling period: the median of its recent intervals (NaN: not yet)."""
         return float(statistics.median(self._intervals)) if self._intervals else math.nan
 
-    def attitude(self, t_ms: int, pitch_rad: float, pitch_rate_rad_s: float) -> None:
+    def attitude(
+        self, t_ms: int, pitch_rad: float, pitch_rate_rad_s: float, roll_rad: float = 0.0
+    ) -> None:
         """An attitude reading; its stamp must be in the pressure readings' time base, or be the
         second of a new one (a stamp far from it once is a bad stamp, kept out)."""
         base = self.pressure_ms if self.pressure_ms is not None else self.attitude_ms
@@ -134,6 +153,26 @@ class BoardReadings:
         self.attitude_ms = t_ms
         self.pitch_rad = pitch_rad
         self.pitch_rate_rad_s = pitch_rate_rad_s
+        self.roll_rad = roll_rad
+
+    def _health_now(self) -> None:
+        stamps = [t for t in (self.pressure_ms, self.attitude_ms) if t is not None]
+        self.health_ms = max(stamps) if stamps else 0
+
+    def battery(self, voltage_v: float, current_a: float) -> None:
+        """A battery report (BATTERY_STATUS): the pack's voltage and current."""
+        self.battery_v, self.battery_a = voltage_v, current_a
+        self._health_now()
+
+    def leak_detector(self, wet: bool | None) -> None:
+        """A leak detector report: wet, dry, or None for no detector working."""
+        self.leak = wet
+        self._health_now()
+
+    def hull(self, temperature_c: float) -> None:
+        """The hull's internal temperature (SCALED_PRESSURE)."""
+        self.hull_temp_c = temperature_c
+        self._health_now()
 
     def esc(self, front_rpm: float, rear_rpm: float) -> None:
         self.esc_rpm = (front_rpm, rear_rpm)
@@ -229,6 +268,12 @@ class BoardReadings:
             esc_rpm=self.esc_rpm,
             time_ms=self._vehicle_ms,
             period_ms=self.period_ms,
+            roll_rad=self.roll_rad,
+            battery_v=self.battery_v,
+            battery_a=self.battery_a,
+            leak=self.leak,
+            hull_temp_c=self.hull_temp_c,
+            health_ms=self.health_ms,
         )
 
     def _report_rate(self) -> None:

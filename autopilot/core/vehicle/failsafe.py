@@ -47,6 +47,19 @@ class Fault(Enum):
     GCS = "gcs"
     DISTURBANCE = "disturbance"
     STALL = "stall"
+    LEAK = "leak"
+    BATTERY = "battery"
+    """Below BATT_LOW_VOLT: end the mission and surface."""
+    BATTERY_CRITICAL = "battery_critical"
+    TEMPERATURE = "temperature"
+    THRUSTER = "thruster"
+    """A thruster that does not follow its command: stalled, disconnected or reversed."""
+    HEALTH = "health"
+    """The board's health reports (battery, leak, hull) stopped coming."""
+    ENVELOPE = "envelope"
+    """Pitch, roll or vertical rate beyond its limit, the dive too long, an item not reached."""
+    ESTIMATOR = "estimator"
+    LOGGING = "logging"
 
 
 class Action(Enum):
@@ -54,9 +67,22 @@ class Action(Enum):
     REPORT = "report"
     HOLD = "hold"
     SURFACE = "surface"
+    ASCENT = "ascent"
+    """SURFACE with the emergency ascent from its first step: reverse thrust at once."""
 
 
-SEVERE = frozenset({Fault.SENSOR, Fault.SOLVER, Fault.DISTURBANCE, Fault.STALL})
+SEVERE = frozenset(
+    {
+        Fault.SENSOR,
+        Fault.SOLVER,
+        Fault.DISTURBANCE,
+        Fault.STALL,
+        Fault.LEAK,
+        Fault.BATTERY_CRITICAL,
+        Fault.THRUSTER,
+        Fault.ESTIMATOR,
+    }
+)
 """Faults that mean control is lost (HEARTBEAT system_status EMERGENCY rather than CRITICAL)."""
 
 
@@ -202,12 +228,31 @@ class DisturbanceWatch:
         return f"thrust on its {side} {held_s:.0f} s, depth off {error_m:+.2f} m"
 
 
+ACTION_OF = {
+    "disabled": Action.NONE,
+    "continue": Action.REPORT,
+    "warn": Action.REPORT,
+    "hold": Action.HOLD,
+    "surface": Action.SURFACE,
+    "ascent": Action.ASCENT,
+}
+"""The configured choices (FS_GCS_ACTION, FS_LEAK_ENABLE, BATT_FS_*_ACT …) as actions."""
+
+
 def action_for(fault: Fault, settings: FailsafeParams) -> Action:
-    if fault is Fault.GCS:
-        return {
-            "disabled": Action.NONE,
-            "continue": Action.REPORT,
-            "hold": Action.HOLD,
-            "surface": Action.SURFACE,
-        }[settings.gcs_action]
-    return Action.SURFACE
+    """What the vehicle does when ``fault`` latches, as its parameter says."""
+    chosen = {
+        Fault.GCS: settings.gcs_action,
+        Fault.LEAK: settings.leak_action,
+        Fault.BATTERY: settings.battery_low_action,
+        Fault.BATTERY_CRITICAL: settings.battery_critical_action,
+        Fault.TEMPERATURE: settings.temperature_action,
+        Fault.THRUSTER: settings.thruster_action,
+        Fault.LOGGING: settings.log_action,
+    }.get(fault)
+    return Action.SURFACE if chosen is None else ACTION_OF[chosen]
+
+
+def enabled(fault: Fault, settings: FailsafeParams) -> bool:
+    """Whether ``fault`` is watched at all (its action is not ``disabled``)."""
+    return action_for(fault, settings) is not Action.NONE

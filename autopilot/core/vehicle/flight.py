@@ -21,6 +21,8 @@ import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
 
+from autopilot.core.vehicle import ascent as asc
+from autopilot.core.vehicle.ascent import Ascent
 from autopilot.core.vehicle.events import CurrentItemChanged, Event, ItemReached, Say, Severity
 from autopilot.core.vehicle.failsafe import SEVERE, Action, Fault
 from autopilot.core.vehicle.mission import Progress, Setpoint
@@ -28,7 +30,9 @@ from autopilot.core.vehicle.mission import advance as advance_progress
 from autopilot.core.vehicle.mission import target as mission_target
 from autopilot.core.vehicle.modes import Decision, Mode, can_arm, can_enter
 
-WHILE_ARMED = frozenset({Fault.SOLVER, Fault.DISTURBANCE, Fault.GCS})
+WHILE_ARMED = frozenset(
+    {Fault.SOLVER, Fault.DISTURBANCE, Fault.GCS, Fault.ENVELOPE, Fault.ESTIMATOR}
+)
 """Faults that can only be present while the vehicle is armed and controlling."""
 
 
@@ -93,6 +97,8 @@ class Flight:
     running: bool = False
     """AUTO is flying the plan (False once a mission is replaced, a failsafe acts, or disarmed)."""
     failsafes: Failsafes = field(default_factory=Failsafes)
+    ascent: Ascent = field(default_factory=Ascent)
+    """The emergency ascent, while in SURFACE (:mod:`autopilot.core.vehicle.ascent`)."""
 
 
 @dataclass(frozen=True)
@@ -152,6 +158,8 @@ def set_mode(flight: Flight, custom_mode: int, depth_now_m: float) -> Outcome:
     if not decision.accepted or mode is flight.mode:
         return Outcome(flight, decision, events)
     changed = replace(flight, mode=mode)
+    if mode is Mode.SURFACE:
+        changed = replace(changed, ascent=asc.start(asc.GENTLE))
     if mode is Mode.DEPTH_HOLD:
         changed = replace(changed, hold_depth_m=depth_now_m)
     if mode is Mode.AUTO:
@@ -249,8 +257,16 @@ def fault(
     events: tuple[Event, ...] = (Say(severity, f"FAILSAFE {which.value}: {newly}; {action.value}"),)
     if not flight.armed:
         return flight, events
-    if action is Action.SURFACE:
+    if action in (Action.SURFACE, Action.ASCENT):
+        step = asc.REVERSE if action is Action.ASCENT else asc.GENTLE
+        if flight.mode is Mode.SURFACE:  # already surfacing: never a step back
+            step = max(step, flight.ascent.step)
+            ascent = replace(flight.ascent, step=step) if step != flight.ascent.step else None
+        else:
+            ascent = asc.start(step)
         flight = replace(flight, mode=Mode.SURFACE, running=False)
+        if ascent is not None:
+            flight = replace(flight, ascent=ascent)
     elif action is Action.HOLD and flight.mode is not Mode.SURFACE:
         flight = replace(flight, mode=Mode.DEPTH_HOLD, running=False, hold_depth_m=depth_now_m)
     else:

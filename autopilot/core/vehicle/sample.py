@@ -39,13 +39,13 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.config.control import Limits
 from autopilot.config.failsafe import FailsafeParams
 from autopilot.core.control.controller import StepResult
-from autopilot.core.control.limits import slew
 from autopilot.core.control.thrusters import STOP, ActuatorCommand, ThrustMap
+from autopilot.core.vehicle import ascent as asc
 from autopilot.core.vehicle import excitation as ex
 from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle import supervisor as sv
 from autopilot.core.vehicle import surface as sf
 from autopilot.core.vehicle.board import BoardSample, slow_board
 from autopilot.core.vehicle.events import Event, Ready
@@ -76,6 +76,8 @@ class SampleController(Protocol):
     def handover(self, state: Any) -> Any: ...
 
     def heave_rate(self, state: Any) -> float: ...
+
+    def predicted(self, state: Any) -> tuple[float, float]: ...
 
 
 @dataclass(frozen=True)
@@ -124,6 +126,10 @@ class LoopState:
     """Control samples that ran the controller or its safe command (the service's count)."""
     manoeuvre: ex.Manoeuvre | None = None
     """The identification item being flown (None outside one)."""
+    watches: sv.Watches = field(default_factory=sv.Watches)
+    """The dive supervisor's timers and findings (:mod:`autopilot.core.vehicle.supervisor`)."""
+    rpm_cmd: tuple[float, float] = NO_THRUST
+    """The speeds commanded at the last sample, which the ESCs' reports are judged against."""
 
 
 @dataclass(frozen=True)
@@ -165,13 +171,35 @@ def start(flight: Flight, settings: sf.SurfaceSettings, stored_hpa: float | None
     return LoopState(flight=flight, surface=sf.initial(settings, stored_hpa))
 
 
-def safe_thrust(flight: Flight, limits: Limits, u_prev: tuple[float, float]) -> tuple[float, float]:
-    """The one safe command: SURFACE while armed slews to the minimum thrust u_min (17) at the
-    rate limit (the positively buoyant vehicle rises with its thrusters turning, ready to act);
-    otherwise the thrusters stop."""
+def safe_thrust(
+    ctx: Context, flight: Flight, failed: frozenset[int], u_prev: tuple[float, float]
+) -> tuple[float, float]:
+    """The one safe command: SURFACE while armed flies the emergency ascent's step (gentle:
+    u_min (17) at the rate limit, the positively buoyant vehicle rising with its thrusters
+    turning; then reverse thrust; :mod:`autopilot.core.vehicle.ascent`), a failed thruster
+    stopped; otherwise the thrusters stop."""
     if flight.armed and flight.mode is Mode.SURFACE:
-        return slew(u_prev, limits.u_min_n, limits)
+        r = ctx.resolved
+        return asc.thrust(flight.ascent, r.limits, r.failsafe, u_prev, failed)
     return NO_THRUST
+
+
+def actuate(ctx: Context, flight: Flight, u: tuple[float, float]) -> ActuatorCommand:
+    """The sample's command for thrust ``u``: eq. (3), once; the drop-weight released once the
+    ascent has come to it."""
+    drop = flight.armed and flight.mode is Mode.SURFACE and flight.ascent.drop_weight
+    return ctx.controller.thrust_map.actuate(u, drop)
+
+
+def record(
+    ctx: Context, flight: Flight, findings: sv.Findings, depth_m: float
+) -> tuple[Flight, tuple[Event, ...]]:
+    """Each of the supervisor's findings recorded (:func:`apply_fault`)."""
+    events: list[Event] = []
+    for fault, reason in findings:
+        flight, said = apply_fault(ctx, flight, fault, reason, depth_m)
+        events += said
+    return flight, tuple(events)
 
 
 def apply_fault(
@@ -306,7 +334,15 @@ def _stepped(
     )
 
 
-def _fly(ctx: Context, st: LoopState, flight: Flight, ctrl: Any, y: Vector, t_s: float) -> Flown:
+def _fly(
+    ctx: Context,
+    st: LoopState,
+    flight: Flight,
+    ctrl: Any,
+    y: Vector,
+    t_s: float,
+    failed: frozenset[int],
+) -> Flown:
     """Steps 3 to 6 of the module docstring, on good data."""
     controller, fs, depth = ctx.controller, ctx.resolved.failsafe, float(y[0])
     events: list[Event] = []
@@ -320,7 +356,7 @@ def _fly(ctx: Context, st: LoopState, flight: Flight, ctrl: Any, y: Vector, t_s:
     result: StepResult | None = None
     saturation = st.saturation
     if reference is None:
-        u = safe_thrust(flight, ctx.resolved.limits, st.u_n)
+        u = safe_thrust(ctx, flight, failed, st.u_n)
         ctrl = controller.applied(ctrl, np.array(u), y)
         return Flown(flight, ctrl, u, None, None, saturation, None, tuple(events))
     progress = flight.progress
@@ -340,9 +376,42 @@ def _fly(ctx: Context, st: LoopState, flight: Flight, ctrl: Any, y: Vector, t_s:
     flight, said = apply_fault(ctx, flight, Fault.DISTURBANCE, losing, depth)
     events += said
     if result is not None and result.degraded:  # already slewing toward (17): the safe one
-        u = safe_thrust(flight, ctx.resolved.limits, st.u_n)
+        u = safe_thrust(ctx, flight, failed, st.u_n)
         ctrl = controller.applied(ctrl, np.array(u), y)
     return Flown(flight, ctrl, u, reference, result, saturation, manoeuvre, tuple(events))
+
+
+def _supervise(
+    ctx: Context,
+    st: LoopState,
+    bs: BoardSample,
+    flight: Flight,
+    watches: sv.Watches,
+    innovation_m: float,
+    depth_m: float,
+) -> tuple[Flight, sv.Watches, tuple[Event, ...]]:
+    """The supervisor's checks on good data: the estimate, the envelope, the thrusters."""
+    fs, t_s = ctx.resolved.failsafe, bs.time_s
+    events: list[Event] = []
+    watches, found = sv.estimate(fs, watches, innovation_m, t_s)
+    flight, said = record(ctx, flight, found, depth_m)
+    events += said
+    watches, found = sv.envelope(fs, watches, flight, bs, st.heave_m_s, t_s)
+    flight, said = record(ctx, flight, found, depth_m)
+    events += said
+    watches, found = sv.thrusters(fs, watches, st.rpm_cmd, bs.esc_rpm, t_s)
+    flight, said = record(ctx, flight, found, depth_m)
+    events += said
+    return flight, watches, tuple(events)
+
+
+def _status(flight: Flight, stepped: bool) -> str:
+    """The run log's status of a sample no plan flew: the manoeuvre, the ascent's step, idle."""
+    if stepped:
+        return "excitation"
+    if flight.armed and flight.mode is Mode.SURFACE:
+        return asc.STEP_NAMES[flight.ascent.step]
+    return "idle"
 
 
 def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopState, Effects]:
@@ -351,13 +420,19 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
     if surface.hpa is None:
         return replace(st, surface=surface, t_ms=bs.t_ms), Effects(STOP, said)
     events: list[Event] = list(said)
-    m = measure(ctx, st, bs, surface.hpa, ctx.resolved.failsafe)
+    fs = ctx.resolved.failsafe
+    t_s = bs.time_s
+    m = measure(ctx, st, bs, surface.hpa, fs)
     controller = ctx.controller
     ctrl = st.ctrl
+    watches = st.watches if st.flight.armed else sv.disarmed(st.watches)
+    watches, found = sv.health(fs, watches, bs, t_s)
+    flight, said = record(ctx, st.flight, found, m.depth_m)
+    events += said
     if ctrl is None:
         if m.problem is not None:
             waiting = LoopState(
-                flight=st.flight,
+                flight=flight,
                 surface=surface,
                 u_n=st.u_n,
                 stale=st.stale,
@@ -371,15 +446,20 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
                 heave_m_s=st.heave_m_s,
                 samples=st.samples,
                 manoeuvre=st.manoeuvre,
+                watches=watches,
+                rpm_cmd=NO_THRUST,
             )
             return waiting, Effects(STOP, tuple(events))
         ctrl = controller.start(np.array((m.depth_m, bs.pitch_rad)))
         events.append(Ready())
-    flight, said = apply_fault(ctx, st.flight, Fault.SENSOR, m.problem, m.depth_m)
+    problem, glitched = m.problem, False
+    if problem is None:
+        watches, glitched, problem = sv.glitch(fs, watches, m.depth_m)
+    flight, said = apply_fault(ctx, flight, Fault.SENSOR, problem, m.depth_m)
     events += said
-    if m.problem is not None:
+    if problem is not None:
         # No MPC and no observer update on bad data; restart the observer when it is back.
-        command = controller.thrust_map.actuate(safe_thrust(flight, ctx.resolved.limits, st.u_n))
+        command = actuate(ctx, flight, safe_thrust(ctx, flight, watches.failed, st.u_n))
         row = log_row(ctx, bs, flight, m.depth_m, None, command, None, "sensor_fault")
         faulty = LoopState(
             flight=flight,
@@ -397,29 +477,42 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
             heave_m_s=st.heave_m_s,
             samples=st.samples + 1,
             manoeuvre=st.manoeuvre,
+            watches=sv.restarted(watches),
+            rpm_cmd=command.rpm,
         )
         return faulty, Effects(command, tuple(events), row)
-    y = np.array((m.depth_m, bs.pitch_rad))
+    predicted = controller.predicted(ctrl)
+    depth = predicted[0] if glitched else m.depth_m  # a glitch: the prediction stands in
+    y = np.array((depth, bs.pitch_rad))
     if st.stale:
         ctrl = controller.start(y, np.array(st.u_n))
-    flown = _fly(ctx, st, flight, ctrl, y, bs.time_s)
+        watches = sv.restarted(watches)
+    innovation = m.depth_m - predicted[0] if not (glitched or st.stale) else math.nan
+    flight, watches, said = _supervise(ctx, st, bs, flight, watches, innovation, depth)
+    events += said
+    flown = _fly(ctx, st, flight, ctrl, y, t_s, watches.failed)
     events += flown.events
-    command = controller.thrust_map.actuate(flown.u_n)
+    flight = flown.flight
+    if flight.armed and flight.mode is Mode.SURFACE:
+        ascent, said = asc.progress(flight.ascent, t_s, depth, fs)
+        flight = replace(flight, ascent=ascent)
+        events += said
+    command = actuate(ctx, flight, flown.u_n)
     # No plan: the identification's step (whose change is logged as applied), or no set-point.
     stepped = flown.reference is not None and flown.result is None
     row = log_row(
         ctx,
         bs,
-        flown.flight,
+        flight,
         m.depth_m,
         flown.reference,
         command,
         flown.result,
-        "excitation" if stepped else "idle",
+        _status(flight, stepped),
         st.u_n if stepped else None,
     )
     done = LoopState(
-        flight=flown.flight,
+        flight=flight,
         surface=surface,
         ctrl=flown.ctrl,
         u_n=command.thrust_n,
@@ -434,6 +527,8 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         heave_m_s=controller.heave_rate(flown.ctrl),
         samples=st.samples + 1,
         manoeuvre=flown.manoeuvre,
+        watches=watches,
+        rpm_cmd=command.rpm,
     )
     return done, Effects(command, tuple(events), row)
 

@@ -17,6 +17,7 @@ from autopilot.core.vehicle.sample import (
     Context,
     Effects,
     LoopState,
+    actuate,
     apply_fault,
     safe_thrust,
 )
@@ -31,7 +32,7 @@ def board_silent(
     flight, events = apply_fault(
         ctx, st.flight, Fault.SENSOR, f"no {missing} for {silent_s:.1f} s", st.depth_m
     )
-    command = ctx.controller.thrust_map.actuate(safe_thrust(flight, ctx.resolved.limits, st.u_n))
+    command = actuate(ctx, flight, safe_thrust(ctx, flight, st.watches.failed, st.u_n))
     return replace(st, flight=flight, u_n=command.thrust_n, stale=True), Effects(command, events)
 
 
