@@ -65,7 +65,8 @@ def _sample(service: Autopilot, k: int, depth_m: float = 0.0) -> None:
     config = service.config
     press = pressure_from_depth(depth_m, SURFACE_HPA, config.vehicle.rho_kg_m3, 9.80665)
     noise = 1e-4 * math.sin(k)
-    service.vehicle.sample(BoardSample(k * 100, press + noise, k * 100, noise, noise))
+    healthy = {"battery_v": 25.0, "battery_a": 2.0, "leak": False, "health_ms": k * 100}
+    service.vehicle.sample(BoardSample(k * 100, press + noise, k * 100, noise, noise, **healthy))
 
 
 def test_commands_are_acknowledged_with_the_result_the_core_decides(service: Autopilot) -> None:

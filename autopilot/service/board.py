@@ -28,10 +28,38 @@ from autopilot.service.vehicle import Vehicle
 
 log = logging.getLogger(__name__)
 
-BOARD_DATA = frozenset({"SCALED_PRESSURE2", "ATTITUDE", "ESC_STATUS", "SIM_STATE"})
+BOARD_DATA = frozenset(
+    {
+        "SCALED_PRESSURE2",
+        "ATTITUDE",
+        "ESC_STATUS",
+        "SIM_STATE",
+        "BATTERY_STATUS",
+        "SYS_STATUS",
+        "SCALED_PRESSURE",
+    }
+)
+UNMEASURED_MV = 65535
+"""BATTERY_STATUS.voltages: a cell or pack not measured."""
+LEAK_BIT = mavlink2.MAV_SYS_STATUS_SENSOR_LEAK
+EXTENDED_BITS = mavlink2.MAV_SYS_STATUS_EXTENSION_USED
+DROP_WEIGHT = 7
+"""controls[7]: the drop-weight, released above 0.5 (docs/board.md)."""
 SAFE_STOP_REPEATS = 3
 CONTROLS = 8
 """SET_ACTUATOR_CONTROL_TARGET's controls: the front and rear thrusters are the first two."""
+
+
+def leak_report(msg: Message) -> bool | None:
+    """SYS_STATUS's leak detector (its extended sensor bits, as ArduSub reads one): True wet,
+    False dry, None when none is fitted or working (docs/board.md)."""
+    if not int(msg.onboard_control_sensors_present) & EXTENDED_BITS:
+        return None
+    present = int(getattr(msg, "onboard_control_sensors_present_extended", 0))
+    working = int(getattr(msg, "onboard_control_sensors_enabled_extended", 0))
+    if not present & working & LEAK_BIT:
+        return None
+    return not int(getattr(msg, "onboard_control_sensors_health_extended", 0)) & LEAK_BIT
 
 
 class Board:
@@ -86,9 +114,20 @@ class Board:
                 self.send_command(sample.t_ms, self.vehicle.sample(sample))
         elif kind == "ATTITUDE":
             self.last_attitude_wall = time.monotonic()
-            readings.attitude(int(msg.time_boot_ms), float(msg.pitch), float(msg.pitchspeed))
+            readings.attitude(
+                int(msg.time_boot_ms), float(msg.pitch), float(msg.pitchspeed), float(msg.roll)
+            )
         elif kind == "ESC_STATUS":
             readings.esc(float(msg.rpm[0]), float(msg.rpm[1]))
+        elif kind == "BATTERY_STATUS":
+            millivolts = int(msg.voltages[0])
+            volts = millivolts / 1000.0 if millivolts != UNMEASURED_MV else math.nan
+            amps = int(msg.current_battery) / 100.0 if int(msg.current_battery) >= 0 else math.nan
+            readings.battery(volts, amps)
+        elif kind == "SYS_STATUS":
+            readings.leak_detector(leak_report(msg))
+        elif kind == "SCALED_PRESSURE":  # the hull's own barometer
+            readings.hull(int(msg.temperature) / 100.0)
         else:  # SIM_STATE: simulator truth, logged, never used for control
             readings.truth(-float(msg.alt), float(msg.pitch))
 
@@ -103,6 +142,7 @@ class Board:
             return
         controls = [0.0] * CONTROLS
         controls[0], controls[1] = command.controls
+        controls[DROP_WEIGHT] = 1.0 if command.drop_weight else 0.0
         peer = self.peer
         msg = mavlink2.MAVLink_set_actuator_control_target_message(
             t_ms * 1000,

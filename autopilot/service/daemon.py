@@ -115,7 +115,7 @@ class Autopilot:
             config, self.vehicle, self.board, self.ground, self.missions, self.logs, self.notifier
         )
         self.operator = Operator(self.vehicle, self.missions, self.ground, self.streams.requested)
-        self.supervision = Supervision(self.vehicle, self.board, self.ground)
+        self.supervision = Supervision(self.vehicle, self.board, self.ground, self.logs)
         self.announcer = Announcer(
             self.vehicle, self.ground, self.missions, self.notifier, self.writer, self.surface_store
         )

@@ -99,6 +99,8 @@ class Operator(Part):
             return v.mission_start(first)
         if command == mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE:
             return v.change_depth(-params[0])
+        if command == mavlink2.MAV_CMD_DO_MOTOR_TEST:
+            return v.thruster_check()
         return None
 
     def _set_mode(self, link: Link, peer: Peer, msg: Message) -> list[Reply]:

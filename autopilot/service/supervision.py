@@ -7,6 +7,8 @@ what it finds to the vehicle, whose pure core decides (:mod:`autopilot.core.vehi
   sent at each tick in place of the samples that do not come (this tick is then the control
   path, so it pings the watchdog);
 * no ground-station heartbeat for FS_GCS_TOUT while armed: the GCS failsafe;
+* the run log or the tlog stopped (disk full, directory gone and not re-made): the LOGGING
+  failsafe (FS_LOG_ENABLE);
 * a tick that comes more than :data:`STALL_REPORT_S` late means the event loop itself was
   blocked (nothing on it may block: disk work runs in threads): reported, and longer than
   FS_SENS_TOUT the STALL failsafe. Such a tick does not judge the board, whose samples are
@@ -23,6 +25,7 @@ import time
 
 from autopilot.service.board import Board
 from autopilot.service.ground import GroundStations
+from autopilot.service.logs import FlightLogs
 from autopilot.service.parts import Part, Task
 from autopilot.service.vehicle import Vehicle
 
@@ -34,10 +37,13 @@ STALL_REPORT_S = 0.25
 class Supervision(Part):
     """See the module docstring."""
 
-    def __init__(self, vehicle: Vehicle, board: Board, ground: GroundStations) -> None:
+    def __init__(
+        self, vehicle: Vehicle, board: Board, ground: GroundStations, logs: FlightLogs
+    ) -> None:
         self.vehicle = vehicle
         self.board = board
         self.ground = ground
+        self.logs = logs
         self.stalls = 0
         """Stalls of the event loop seen since start."""
 
@@ -55,6 +61,8 @@ class Supervision(Part):
                 command = vehicle.board_silent(silent_s, self.board.missing(now_s, timeout_s))
                 self.board.send_command(vehicle.state.t_ms or 0, command)
         vehicle.ground_station(self.ground.quiet_s())
+        if self.logs.log_dir is not None:
+            vehicle.logging(self.logs.problem)
 
     def tasks(self) -> list[Task]:
         return [self._run()]

@@ -19,8 +19,8 @@ from dataclasses import replace
 
 from autopilot.core.control.thrusters import ActuatorCommand
 from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle import predive, watch
 from autopilot.core.vehicle import sample as cs
-from autopilot.core.vehicle import watch
 from autopilot.core.vehicle.board import BoardSample
 from autopilot.core.vehicle.events import Event
 from autopilot.core.vehicle.failsafe import Fault
@@ -156,15 +156,35 @@ class Vehicle:
         return fl.holdable(self._state.depth_m, self.max_depth_m)
 
     def arm(self, on: bool, force: bool = False) -> Decision:
+        prearm = cs.prearm(self._context, self._state, latched=False) if on else ()
         return self._request(
-            fl.arm(self.flight, on, force=force, not_ready=cs.not_ready(self._state))
+            fl.arm(self.flight, on, force=force, not_ready=cs.not_ready(self._state), prearm=prearm)
         )
+
+    def prearm(self) -> tuple[str, ...]:
+        """What the pre-arm checks find now, the latched failsafes and what the vehicle waits
+        for included (MAV_CMD_RUN_PREARM_CHECKS)."""
+        waiting = cs.not_ready(self._state)
+        return (*((waiting,) if waiting else ()), *cs.prearm(self._context, self._state))
+
+    def thruster_check(self) -> Decision:
+        """MAV_CMD_DO_MOTOR_TEST: the pre-dive thruster check."""
+        self._state, decision = cs.start_check(self._context, self._state)
+        return decision
+
+    def logging(self, problem: str | None) -> None:
+        """The run log and tlog writers: ``problem`` says why they stopped, or None."""
+        self._state, events = watch.logging(self._context, self._state, problem)
+        self._announce(events)
 
     def set_mode(self, custom_mode: int) -> Decision:
         return self._request(fl.set_mode(self.flight, custom_mode, self._depth_now()))
 
     def mission_start(self, first: int) -> Decision:
-        return self._request(fl.mission_start(self.flight, first))
+        flight = self.flight
+        index = next((i for i, sp in enumerate(flight.plan) if sp.seq >= first), len(flight.plan))
+        too_long = predive.mission_too_long(flight, index, self.resolved.failsafe)
+        return self._request(fl.mission_start(flight, first, too_long))
 
     def change_depth(self, depth_m: float) -> Decision:
         return self._request(fl.change_depth(self.flight, depth_m, self.max_depth_m))

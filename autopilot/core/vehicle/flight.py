@@ -120,8 +120,17 @@ def holdable(depth_m: float, max_depth_m: float) -> float:
     return min(max(depth_m, 0.0), max_depth_m) if math.isfinite(depth_m) else 0.0
 
 
-def arm(flight: Flight, on: bool, *, force: bool, not_ready: str | None) -> Outcome:
-    """MAV_CMD_COMPONENT_ARM_DISARM. ``not_ready`` says why arming must wait, or None."""
+def arm(
+    flight: Flight,
+    on: bool,
+    *,
+    force: bool,
+    not_ready: str | None,
+    prearm: tuple[str, ...] = (),
+) -> Outcome:
+    """MAV_CMD_COMPONENT_ARM_DISARM. ``not_ready`` says why arming must wait, or None;
+    ``prearm`` what the pre-arm checks found (:mod:`autopilot.core.vehicle.predive`), which a
+    forced arm passes."""
     if not on:
         failsafes = flight.failsafes
         for fault in WHILE_ARMED:
@@ -138,7 +147,11 @@ def arm(flight: Flight, on: bool, *, force: bool, not_ready: str | None) -> Outc
     )
     if not decision.accepted:
         return Outcome(flight, decision)
-    return Outcome(replace(flight, armed=True), decision, (Say(Severity.NOTICE, "armed"),))
+    if prearm and not force:
+        return Outcome(flight, Decision(False, f"PreArm: {prearm[0]}"))
+    words = "armed (forced past: " + "; ".join(prearm) + ")" if force and prearm else "armed"
+    severity = Severity.WARNING if force and prearm else Severity.NOTICE
+    return Outcome(replace(flight, armed=True), decision, (Say(severity, words),))
 
 
 def set_mode(flight: Flight, custom_mode: int, depth_now_m: float) -> Outcome:
@@ -167,8 +180,10 @@ def set_mode(flight: Flight, custom_mode: int, depth_now_m: float) -> Outcome:
     return Outcome(changed, decision, (*events, Say(Severity.INFO, f"mode {mode.name}")))
 
 
-def mission_start(flight: Flight, first: int) -> Outcome:
-    """MAV_CMD_MISSION_START from the first flown item at or after ``first``."""
+def mission_start(flight: Flight, first: int, too_long: str | None = None) -> Outcome:
+    """MAV_CMD_MISSION_START from the first flown item at or after ``first``; ``too_long``, when
+    given, says why a mission cannot be flown in one dive
+    (:func:`autopilot.core.vehicle.predive.mission_too_long`)."""
     if not flight.plan:
         return Outcome(
             flight, Decision(False, "mission start refused: no mission stored", temporary=True)
@@ -181,6 +196,8 @@ def mission_start(flight: Flight, first: int) -> Outcome:
     decision = can_enter(Mode.AUTO, True, flight.failsafes.active)
     if not decision.accepted:
         return Outcome(flight, decision)
+    if too_long is not None:
+        return Outcome(flight, Decision(False, too_long))
     started = replace(flight, progress=Progress(indices[0]), running=True, mode=Mode.AUTO)
     text = f"mission started at item {flight.plan[indices[0]].seq}"
     events = (Say(Severity.INFO, text), CurrentItemChanged())

@@ -45,6 +45,7 @@ from autopilot.core.control.thrusters import STOP, ActuatorCommand, ThrustMap
 from autopilot.core.vehicle import ascent as asc
 from autopilot.core.vehicle import excitation as ex
 from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle import predive
 from autopilot.core.vehicle import supervisor as sv
 from autopilot.core.vehicle import surface as sf
 from autopilot.core.vehicle.board import BoardSample, slow_board
@@ -52,7 +53,7 @@ from autopilot.core.vehicle.events import Event, Ready
 from autopilot.core.vehicle.failsafe import DisturbanceWatch, Fault, action_for, sensor_problem
 from autopilot.core.vehicle.flight import Flight
 from autopilot.core.vehicle.mission import Progress, Setpoint
-from autopilot.core.vehicle.modes import Mode
+from autopilot.core.vehicle.modes import Decision, Mode
 from autopilot.core.vehicle.params import Resolved
 from autopilot.core.vehicle.sensing import Repeats, depth_from_pressure
 from autopilot.runlog import Sample
@@ -130,6 +131,8 @@ class LoopState:
     """The dive supervisor's timers and findings (:mod:`autopilot.core.vehicle.supervisor`)."""
     rpm_cmd: tuple[float, float] = NO_THRUST
     """The speeds commanded at the last sample, which the ESCs' reports are judged against."""
+    check: predive.ThrusterCheck | None = None
+    """The pre-dive thruster check: under way, or its result (None: never run)."""
 
 
 @dataclass(frozen=True)
@@ -342,8 +345,10 @@ def _fly(
     y: Vector,
     t_s: float,
     failed: frozenset[int],
+    idle_n: tuple[float, float] = NO_THRUST,
 ) -> Flown:
-    """Steps 3 to 6 of the module docstring, on good data."""
+    """Steps 3 to 6 of the module docstring, on good data; ``idle_n`` is the thrust disarmed
+    (the thruster check's, else none)."""
     controller, fs, depth = ctx.controller, ctx.resolved.failsafe, float(y[0])
     events: list[Event] = []
     too_deep = f"depth {depth:.2f} m below the {fs.max_depth_m:.2f} m limit"
@@ -356,7 +361,7 @@ def _fly(
     result: StepResult | None = None
     saturation = st.saturation
     if reference is None:
-        u = safe_thrust(ctx, flight, failed, st.u_n)
+        u = safe_thrust(ctx, flight, failed, st.u_n) if flight.armed else idle_n
         ctrl = controller.applied(ctrl, np.array(u), y)
         return Flown(flight, ctrl, u, None, None, saturation, None, tuple(events))
     progress = flight.progress
@@ -403,6 +408,29 @@ def _supervise(
     flight, said = record(ctx, flight, found, depth_m)
     events += said
     return flight, watches, tuple(events)
+
+
+def _thruster_check(
+    ctx: Context,
+    check: predive.ThrusterCheck | None,
+    flight: Flight,
+    bs: BoardSample,
+    watches: sv.Watches,
+) -> tuple[predive.ThrusterCheck | None, sv.Watches, tuple[float, float], tuple[Event, ...]]:
+    """The thruster check's sample, when one is under way (disarmed): its thrust."""
+    if check is None or check.result is not None or flight.armed:
+        return check, watches, NO_THRUST, ()
+    check, watches, said = predive.advance(check, bs.time_s, bs.esc_rpm, watches)
+    if check.result is not None:
+        return check, watches, NO_THRUST, said
+    rpm = predive.check_rpm(check, bs.time_s)
+    thrust_map = ctx.controller.thrust_map
+    return (
+        check,
+        watches,
+        (thrust_map.thrust_scalar(rpm[0]), thrust_map.thrust_scalar(rpm[1])),
+        said,
+    )
 
 
 def _status(flight: Flight, stepped: bool) -> str:
@@ -490,7 +518,9 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
     innovation = m.depth_m - predicted[0] if not (glitched or st.stale) else math.nan
     flight, watches, said = _supervise(ctx, st, bs, flight, watches, innovation, depth)
     events += said
-    flown = _fly(ctx, st, flight, ctrl, y, t_s, watches.failed)
+    check, watches, idle, said = _thruster_check(ctx, st.check, flight, bs, watches)
+    events += said
+    flown = _fly(ctx, st, flight, ctrl, y, t_s, watches.failed, idle)
     events += flown.events
     flight = flown.flight
     if flight.armed and flight.mode is Mode.SURFACE:
@@ -529,8 +559,27 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         manoeuvre=flown.manoeuvre,
         watches=watches,
         rpm_cmd=command.rpm,
+        check=check,
     )
     return done, Effects(command, tuple(events), row)
+
+
+def prearm(ctx: Context, st: LoopState, latched: bool = True) -> tuple[str, ...]:
+    """What the pre-arm checks find now (:mod:`autopilot.core.vehicle.predive`)."""
+    fs = ctx.resolved.failsafe
+    return predive.problems(fs, st.flight, st.watches, st.depth_m, st.check, latched)
+
+
+def start_check(ctx: Context, st: LoopState) -> tuple[LoopState, Decision]:
+    """MAV_CMD_DO_MOTOR_TEST: the pre-dive thruster check, from the next sample."""
+    if st.check is not None and st.check.result is None:
+        return st, Decision(False, "thruster check already running", temporary=True)
+    refusal = not_ready(st) or predive.refusal_to_check(
+        st.flight, st.depth_m, ctx.resolved.failsafe
+    )
+    if refusal is not None:
+        return st, Decision(False, refusal, temporary=True)
+    return replace(st, check=predive.ThrusterCheck()), Decision(True, "thruster check started")
 
 
 def not_ready(st: LoopState) -> str | None:

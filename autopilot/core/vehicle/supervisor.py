@@ -51,6 +51,9 @@ class Watches:
     low_since_s: float | None = None
     critical_since_s: float | None = None
     health_seen: bool = False
+    leak: bool | None = None
+    """The leak detector's last report."""
+    hull_temp_c: float = math.nan
     not_following_since_s: tuple[float | None, float | None] = (None, None)
     failed: frozenset[int] = frozenset()
     """Thrusters that failed: stopped until a thruster check passes."""
@@ -119,6 +122,8 @@ def health(fs: FailsafeParams, w: Watches, bs: BoardSample, t_s: float) -> tuple
         low_since_s=low_since,
         critical_since_s=critical_since,
         health_seen=seen,
+        leak=bs.leak if bs.health_ms is not None else w.leak,
+        hull_temp_c=bs.hull_temp_c if math.isfinite(bs.hull_temp_c) else w.hull_temp_c,
     )
     return watches, tuple(found)
 

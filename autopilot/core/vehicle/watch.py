@@ -1,5 +1,5 @@
 """The service's wall-clock checks, decided in the core: a silent board, a lost ground station,
-a stalled loop (pure).
+a stalled loop, the logs stopped (pure).
 
 The control path runs on board samples (:mod:`autopilot.core.vehicle.sample`); when they stop, or
 when the question is about wall time (a ground station's heartbeat, the autopilot's own loop), the
@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from autopilot.core.vehicle.events import Event, Say, Severity
-from autopilot.core.vehicle.failsafe import Fault
+from autopilot.core.vehicle.failsafe import Fault, enabled
 from autopilot.core.vehicle.sample import (
     Context,
     Effects,
@@ -68,3 +68,15 @@ def loop_stalled(
     flight, events = apply_fault(ctx, st.flight, Fault.STALL, said, st.depth_m)
     failsafes, _ = flight.failsafes.observe(Fault.STALL, None)
     return replace(st, flight=replace(flight, failsafes=failsafes)), events
+
+
+def logging(
+    ctx: Context, st: LoopState, problem: str | None
+) -> tuple[LoopState, tuple[Event, ...]]:
+    """The run log or the tlog stopped (``problem``, or None: both writing): the LOGGING
+    failsafe, so the vehicle never dives on unlogged (FS_LOG_ENABLE)."""
+    if not enabled(Fault.LOGGING, ctx.resolved.failsafe):
+        return st, ()
+    reason = f"logging stopped: {problem}" if problem is not None else None
+    flight, events = apply_fault(ctx, st.flight, Fault.LOGGING, reason, st.depth_m)
+    return (st if flight is st.flight else replace(st, flight=flight)), events
