@@ -165,7 +165,18 @@ class SolverSettings:
     eps_rel: float = field(metadata={"gt": 0.0, "le": 1e-2})
     """OSQP's relative tolerance (DAQP is exact and does not use it)."""
     max_iter: int = field(
-        metadata=param("MPC_MAXITER", "QP iteration cap per solve", ge=10, le=MAX_ITERATIONS)
+        metadata=param(
+            "MPC_MAXITER",
+            "QP iteration cap per solve",
+            advised=(
+                200,
+                MAX_ITERATIONS,
+                "fewer iterations leave solves unfinished: the solver "
+                "failsafe surfaces the vehicle",
+            ),
+            ge=10,
+            le=MAX_ITERATIONS,
+        )
     )
     """Iteration cap: ADMM iterations for OSQP, active-set iterations for DAQP."""
     time_limit_s: float = field(metadata={"gt": 0.0, "le": 1.0})

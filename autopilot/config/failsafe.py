@@ -25,7 +25,18 @@ class FailsafeParams:
     """Failsafe thresholds; each is also a MAVLink parameter (FS_*), so it can be tuned live."""
 
     sensor_timeout_s: float = field(
-        metadata=param("FS_SENS_TOUT", "stale sensor data after, s", gt=0.0, le=10.0)
+        metadata=param(
+            "FS_SENS_TOUT",
+            "stale sensor data after, s",
+            advised=(
+                0.25,
+                2.0,
+                "under 2.5 samples a late datagram trips it; over 2 s the "
+                "vehicle flies blind that long",
+            ),
+            gt=0.0,
+            le=10.0,
+        )
     )
     """Depth or attitude older than this (board time) is stale: no MPC, safe command, surface."""
     gcs_action: str = field(
@@ -33,7 +44,13 @@ class FailsafeParams:
     )
     """On losing the ground station (once seen, while armed)."""
     gcs_timeout_s: float = field(
-        metadata=param("FS_GCS_TOUT", "GCS heartbeat lost after, s", gt=0.0, le=600.0)
+        metadata=param(
+            "FS_GCS_TOUT",
+            "GCS heartbeat lost after, s",
+            advised=(3.0, 600.0, "under three 1 Hz heartbeats one lost datagram trips it"),
+            gt=0.0,
+            le=600.0,
+        )
     )
     max_depth_m: float = field(metadata=param("FS_MAX_DEPTH", "surface when deeper, m", gt=0.0))
     """Deeper than this: surface. Missions deeper than this are refused. At most the vehicle's
@@ -45,7 +62,13 @@ class FailsafeParams:
     )
     """Samples flown on the last good plan after failed solves, before the safe command."""
     saturation_timeout_s: float = field(
-        metadata=param("FS_SAT_TOUT", "saturated and losing ground for, s", gt=0.0, le=600.0)
+        metadata=param(
+            "FS_SAT_TOUT",
+            "saturated and losing ground for, s",
+            advised=(3.0, 600.0, "a set-point step saturates the thrust for seconds"),
+            gt=0.0,
+            le=600.0,
+        )
     )
     """A thrust limit held this long while the depth error grows: a disturbance it cannot hold."""
     stuck_timeout_s: float = field(
@@ -108,7 +131,13 @@ class FailsafeParams:
     """The measured speed, in the commanded direction, over the commanded: below it the thruster
     does not follow (stalled, disconnected, reversed)."""
     thruster_timeout_s: float = field(
-        metadata=param("FS_ESC_TOUT", "thruster not following for, s", gt=0.0, le=60.0)
+        metadata=param(
+            "FS_ESC_TOUT",
+            "thruster not following for, s",
+            advised=(0.5, 60.0, "a thruster spinning up or reversing lags its command"),
+            gt=0.0,
+            le=60.0,
+        )
     )
     thruster_check_required: bool = field(
         metadata=param("FS_ESC_CHECK", "arming needs a passed thruster check")
@@ -152,7 +181,17 @@ class FailsafeParams:
         metadata=param("FS_ASC_RATE", "surfacing: rising slower than, m/s", gt=0.0, le=2.0)
     )
     ascent_window_s: float = field(
-        metadata=param("FS_ASC_TOUT", "surfacing: judged over, s", gt=0.0, le=600.0)
+        metadata=param(
+            "FS_ASC_TOUT",
+            "surfacing: judged over, s",
+            advised=(
+                3.0,
+                120.0,
+                "the thrusters take seconds to slew; a long wait lets a leak add weight",
+            ),
+            gt=0.0,
+            le=600.0,
+        )
     )
     """The mean ascent rate over this window, below FS_ASC_RATE: the ascent goes a step further
     (reverse thrust, then the drop-weight)."""

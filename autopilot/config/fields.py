@@ -11,18 +11,30 @@ NON_NEGATIVE = {"ge": 0.0}
 PARAM = "param"
 """Field metadata key: the MAVLink parameter name(s) that set this field live."""
 PARAM_DOC = "param_doc"
+ADVISED = "advised"
+"""Field metadata key: (low, high, why) of the values the vehicle flies well with. A value
+inside the range but outside these is accepted, with a warning that says why."""
 PARAM_NAME_MAX = 16
 """MAVLink's param_id is 16 characters."""
 
 
-def param(names: str | tuple[str, ...], doc: str, **checks: Any) -> dict[str, Any]:
+def param(
+    names: str | tuple[str, ...],
+    doc: str,
+    advised: tuple[float, float, str] | None = None,
+    **checks: Any,
+) -> dict[str, Any]:
     """Metadata of a field that is also a MAVLink parameter: its checks, name(s) and meaning.
 
     ``checks`` are the loader's (``gt``, ``ge``, ``lt``, ``le``, ``choices``); the parameter
     table takes its range from them. A pair names one parameter per entry, in order; a string
-    with ``choices`` travels as the index of its choice.
+    with ``choices`` travels as the index of its choice. ``advised`` (low, high, why): see
+    :data:`ADVISED`.
     """
-    return {**checks, PARAM: names if isinstance(names, tuple) else (names,), PARAM_DOC: doc}
+    meta = {**checks, PARAM: names if isinstance(names, tuple) else (names,), PARAM_DOC: doc}
+    if advised is not None:
+        meta[ADVISED] = advised
+    return meta
 
 
 Pair = tuple[float, float]

@@ -126,7 +126,7 @@ failsafe:                    # each is also a MAVLink parameter (FS_*); see docs
   solver_fallback_samples: 5 # fly the last good plan this many samples after a failed solve
   saturation_timeout_s: 10.0 # a thrust limit held this long while the error grows: report it
   stuck_timeout_s: 2.0       # a reading repeated exactly this long is a stuck sensor (0: off)
-  glitch_m: 0.3              # assumed: a depth this far from the sample's prediction is a glitch (1 cm noise; 1.5 m/s * h)
+  glitch_m: 0.3              # assumed: a depth this far from the last in one sample is a glitch (3 m/s: no vehicle of this kind)
   glitch_max: 5              # assumed: this many glitches in a row are the sensor failsafe (half a second)
   # The board's health (docs/board.md; docs/safety.md lists each threshold's source)
   health_timeout_s: 3.0      # assumed: battery, leak and hull reports lost after three of the board's 1 s

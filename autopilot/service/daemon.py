@@ -149,6 +149,8 @@ class Autopilot:
                 await link.open()
             if self.logs.problem is not None:
                 self.ground.say(Severity.ERROR, f"logging off: {self.logs.problem}")
+            for advice in self.params.advice():
+                self.ground.say(Severity.WARNING, advice)
             tasks = [task for part in self.parts for task in part.tasks()]
             if self.signing:
                 tasks.append(keep_saved(self.signing_store, self.signing))

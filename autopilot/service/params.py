@@ -94,6 +94,12 @@ class LiveParams(Part):
     def check_against(self, missions: MissionDepth) -> None:
         self.missions = missions
 
+    def advice(self) -> list[str]:
+        """Warnings for the values in force outside their advised ranges (said at start)."""
+        table = self.server.table
+        found = (table.by_name[name].advice(value) for name, value in self.server.values.items())
+        return [text for text in found if text is not None]
+
     def handle(self, link: Link, peer: Peer, msg: Message) -> list[Reply]:
         kind = msg.get_type()
         if kind == "PARAM_REQUEST_LIST":
@@ -124,7 +130,8 @@ class LiveParams(Part):
             ]
         self.server.accept(outcome)
         self._work.set()
-        return []
+        advice = self.server.table.by_name[outcome.name].advice(outcome.value)
+        return self.ground.statustext(Severity.WARNING, advice) if advice else []
 
     def _veto(self, resolved: Resolved) -> str | None:
         """A parameter set against every mission in play: flown, stored, being written or

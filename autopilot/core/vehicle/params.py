@@ -36,7 +36,7 @@ from typing import Any
 from autopilot.config import VehicleConfig
 from autopilot.config.control import DragAwareSettings, Limits, SolverSettings, Tuning
 from autopilot.config.failsafe import FailsafeParams
-from autopilot.config.fields import PARAM, PARAM_DOC, PARAM_NAME_MAX
+from autopilot.config.fields import ADVISED, PARAM, PARAM_DOC, PARAM_NAME_MAX
 from autopilot.typedyaml.building import Invalid
 
 INT = "int"
@@ -93,6 +93,8 @@ class ParamDef:
     """For a field of named choices: the names, the value being the index."""
     flag: bool = False
     """A true/false field, as 1/0."""
+    advised: tuple[float, float, str] | None = None
+    """(low, high, why): accepted outside these, with a warning."""
 
     def check(self, value: float) -> str | None:
         if not math.isfinite(value):
@@ -105,6 +107,16 @@ class ParamDef:
             left, right = "(" if self.lo_open else "[", ")" if self.hi_open else "]"
             return f"{self.name}: {value:g} outside {left}{self.lo:g}, {self.hi:g}{right}"
         return None
+
+    def advice(self, value: float) -> str | None:
+        """A warning for an accepted value outside the advised range, or None."""
+        if self.advised is None:
+            return None
+        low, high, why = self.advised
+        if low <= value <= high:
+            return None
+        side = f"below the advised {low:g}" if value < low else f"above the advised {high:g}"
+        return f"{self.name} {value:g} is {side}: {why}"
 
 
 def field_params(group: str, cls: type) -> list[ParamDef]:
@@ -146,6 +158,7 @@ def field_params(group: str, cls: type) -> list[ParamDef]:
                     index=index if is_pair else None,
                     choices=choices,
                     flag=tp is bool,
+                    advised=meta.get(ADVISED),
                 )
             )
     return defs
