@@ -36,10 +36,9 @@ class OsqpSolver(QpSolver):
     the solve itself on this small QP (``update`` clips l and u against OSQP_INFTY, looking the
     constant up on every call; ``solve`` copies every info field into a new namespace), so by
     default a sample calls the same two methods on the bound C++ solver that the public ones
-    wrap. Measured by ``autopilot-bench --section controller`` (rows ``osqp-public`` against
-    ``osqp``, the same recorded QPs in the same order): the public path added 100 µs to a
-    median of 132 µs on a loaded machine (load 7–10, 2 cores), and gives the same solutions bit
-    for bit (``tests/test_mpc.py``). The status is OSQP's own ``SolverStatus`` either way.
+    wrap. Both give the same solutions bit for bit (``tests/test_mpc.py``); what the public path
+    costs is the row ``osqp-public`` beside ``osqp`` in ``autopilot-bench --section controller``
+    (docs/benchmarks.md). The status is OSQP's own ``SolverStatus`` either way.
     """
 
     def __init__(self, problem: QpProblem, settings: SolverSettings, public: bool = False) -> None:
@@ -65,12 +64,12 @@ class OsqpSolver(QpSolver):
                 polishing=False,
                 warm_starting=True,
                 # OSQP_SETTINGS: termination is checked every 10 iterations instead of OSQP's 25:
-                # a warm-started sample needs 20–40 iterations at 1e-6, so checks at 25 and 50 ran
-                # most solves to 50. The extra duality-gap criterion of OSQP 1.x is off: the
-                # primal and dual residuals at 1e-6 already hold the first move within 1e-5 N of
-                # the exact optimum, and the gap costs a pass over the data at every check.
-                # Measured on the recorded closed loops of `autopilot-bench` for all three
-                # tunings: median iterations 50 → 30–40, p99 no worse, OSQP solve time ~30 % less.
+                # a warm-started sample converges after a few tens of iterations at 1e-6, and
+                # checked every 25 a solve that has converged at 30 runs on to 50. The extra
+                # duality-gap criterion of OSQP 1.x is off: the primal and dual residuals at 1e-6
+                # already hold the first move within 1e-5 N of the exact optimum, and the gap
+                # costs a pass over the data at every check. The iterations and OSQP's own solve
+                # time per tuning: docs/benchmarks.md.
                 **OSQP_SETTINGS,
             )
         except Exception as exc:  # osqp raises ValueError or its own OSQPException
