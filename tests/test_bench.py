@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import re
+import shlex
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from autopilot.config.control import Tuning
+from autopilot.core.control.drag_aware import kernels
 from autopilot_tools.bench import cli as bench
+from autopilot_tools.bench import machine
 from autopilot_tools.bench.goals import goal_lines
 from autopilot_tools.bench.rows import Row
 from tests.conftest import CONFIG_PATH
@@ -18,6 +21,11 @@ ACCURACY_N = 1e-3
 SMALL_NP = 12
 """A short horizon keeps do-mpc's CasADi setup in the smoke test to a fraction of a second."""
 FIELD = re.compile(r"(\w+)=(\S+)")
+CALIBRATION_ROW = re.compile(
+    r"^\| (python_loop|numpy) \| [^|]+ \| ([\d.]+) \| ([\d.]+) \| \d+ \|$", re.M
+)
+PAGE_ROUNDING_S = 5e-4
+"""The page gives the calibration to a millisecond, the BENCH line to four digits."""
 
 
 def small_config(tmp_path: Path) -> Path:
@@ -54,6 +62,9 @@ def test_the_bench_prints_a_table_and_one_line_per_figure(
     out = capsys.readouterr().out
     lines = bench_lines(out)
     assert lines[0][0] == "machine" and {"cpu", "cores", "osqp", "daqp"} <= set(lines[0][1])
+    assert lines[0][1]["kernels"] == kernels.IMPLEMENTATION
+    for key in ("calib_python_loop_best_s", "calib_numpy_best_s", "loadavg_1m_start"):
+        assert float(lines[0][1][key]) >= 0.0, key
     assert "median µs" in out and "× ours" in out
     figures = {(kind, f["solver"]): f for kind, f in lines if kind != "machine"}
     assert set(figures) == {
@@ -80,11 +91,47 @@ def test_the_bench_prints_a_table_and_one_line_per_figure(
     assert not [kind for kind, _ in lines if kind == "goal"], "goals are stated at Np = 100 only"
 
 
-def test_a_drag_aware_tuning_gets_its_step_and_goal_lines(
-    capsys: pytest.CaptureFixture[str],
+def test_the_page_carries_the_machine_its_load_the_calibration_and_every_figure(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    page = tmp_path / "benchmarks.md"
+    argv = ["--config", str(small_config(tmp_path)), "--tuning", "aggressive", "--peers", "cvxpy"]
+    argv += ["--section", "controller", "--quick", "--steps", "40", "--markdown", str(page)]
+    assert bench.main(argv) == 0
+    out = capsys.readouterr().out
+    text = page.read_text()
+    assert shlex.join(["autopilot-bench", *argv]) in text and "never edited by hand" in text
+    assert "a quick run (`--quick`)" in text
+    for heading in ("The run", "The machine", "Its load", "Calibration", "Controller step"):
+        assert f"\n## {heading}\n" in text, heading
+    assert f"- CPU: {machine.cpu_model()}\n" in text
+    assert f"- drag-aware kernels: {kernels.IMPLEMENTATION}\n" in text
+    assert "| load average (1, 5, 15 min) |" in text and "CPUs were busy" in text
+    lines = bench_lines(out)
+    host = lines[0][1]
+    assert f"- Code: `{host['commit']}`" in text
+    calibration = {name: float(best) for name, best, _ in CALIBRATION_ROW.findall(text)}
+    assert set(calibration) == {"python_loop", "numpy"}
+    for name, best_s in calibration.items():
+        assert abs(best_s - float(host[f"calib_{name}_best_s"])) <= PAGE_ROUNDING_S, name
+    # Every BENCH line as printed, and each timed call's median, p99 and max in its table row.
+    for line in out.splitlines():
+        if line.startswith("BENCH "):
+            assert f"\n{line}\n" in text, line.split()[:2]
+    rows = [row for row in text.splitlines() if row.startswith("| aggressive |")]
+    for kind, f in lines[1:]:
+        figures = f"| {f['median_us']} | {f['p99_us']} | {f['max_us']} |"
+        assert any(f"| {f['solver']} | {f['timed']} |" in r and figures in r for r in rows), kind
+    assert len(rows) == len(lines) - 1
+
+
+def test_a_drag_aware_tuning_gets_its_step_and_goal_lines(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    page = tmp_path / "benchmarks.md"
     argv = ["--config", str(CONFIG_PATH), "--tuning", "drag_aware", "--peers", ""]
-    assert bench.main([*argv, "--section", "controller", "--steps", "80"]) == 0
+    argv += ["--section", "controller", "--steps", "80", "--markdown", str(page)]
+    assert bench.main(argv) == 0
     lines = bench_lines(capsys.readouterr().out)
     steps = [f for kind, f in lines if kind == "controller_step"]
     assert len(steps) == 1 and steps[0]["formulation"] == "drag_aware"
@@ -95,6 +142,11 @@ def test_a_drag_aware_tuning_gets_its_step_and_goal_lines(
     goals = {f["name"]: f for kind, f in lines if kind == "goal"}
     assert set(goals) == {"drag_aware_step_p99_us", "drag_aware_first_move_error_n"}
     assert goals["drag_aware_first_move_error_n"]["met"] == "yes"
+    text = page.read_text()
+    assert "a run of chosen length" in text, "80 samples is not a full run"
+    for goal in goals.values():
+        at = f"Np = {goal['np']} (drag_aware)"
+        assert f"| {at} | {goal['value']} | <= {goal['target']} | {goal['met']} |" in text
 
 
 def test_without_peers_only_our_backends_run(
@@ -108,7 +160,13 @@ def test_without_peers_only_our_backends_run(
 
 
 @pytest.mark.parametrize(
-    "argv", [["--tuning", "nonesuch"], ["--peers", "matlab"], ["--steps", "0"]]
+    "argv",
+    [
+        ["--tuning", "nonesuch"],
+        ["--peers", "matlab"],
+        ["--steps", "0"],
+        ["--markdown", "/nonexistent/docs/benchmarks.md"],
+    ],
 )
 def test_bad_arguments_stop_the_bench(argv: list[str]) -> None:
     assert bench.main(argv) == 2

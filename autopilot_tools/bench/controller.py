@@ -1,4 +1,4 @@
-"""Bench section "controller": the controller step and the same QPs beside the peers (issue 7, 1–3).
+"""Bench section "controller": the controller step, and the same QPs solved by the peers.
 
 For each tuning (the paper's Table 2: Np = 60, 80, 100 with Nc = 8 and their own r_w):
 
@@ -6,9 +6,9 @@ For each tuning (the paper's Table 2: Np = 60, 80, 100 with Nc = 8 and their own
    update + QP + eq. (3)) with the OSQP backend, then again with the DAQP backend;
 2. the QPs of the OSQP run, rebuilt exactly from its run log (:mod:`autopilot_tools.bench.replay`),
    solved by DAQP cold for the exact optimum, and replayed in order to each solver: our two
-   backends, CVXPY + OSQP and do-mpc (:mod:`autopilot_tools.bench.peers`). do-mpc, at some 25 ms a
-   sample, gets the first ``peer_steps`` samples (the descent to 1 m and the start of the
-   1 → 3 m step, with limits active about as often as over the whole run).
+   backends, CVXPY + OSQP and do-mpc (:mod:`autopilot_tools.bench.peers`). do-mpc, orders of
+   magnitude slower per sample, gets the first ``peer_steps`` samples (the descent to 1 m and the
+   start of the 1 → 3 m step, with limits active about as often as over the whole run).
 
 Each row reports median, p99 and max of its timed call, the solver's own reported time, its
 iterations, the largest first-move error against the exact optimum over the samples it solved, how
@@ -16,7 +16,7 @@ often a constraint is active at the exact optimum in those samples, and its medi
 controller step's median on the same samples ("× ours"; the controller step also runs the observer
 and eq. (3), so the ratio is conservative for the peers' QP-only calls). The row ``osqp-public``
 replays the same QPs through OSQP's public ``update``/``solve`` instead of the bound solver the OSQP
-backend calls (the measurement behind that choice, autopilot/core/control/qp_osqp.py).
+backend calls: the figure behind that choice (autopilot/core/control/qp_osqp.py).
 
 A drag-aware tuning (``formulation: drag_aware``) gets one row instead: its controller step in
 the same closed loop (Kalman filter, drag rollout, one or two DAQP solves, eq. (3)), and its

@@ -1,13 +1,16 @@
-"""End-to-end benchmarks: the real processes over real UDP (issue 7, items 4 and 6).
+"""End-to-end benchmarks: the real processes over real UDP.
 
 * ``e2e_lockstep``: the paper's tank test flown over MAVLink with the lockstep SITL and the
   daemon as processes, a pymavlink ground station uploading and starting it; simulated seconds
-  per wall second from mission start to MISSION_STATE_COMPLETE (goal ≥ 200).
+  per wall second from mission start to MISSION_STATE_COMPLETE (goal: at least
+  :data:`~autopilot_tools.bench.goals.E2E_REAL_TIME_GOAL`).
 * ``footprint``: the daemon's time from exec to READY=1 (read from a real NOTIFY_SOCKET the
   benchmark binds, as systemd would) and its resident set size while it flies at 10 Hz wall
   clock against the real-time SITL, with its CPU share over the same window.
+* ``under_load``: the daemon at 10 Hz wall clock with a datagram flood on its ground-station port
+  and a CPU hog on the other core: lateness and missed samples.
 
-Each prints a ``BENCH …`` line; nothing here is a test.
+Each gives the fields of a ``BENCH …`` line; nothing here is a test.
 """
 
 from __future__ import annotations
@@ -23,6 +26,11 @@ from pathlib import Path
 
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.resources import config_dir
+from autopilot_tools.bench.goals import (
+    E2E_REAL_TIME_GOAL,
+    FOOTPRINT_CPU_GOAL_PERCENT,
+    FOOTPRINT_RSS_GOAL_MB,
+)
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.processes import start_daemon, start_sitl, stop
@@ -73,7 +81,7 @@ def lockstep_mission(runs: int = 3) -> dict[str, object]:
         "wall_s": round(walls[median], 3),
         "median_sim_per_wall": round(rates[median], 1),
         "best_sim_per_wall": round(max(rates), 1),
-        "goal": 200,
+        "goal": E2E_REAL_TIME_GOAL,
     }
 
 
@@ -130,8 +138,8 @@ def footprint(window_s: float = 30.0) -> dict[str, object]:
         "rss_mb": round(peak_rss, 1),
         "cpu_percent_of_one_core": round(100.0 * cpu_share, 2),
         "window_s": window_s,
-        "goal_cpu_percent": 5,
-        "goal_rss_mb": 150,
+        "goal_cpu_percent": FOOTPRINT_CPU_GOAL_PERCENT,
+        "goal_rss_mb": FOOTPRINT_RSS_GOAL_MB,
     }
 
 
@@ -147,7 +155,7 @@ def _pin(pid: int, cpu: int) -> bool:
 
 
 def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, object]:
-    """Item 5: flying depth hold at 10 Hz wall clock, a flood on the GCS port, a CPU hog.
+    """Flying depth hold at 10 Hz wall clock, a flood on the GCS port, a CPU hog.
 
     The daemon (and the SITL, standing in for the board) are pinned to CPU 0; a busy-loop
     process and the flooder, which stands for traffic from elsewhere, to CPU 1 (the "other

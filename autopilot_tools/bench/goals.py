@@ -1,5 +1,9 @@
-"""The goals of the bench section "controller" (issue 7 at Np = 100, issue 12 at each drag-aware
-tuning): each with its value from the rows, its target and whether it is met."""
+"""The targets the benchmarks are held to, and the controller's judged against its rows.
+
+Every target keeps a 0.1 s control sample with a wide margin on a small vehicle computer. The
+controller's are judged at Np = 100 (the paper's conservative tuning, its longest horizon) and at
+each drag-aware tuning; each goal line carries its value, target and whether it is met.
+"""
 
 from __future__ import annotations
 
@@ -10,14 +14,26 @@ import numpy as np
 from autopilot_tools.bench.rows import Row
 
 ACCURACY_GOAL_N = 1e-3
+"""The OSQP backend's first move within this of the exact optimum (DAQP solved cold)."""
 GOAL_NP = 100
+E2E_REAL_TIME_GOAL = 200
+"""The lockstep tank test over MAVLink: at least this many simulated seconds per wall second."""
+LOAD_P99_GOAL_MS = 5
+"""Under a flood and a CPU hog: no sample missed, board-to-command lateness p99 within this."""
+FOOTPRINT_RSS_GOAL_MB = 150
+"""The daemon flying at 10 Hz: its resident set within this."""
+FOOTPRINT_CPU_GOAL_PERCENT = 5
+"""The daemon flying at 10 Hz: its share of one core within this."""
 DRAG_AWARE_GOALS = (
-    # (name, what it measures, target): issue 12, at the drag-aware tuning.
+    # (name, what it measures, target), at each drag-aware tuning: its step (a Kalman filter,
+    # the drag rollout and one or two QPs) as fast at p99 as the paper's, and its first move
+    # the exact optimum of the QP it poses.
     ("drag_aware_step_p99_us", "drag-aware controller step p99, µs", 150.0),
     ("drag_aware_first_move_error_n", "drag-aware first move vs exact, N", 1e-6),
 )
 GOALS = (
-    # (name, what it measures, target, True when larger is better)
+    # (name, what it measures, target, True when larger is better): the step well inside the
+    # sample and exact where it matters, and faster than the usual ways of writing the MPC.
     ("step_median_us", "OSQP controller step median, µs", 50.0, False),
     ("step_p99_us", "OSQP controller step p99, µs", 150.0, False),
     ("first_move_error_n", "OSQP first move vs exact, N", ACCURACY_GOAL_N, False),
@@ -27,7 +43,7 @@ GOALS = (
 
 
 def drag_aware_goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
-    """Issue 12's speed and accuracy goals at each drag-aware tuning."""
+    """The speed and accuracy goals at each drag-aware tuning."""
     lines: list[dict[str, object]] = []
     for row in rows:
         if row.extra.get("formulation") != "drag_aware":
@@ -54,7 +70,7 @@ def drag_aware_goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
 
 
 def goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
-    """The issue's goals at Np = 100, each with its value and whether it is met."""
+    """The goals at Np = 100, each with its value and whether it is met."""
     at = [r for r in rows if r.tuning.np == GOAL_NP]
     if not at:
         return []

@@ -1,5 +1,5 @@
 """A row of the bench section "controller": one timed call over a run's samples, as a BENCH line's
-fields and as a line of the printed table."""
+fields and as a line of the printed table; and the BENCH line's format, for every section."""
 
 from __future__ import annotations
 
@@ -84,3 +84,13 @@ def table_line(row: Row) -> str:
         f"{f['own_median_us']:>10.1f} {f['iter_median']:>5.0f} {f['active_share']:>6.0%} "
         f"{f['failed']:>4} {f['max_first_move_error_n']:>9.1e} {f['ratio_vs_ours']:>7.1f}"
     )
+
+
+def cell(value: object) -> str:
+    """A figure as a BENCH line and the page show it: four significant digits, no spaces."""
+    return f"{value:.4g}" if isinstance(value, float) else str(value).replace(" ", "_")
+
+
+def format_bench_line(kind: str, fields: dict[str, object]) -> str:
+    parts = " ".join(f"{key}={cell(value)}" for key, value in fields.items())
+    return f"BENCH {kind} {parts}"
