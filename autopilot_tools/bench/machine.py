@@ -37,7 +37,9 @@ DISTRIBUTION = "delphin-autopilot"
 PROC = Path("/proc")
 CLOCK_TICKS = os.sysconf("SC_CLK_TCK")
 BUSIEST_SHOWN = 5
-"""Other processes listed by CPU share over the run."""
+"""Other processes listed by CPU share over the run, those of at least BUSIEST_SHARE."""
+BUSIEST_SHARE = 0.01
+"""Of one core."""
 
 PYTHON_LOOP_ITERATIONS = 10_000_000
 """The pure-Python calibration: ``total += i % 7`` this many times (interpreter speed)."""
@@ -274,8 +276,11 @@ class Load:
     """Share of all CPUs' time the hypervisor gave to other guests."""
     bench_share: float
     """Share of all CPUs' time this bench and the processes it started and waited for used."""
+    cores: int
     busiest: tuple[tuple[str, float], ...]
     """Other processes alive at the end by CPU share of one core over the run (name, share)."""
+    alive_others: float
+    """All other processes alive at the end: their CPU share of one core over the run."""
 
     def fields(self) -> dict[str, object]:
         return {
@@ -315,5 +320,6 @@ def load_between(start: LoadSnapshot, end: LoadSnapshot) -> Load:
         ticks = process.cpu_ticks - (before.cpu_ticks if before is not None and same else 0)
         shares.append((process.comm, ticks / CLOCK_TICKS / wall_s if wall_s > 0 else 0.0))
     shares.sort(key=lambda s: s[1], reverse=True)
-    busiest = tuple(s for s in shares[:BUSIEST_SHOWN] if s[1] > 0.0)
-    return Load(start.loadavg, end.loadavg, wall_s, busy, steal, bench, busiest)
+    busiest = tuple(s for s in shares[:BUSIEST_SHOWN] if s[1] >= BUSIEST_SHARE)
+    alive = sum(share for _, share in shares)
+    return Load(start.loadavg, end.loadavg, wall_s, busy, steal, bench, cores, busiest, alive)

@@ -20,7 +20,7 @@ from autopilot_tools.bench.machine import (
     Machine,
     Timing,
 )
-from autopilot_tools.bench.rows import LEGEND, cell
+from autopilot_tools.bench.rows import cell
 from autopilot_tools.bench.sections import Options, Section, SectionResult
 
 STEP_KINDS = ("controller_step", "qp_replay")
@@ -37,12 +37,24 @@ STEP_COLUMNS = (
     ("p99_us", "p99 µs"),
     ("max_us", "max µs"),
     ("cpu_median_us", "CPU median µs"),
+    ("cpu_p99_us", "CPU p99 µs"),
     ("own_median_us", "solver's own median µs"),
     ("iter_median", "iterations"),
     ("active_share", "constraint active"),
     ("failed", "failed"),
     ("max_first_move_error_n", "max first-move error N"),
     ("ratio_vs_ours", "× ours"),
+)
+
+STEP_LEGEND = (
+    "timed call: `Controller.step` is the closed loop (observer + QP + eq. (3)); the other "
+    "rows are the same QPs replayed to each solver's call",
+    "CPU: the bench thread's own CPU time per step; solver's own: the time the solver reports; "
+    "iterations: the median",
+    "constraint active: the share of samples with a constraint active at the exact optimum; "
+    "failed: solves not accepted; max first-move error: the largest |Δu(k) − Δu*(k)| of "
+    "accepted solves against DAQP solved cold",
+    "× ours: the median over the OSQP loop row's median on the same samples",
 )
 
 
@@ -76,10 +88,12 @@ def _reading(run: Run) -> list[str]:
         "saying what it measures and the goal it is held to: the controller step and the same "
         "QPs solved by other solvers, the tank test end to end over MAVLink, the daemon under "
         "a datagram flood and a CPU hog, and its footprint. Timings move with the machine's "
-        "load (other processes lengthen the tails, p99 and max, first, then the medians), so "
-        "compare figures within one page, or between pages by the ratio of their calibrations: "
-        "on a machine whose loop takes twice as long, expect the controller step, which is "
-        "bound by the interpreter and numpy's per-call cost, to take about twice as long. "
+        "load (other processes lengthen the tails, p99 and max, first, then the medians; the "
+        "controller's CPU columns count the bench thread's own CPU time, which waiting for a "
+        "core does not lengthen), so compare figures within one page, or between pages by the "
+        "ratio of their calibrations: on a machine whose loop takes twice as long, expect the "
+        "controller step, which is bound by the interpreter and numpy's per-call cost, to take "
+        "about twice as long. "
         "Accuracies, iteration counts and the share of active constraints do not depend on the "
         "machine. The `BENCH` lines at the end are the same figures as the command prints, one "
         "line each, for scripts.",
@@ -154,10 +168,12 @@ def _load_section(load: Load) -> list[str]:
         f"of all CPU time, other processes {_percent(load.busy_share - load.bench_share)}; the "
         f"hypervisor gave {_percent(load.steal_share)} to other guests (steal).",
     ]
+    ended = (load.busy_share - load.bench_share) * load.cores - load.alive_others
     if load.busiest:
         lines += [
             "",
-            "The busiest other processes (those alive at the end, over the run):",
+            "The busiest other processes alive at the end, over the run (those that started and "
+            f"ended during it, such as test runs, took {_percent(ended)} of one core together):",
             "",
             *_table(
                 ("process", "CPU, % of one core"),
@@ -198,7 +214,7 @@ def _figure_rows(figures: Sequence[tuple[str, dict[str, object]]]) -> list[str]:
             [h for _, h in STEP_COLUMNS],
             [[cell(f.get(key, "-")) for key, _ in STEP_COLUMNS] for f in steps],
         )
-        lines += ["", *(f"- {line}" for line in LEGEND)]
+        lines += ["", *(f"- {line}" for line in STEP_LEGEND)]
     if goals:
         lines += [
             "",
@@ -243,7 +259,7 @@ def render(run: Run) -> str:
     for section, result in run.sections:
         lines += ["", f"## {section.title}", "", section.measures, ""]
         if not any(kind in STEP_KINDS for kind, _ in result.figures):
-            lines += [*result.table, ""]
+            lines += result.table
         lines += _figure_rows(result.figures)
     lines += [
         "",
