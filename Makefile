@@ -69,7 +69,7 @@ test: lint
 	$(BIN)/pytest -n auto --dist worksteal
 
 bench: $(TEST_STAMP) $(GENERATED)
-	$(BIN)/autopilot-bench
+	$(BIN)/autopilot-bench --markdown docs/benchmarks.md
 
 # CI: the wheel, installed into a fresh venv outside the checkout, runs from another directory.
 install-check: $(TEST_STAMP) $(GENERATED)
