@@ -11,8 +11,9 @@ import threading
 import time
 from pathlib import Path
 
-MODULES = "wp,param,mode,arm,cmdlong,misc,link,signing"
-"""MAVProxy modules the tests need (no map, console or fence GUI)."""
+MODULES = "wp,param,mode,arm,cmdlong,misc,link,signing,ftp"
+"""MAVProxy modules the tests need (no map, console or fence GUI); ``ftp`` makes MAVProxy fetch
+the parameters over MAVLink FTP first, as it does by default."""
 
 
 def mavproxy_executable() -> str:
@@ -89,6 +90,20 @@ class MAVProxy:
         raise AssertionError(
             f"MAVProxy never printed /{pattern}/; it printed:\n{''.join(self.transcript[-40:])}"
         )
+
+    def parameters_held(self, timeout_s: float = 30.0) -> int:
+        """Until MAVProxy holds every parameter of the vehicle (``param status``); their number.
+
+        Its "Received N parameters" is no such sign: MAVProxy fetches once for the target system
+        it has before the first HEARTBEAT (0) and again for the vehicle's, into another store.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            held = self.expect(r"Have (\d+)/(\d+) params", since=self.send("param status"))
+            if held.group(1) == held.group(2) != "0":
+                return int(held.group(1))
+            if time.monotonic() > deadline:
+                raise AssertionError(f"MAVProxy still has {held.group(0)} after {timeout_s} s")
 
     def close(self) -> None:
         if self.proc.stdin is not None and not self.proc.stdin.closed:

@@ -40,7 +40,7 @@ def test_mavproxy_loads_tunes_arms_and_flies_the_tank_test(tmp_path: Path) -> No
         ):
             mavproxy.expect(r"online system 1", 30.0)
             mavproxy.expect(r"AP: surface pressure", 30.0)
-            mavproxy.expect(r"Received \d+ parameters", 30.0)  # MAVProxy fetches them itself
+            mavproxy.parameters_held()  # MAVProxy fetches them itself
             mark = mavproxy.send(f"wp load {WAYPOINTS}")
             mavproxy.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", since=mark)
             mark = mavproxy.send(f"wp save {saved}")

@@ -40,6 +40,7 @@ from autopilot.atomic import remove_stale_temporaries, write_atomic
 from autopilot.core.params import INT, ParamTable, Resolved
 from autopilot.errors import AutopilotError
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.param_pck import PackedParam
 
 log = logging.getLogger(__name__)
 
@@ -166,6 +167,17 @@ class ParamServer:
 
     def all_values(self) -> list[Message]:
         return [self.value_message(name) for name in self.names]
+
+    def in_force(self) -> list[PackedParam]:
+        """Every parameter in force, in index order, with the config's default: what
+        ``@PARAM/param.pck`` carries (:mod:`autopilot.mavlink.param_pck`)."""
+        defaults = self.table.defaults()
+        return [
+            PackedParam(
+                name, self.table.by_name[name].kind == INT, self.values[name], defaults[name]
+            )
+            for name in self.names
+        ]
 
     def read(self, param_id: str, param_index: int) -> Message | str:
         """PARAM_REQUEST_READ: the PARAM_VALUE, or why there is none (for STATUSTEXT)."""

@@ -1,4 +1,5 @@
-"""What one peer may make a link parse: the rate limit a link is given and its token buckets.
+"""What one peer may make a link parse (the rate limit a link is given and its token buckets),
+and what a protocol server may send (:class:`SendBudget`).
 
 A link may bound what one peer can make it parse (:class:`RateLimit`), so that a flood costs a
 counter, not control time. Every peer has a :class:`TokenBucket` of its own; the peers a link
@@ -82,3 +83,24 @@ class TokenBucket:
             return False
         self.datagrams -= 1.0
         return True
+
+
+@dataclass
+class SendBudget:
+    """What a server may send, all peers together: ``per_s`` messages sustained, ``burst`` at
+    once (full at first). Asking costs nothing; each message sent takes one."""
+
+    per_s: float
+    burst: float
+    tokens: float = 0.0
+    refilled_at: float = -math.inf
+
+    def available(self, now: float) -> int:
+        """Whole messages that may go now."""
+        elapsed = max(0.0, now - self.refilled_at)
+        self.tokens = min(self.burst, self.tokens + elapsed * self.per_s)
+        self.refilled_at = now
+        return int(self.tokens)
+
+    def take(self, messages: int) -> None:
+        self.tokens -= messages

@@ -15,6 +15,7 @@ narrow interfaces:
 :mod:`.supervision`    wall-clock checks: silent board, lost GCS, stalled loop
 :mod:`.streams`        periodic telemetry
 :mod:`.logs`           run log and tlog
+:mod:`.ftp`            MAVLink FTP: the packed parameter file
 :mod:`.stores`         the state directory, written in a worker thread
 =====================  ===========================================================
 
@@ -51,6 +52,7 @@ from autopilot.mavlink.peers import Message, Peer
 from autopilot.mavlink.signing import SigningStore, keep_saved
 from autopilot.runlog import Sample
 from autopilot.service.board import Board
+from autopilot.service.ftp import FileTransfer
 from autopilot.service.ground import GroundStations
 from autopilot.service.logs import FlightLogs
 from autopilot.service.missions import Missions
@@ -92,6 +94,7 @@ class Autopilot:
         urls = gcs_urls if gcs_urls is not None else svc.gcs_links
         self.ground = GroundStations(urls, svc, self.signing, self._route)
         self.live = LiveParams(config, state_dir, self._report, veto=self._params_against_mission)
+        self.ftp = FileTransfer(self.live.server)
         resolved = self.live.resolved
         controller = build_controller(config, resolved)
         self.board = Board(
@@ -249,6 +252,8 @@ class Autopilot:
             self.live.handle(link, peer, msg)
         elif kind.startswith("MISSION_"):
             self.missions.handle(link, peer, msg)
+        elif kind == "FILE_TRANSFER_PROTOCOL":
+            self.ftp.handle(link, peer, msg)
 
     def _report(self, severity: int, text: str) -> None:
         self.ground.say(Severity(severity), text)

@@ -106,6 +106,7 @@ def autopilot_version(
         | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
         | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
         | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+        | mavlink2.MAV_PROTOCOL_CAPABILITY_FTP
     )
     major, minor, patch = software_version
     flight_sw = (major << 24) | (minor << 16) | (patch << 8) | 255  # FIRMWARE_VERSION_TYPE_OFFICIAL
