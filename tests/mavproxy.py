@@ -11,7 +11,7 @@ import threading
 import time
 from pathlib import Path
 
-MODULES = "wp,param,mode,arm,cmdlong,misc,link,signing,ftp"
+MODULES = "wp,param,mode,arm,cmdlong,misc,link,signing,ftp,log"
 """MAVProxy modules the tests need (no map, console or fence GUI); ``ftp`` makes MAVProxy fetch
 the parameters over MAVLink FTP first, as it does by default."""
 

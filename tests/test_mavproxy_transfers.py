@@ -1,8 +1,9 @@
-"""MAVLink FTP with the real MAVProxy, against the daemon and the SITL.
+"""MAVLink FTP and the log protocol with the real MAVProxy, against the daemon and the SITL.
 
 MAVProxy asks for the parameters over FTP (``@PARAM/param.pck``) before PARAM_REQUEST_LIST; it
 must get them at once, never print ``FTP: request timed out``, and see the values the parameter
-protocol sends.
+protocol sends. Its ``log list``, ``log download`` and ``log erase`` recover a dive's run log
+byte for byte and never touch the files being written.
 """
 
 from __future__ import annotations
@@ -12,18 +13,28 @@ import time
 from pathlib import Path
 
 from autopilot.config import load_config
+from autopilot.runlog import read_run_log
 from autopilot.service.params import LiveParams
 from tests.conftest import CONFIG_PATH
 from tests.mavproxy import MAVProxy
 from tests.procs import running_daemon, running_sitl, stop_cleanly
 from tests.test_mavproxy import free_udp_port
 
+DIVE = (
+    "QGC WPL 110\n"
+    "0\t1\t0\t16\t0.0\t0.0\t0.0\t0.0\t0.0\t0.0\t0.0\t1\n"
+    "1\t0\t3\t16\t5.0\t0.2\t0.0\t0.0\t0.0\t0.0\t-3.0\t1\n"
+)
+"""A short dive as MAVProxy saves missions: down to 3 m, 5 s there (the tank test's format)."""
 FTP_RETRY_FLOOR_S = 10.0
 """MAVProxy's FTP client retries a request ten times, at least 1 s apart before it has measured
 a round trip (``mavproxy_ftp.py``, ``retry_timeout``): a fetch that waits for its FTP to time
 out has its parameters this long after connecting at the earliest."""
 FTP_TIMEOUT = "FTP: request timed out"
 PARAM_LINE = re.compile(r"([A-Z][A-Z0-9_]{0,15})\s+(\S+)\s*$")
+LOG_LINE = re.compile(r"Log (\d+)\s+numLogs (\d+) lastLog (\d+) size (\d+)")
+DIVE_DEPTH_M = 2.5
+"""A run log deeper than this recorded the dive to 3 m."""
 
 
 def shown(mavproxy: MAVProxy) -> dict[str, float]:
@@ -65,4 +76,76 @@ def test_mavproxy_fetches_the_parameters_over_ftp_at_once(tmp_path: Path) -> Non
         mavproxy.close()
     assert len(over_ftp) == count
     assert over_ftp == listed, "param.pck carries what PARAM_REQUEST_LIST sends"
+    assert not any(FTP_TIMEOUT in line for line in mavproxy.transcript)
+
+
+def listed(mavproxy: MAVProxy, count: int) -> dict[int, int]:
+    """``log list``: log id → size, once MAVProxy has printed all ``count``."""
+    mark = mavproxy.send("log list")
+    mavproxy.expect(rf"Log {count}\s+numLogs {count} ", since=mark)
+    sizes = {}
+    for line in mavproxy.transcript[mark:]:
+        if (match := LOG_LINE.search(line)) is not None:
+            assert int(match.group(2)) == int(match.group(3)) == count, line
+            sizes[int(match.group(1))] = int(match.group(4))
+    return sizes
+
+
+def download(mavproxy: MAVProxy, log_id: int, path: Path) -> bytes:
+    mark = mavproxy.send(f"log download {log_id} {path}")
+    mavproxy.expect(rf"Finished downloading {re.escape(str(path))}", 120.0, since=mark)
+    return path.read_bytes()
+
+
+def dive(mavproxy: MAVProxy, mission: Path) -> None:
+    mission.write_text(DIVE)
+    mark = mavproxy.send(f"wp load {mission}")
+    mavproxy.expect(r"Got MISSION_ACK: TYPE_MISSION: ACCEPTED", since=mark)
+    mark = mavproxy.send("arm throttle")
+    mavproxy.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", since=mark)
+    mark = mavproxy.send("mode AUTO")
+    mavproxy.expect(r"AP: mission complete", 120.0, since=mark)
+    mark = mavproxy.send("disarm")
+    mavproxy.expect(r"COMPONENT_ARM_DISARM: ACCEPTED", since=mark)
+
+
+def test_mavproxy_lists_downloads_and_erases_a_dives_logs(tmp_path: Path) -> None:
+    logs = tmp_path / "logs"
+    gcs_port = free_udp_port()
+    mavproxy = MAVProxy(gcs_port, tmp_path / "mavproxy.log")
+    try:
+        with running_sitl(tmp_path) as (sitl, board_port):
+            with running_daemon(board_port, gcs_port, tmp_path) as first:
+                mavproxy.expect(r"online system 1", 30.0)
+                mavproxy.parameters_held()
+                dive(mavproxy, tmp_path / "dive.waypoints")
+                stop_cleanly(first)
+            dived, dived_tlog = sorted(logs.glob("run-*.csv"))[0], sorted(logs.glob("*.tlog"))[0]
+            mark = len(mavproxy.transcript)
+            # A fresh state directory: the new daemon calibrates the surface again and says so,
+            # which is how MAVProxy learns where it is (and the test, that it is up).
+            fresh = ("--state-dir", str(tmp_path / "state-2"))
+            with running_daemon(board_port, gcs_port, tmp_path, *fresh) as second:
+                mavproxy.expect(r"AP: surface pressure", 30.0, since=mark)
+                sizes = listed(mavproxy, 4)
+                assert sizes[1] == dived.stat().st_size and sizes[2] == dived_tlog.stat().st_size
+                got = download(mavproxy, 1, tmp_path / "dive.csv")
+                assert got == dived.read_bytes(), "the dive's run log, byte for byte"
+                now = sorted(logs.glob("run-*.csv"))[1]
+                sizes = listed(mavproxy, 4)  # the run log being written, as far as it is now
+                got_now = download(mavproxy, 3, tmp_path / "now.csv")
+                assert len(got_now) == sizes[3] and got_now == now.read_bytes()[: sizes[3]]
+                mark = mavproxy.send("log erase")
+                mavproxy.expect(
+                    rf"AP: logs erased: 2; kept 2 being written: {now.name}", since=mark
+                )
+                assert sorted(p.name for p in logs.iterdir()) == sorted(
+                    [now.name, now.name.replace("run-", "flight-").replace(".csv", ".tlog")]
+                )
+                assert list(listed(mavproxy, 2)) == [1, 2]
+                stop_cleanly(second)
+            stop_cleanly(sitl)
+    finally:
+        mavproxy.close()
+    assert max(s.depth_m for s in read_run_log(tmp_path / "dive.csv")) > DIVE_DEPTH_M
     assert not any(FTP_TIMEOUT in line for line in mavproxy.transcript)

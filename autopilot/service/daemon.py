@@ -15,6 +15,7 @@ narrow interfaces:
 :mod:`.supervision`    wall-clock checks: silent board, lost GCS, stalled loop
 :mod:`.streams`        periodic telemetry
 :mod:`.logs`           run log and tlog
+:mod:`.log_transfer`   the logs listed, downloaded and erased over MAVLink
 :mod:`.ftp`            MAVLink FTP: the packed parameter file
 :mod:`.stores`         the state directory, written in a worker thread
 =====================  ===========================================================
@@ -54,6 +55,7 @@ from autopilot.runlog import Sample
 from autopilot.service.board import Board
 from autopilot.service.ftp import FileTransfer
 from autopilot.service.ground import GroundStations
+from autopilot.service.log_transfer import LogTransfer
 from autopilot.service.logs import FlightLogs
 from autopilot.service.missions import Missions
 from autopilot.service.operator import Operator
@@ -95,6 +97,7 @@ class Autopilot:
         self.ground = GroundStations(urls, svc, self.signing, self._route)
         self.live = LiveParams(config, state_dir, self._report, veto=self._params_against_mission)
         self.ftp = FileTransfer(self.live.server)
+        self.log_transfer = LogTransfer(self.logs, self.ground.broadcast)
         resolved = self.live.resolved
         controller = build_controller(config, resolved)
         self.board = Board(
@@ -163,6 +166,7 @@ class Autopilot:
                     self._samples_flowing, self._install_pending, self.ground.broadcast
                 ),
                 self.supervision.run(),
+                self.log_transfer.run(),
                 self._keep_surfaces(),
                 *([keep_saved(self.signing_store, self.signing)] if self.signing else []),
             )
@@ -254,6 +258,8 @@ class Autopilot:
             self.missions.handle(link, peer, msg)
         elif kind == "FILE_TRANSFER_PROTOCOL":
             self.ftp.handle(link, peer, msg)
+        elif kind.startswith("LOG_"):
+            self.log_transfer.handle(link, peer, msg)
 
     def _report(self, severity: int, text: str) -> None:
         self.ground.say(Severity(severity), text)

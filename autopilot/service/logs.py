@@ -32,6 +32,11 @@ class FlightLogs:
         self.reopened: str | None = None
         """Set when deleted log files were replaced by new ones; the daemon says it, clears it."""
 
+    def writing(self) -> tuple[Path, ...]:
+        """The files being written now (kept from erasure however logging went)."""
+        tlog = self.tlog.path if self.tlog is not None else None
+        return tuple(p for p in (self.run_log_path, tlog) if p is not None)
+
     def open(self) -> None:
         if self.log_dir is None:
             return
