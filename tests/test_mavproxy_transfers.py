@@ -13,12 +13,14 @@ import time
 from pathlib import Path
 
 from autopilot.config import load_config
+from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.runlog import read_run_log
 from autopilot.service.params import LiveParams
 from tests.conftest import CONFIG_PATH
 from tests.mavproxy import MAVProxy
 from tests.procs import running_daemon, running_sitl, stop_cleanly
 from tests.test_mavproxy import free_udp_port
+from tests.test_param_protocol import tlog_records
 
 DIVE = (
     "QGC WPL 110\n"
@@ -31,6 +33,8 @@ FTP_RETRY_FLOOR_S = 10.0
 a round trip (``mavproxy_ftp.py``, ``retry_timeout``): a fetch that waits for its FTP to time
 out has its parameters this long after connecting at the earliest."""
 FTP_TIMEOUT = "FTP: request timed out"
+LOG_REQUEST_DATA_ID = mavlink2.MAVLINK_MSG_ID_LOG_REQUEST_DATA
+LOG_DATA_ID = mavlink2.MAVLINK_MSG_ID_LOG_DATA
 PARAM_LINE = re.compile(r"([A-Z][A-Z0-9_]{0,15})\s+(\S+)\s*$")
 LOG_LINE = re.compile(r"Log (\d+)\s+numLogs (\d+) lastLog (\d+) size (\d+)")
 DIVE_DEPTH_M = 2.5
@@ -139,13 +143,15 @@ def test_mavproxy_lists_downloads_and_erases_a_dives_logs(tmp_path: Path) -> Non
                 mavproxy.expect(
                     rf"AP: logs erased: 2; kept 2 being written: {now.name}", since=mark
                 )
-                assert sorted(p.name for p in logs.iterdir()) == sorted(
-                    [now.name, now.name.replace("run-", "flight-").replace(".csv", ".tlog")]
-                )
+                now_tlog = now.name.replace("run-", "flight-").replace(".csv", ".tlog")
+                assert sorted(p.name for p in logs.iterdir()) == sorted([now.name, now_tlog])
                 assert list(listed(mavproxy, 2)) == [1, 2]
                 stop_cleanly(second)
+            tlog = logs / now_tlog
             stop_cleanly(sitl)
     finally:
         mavproxy.close()
     assert max(s.depth_m for s in read_run_log(tmp_path / "dive.csv")) > DIVE_DEPTH_M
+    ids = [int.from_bytes(frame[7:10], "little") for _, frame in tlog_records(tlog)]
+    assert LOG_REQUEST_DATA_ID in ids and LOG_DATA_ID not in ids, "the files are not copied in"
     assert not any(FTP_TIMEOUT in line for line in mavproxy.transcript)

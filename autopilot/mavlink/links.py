@@ -46,6 +46,9 @@ MAX_FEED_S = 0.002
 """What one datagram (or stream chunk) from a rate-limited peer may cost the event loop."""
 UNLOGGED = frozenset({mavlink2.MAVLINK_MSG_ID_SETUP_SIGNING})
 """Never written to a telemetry log: SETUP_SIGNING carries a secret key (the signing spec)."""
+UNLOGGED_SENT = frozenset({mavlink2.MAVLINK_MSG_ID_LOG_DATA})
+"""Not written to the telemetry log when sent: LOG_DATA carries the vehicle's own log files,
+already on its disk; downloading a tlog would otherwise grow the current one by as much again."""
 
 
 MessageHandler = Callable[["Link", Peer, Message], None]
@@ -343,7 +346,7 @@ class Link:
                 self.stats.tx_errors += 1
                 log.exception("%s link: cannot encode %s", self.name, msg.get_type())
                 continue
-            if self.tlog is not None:
+            if self.tlog is not None and msg.get_msgId() not in UNLOGGED_SENT:
                 self.tlog.write(strip_signature(buf) if self.signing is not None else buf)
             frames.append(buf)
         if not frames:
