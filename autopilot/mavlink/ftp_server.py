@@ -222,10 +222,10 @@ class FtpServer:
         if op in (mavlink2.MAV_FTP_OPCODE_READFILE, mavlink2.MAV_FTP_OPCODE_BURSTREADFILE):
             return self._read(request, sender, now_s)
         if op == mavlink2.MAV_FTP_OPCODE_CALCFILECRC:
-            content = self._file(request)
-            if isinstance(content, Request):
-                return [content]
-            return [_ack(request, struct.pack("<I", crc32(content)))]
+            defaults = self._file(request)
+            if isinstance(defaults, Request):
+                return [defaults]
+            return [_ack(request, struct.pack("<I", crc32(self._param_file(defaults))))]
         if op in _READ_ONLY:
             return [_nak(request, mavlink2.MAV_FTP_ERR_FILEPROTECTED)]
         return [_nak(request, mavlink2.MAV_FTP_ERR_UNKNOWNCOMMAND)]
@@ -246,8 +246,9 @@ class FtpServer:
         data = b"".join(e.encode("ascii") + b"\0" for e in entries[request.offset :])
         return _ack(request, data, offset=request.offset)
 
-    def _file(self, request: Request) -> bytes | Request:
-        """The content of the file a request names (with its options), or the NAK."""
+    def _file(self, request: Request) -> bool | Request:
+        """Whether the file a request names is wanted with defaults, or the NAK: checked before
+        anything is built."""
         path = _path(request)
         if isinstance(path, int):
             return _nak(request, path)
@@ -260,20 +261,21 @@ class FtpServer:
             if key != WITH_DEFAULTS or value not in ("0", "1"):
                 return _nak(request, mavlink2.MAV_FTP_ERR_FAILERRNO, errno.EINVAL)
             defaults = value == "1"
-        return self._param_file(defaults)
+        return defaults
 
     def _open(self, request: Request, sender: Sender, now_s: float) -> Request:
         key = (sender, request.session)
         if key in self._sessions:
             return _nak(request, mavlink2.MAV_FTP_ERR_FAIL)  # one file per session
-        content = self._file(request)
-        if isinstance(content, Request):
-            return content
+        defaults = self._file(request)
+        if isinstance(defaults, Request):
+            return defaults
         if len(self._sessions) >= MAX_SESSIONS:
             idle = min(self._sessions, key=lambda k: self._sessions[k].last_s)
             if now_s - self._sessions[idle].last_s < SESSION_IDLE_S:
                 return _nak(request, mavlink2.MAV_FTP_ERR_NOSESSIONSAVAILABLE)
             del self._sessions[idle]
+        content = self._param_file(defaults)
         self._sessions[key] = _Session(content, now_s)
         return _ack(request, struct.pack("<I", len(content)))
 

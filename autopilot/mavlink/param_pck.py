@@ -58,11 +58,11 @@ def pack(params: Iterable[PackedParam], with_defaults: bool) -> bytes:
         name = p.name.encode("ascii")
         if not 0 < len(name) <= NAME_MAX:
             raise ValueError(f"parameter name {p.name!r}: 1 to {NAME_MAX} ASCII bytes")
-        common = 0
-        while common < min(len(name) - 1, len(previous), COMMON_MAX) and (
-            name[common] == previous[common]
-        ):
-            common += 1
+        shared = next(
+            (i for i, (a, b) in enumerate(zip(name, previous, strict=False)) if a != b),
+            min(len(name), len(previous)),
+        )
+        common = min(shared, len(name) - 1, COMMON_MAX)
         rest = name[common:]
         kind, value = _encode(p.integer, p.value)
         _, default = _encode(p.integer, p.default)
