@@ -34,9 +34,9 @@ LOG_ENTRY and LOG_DATA go out from :meth:`LogServer.poll`, which the service cal
 Bounds (docs/security.md): LOG_ENTRY and LOG_DATA to all peers together come out of one budget
 of :data:`MESSAGES_PER_S`; at most :data:`MAX_TRANSFERS` peers download at once and each queues
 at most :data:`MAX_RANGES` ranges; a transfer or list goes on only while ``alive(peer)`` says
-the peer is still heard (the service: it still earns broadcasts), so a request from a spoofed
-address costs at most the peer expiry's worth; at most :data:`MAX_LISTINGS` peers' listings are
-remembered.
+the peer is still heard (the service: an accepted frame within 3 s), so a request from a
+spoofed address costs at most that long of the budget; at most :data:`MAX_LISTINGS` peers'
+listings are remembered.
 """
 
 from __future__ import annotations

@@ -47,6 +47,10 @@ TICK_S = 0.01
 MAX_QUEUED = 64
 """Requests waiting for the disk; more are dropped (a retrying ground station asks again)."""
 MAX_PEERS = 64
+QUIET_S = 3.0
+"""A list or download goes on only while its ground station is heard: ground stations heartbeat
+at 1 Hz, so three missed in a row end it (MAVProxy asks again for the rest once it is heard).
+A request from a spoofed address buys at most this long of the budget toward it."""
 PER_DATAGRAM = 10
 """LOG_ENTRY/LOG_DATA frames sent together: at most 1.3 kB, one Ethernet frame, so a download
 costs a tenth of the datagrams (and a tenth of the system calls and of the receiver's buffer)."""
@@ -110,6 +114,11 @@ class LogTransfer:
         self._requests: asyncio.Queue[tuple[Hashable, Message]] = asyncio.Queue(MAX_QUEUED)
         self._wake = asyncio.Event()
         self._listing: tuple[float, Listing] | None = None
+
+    @property
+    def busy(self) -> bool:
+        """Lists or downloads are under way."""
+        return self._server.busy
 
     def handle(self, link: Link, peer: Peer, msg: Message) -> None:
         if msg.get_type() not in REQUESTS:
@@ -186,9 +195,12 @@ class LogTransfer:
             return None, f"read failed ({exc.strerror or exc})"
 
     def _alive(self, key: Hashable) -> bool:
-        """Still heard: the link still has this peer (it expires after 5 s without a frame)."""
+        """Still heard: an accepted frame from the peer within :data:`QUIET_S`."""
         known = self._peers.get(key)
-        return known is not None and known[0].peers.get(known[1].address) is known[1]
+        if known is None:
+            return False
+        link, peer = known
+        return link.peers.get(peer.address) is peer and link.now() - peer.last_accepted < QUIET_S
 
     def _out(self, outgoing: list[Outgoing]) -> None:
         by_peer: dict[Hashable, list[Message]] = {}
