@@ -5,10 +5,13 @@ from __future__ import annotations
 import queue
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 MODULES = "wp,param,mode,arm,cmdlong,misc,link,signing,ftp,log"
@@ -105,6 +108,11 @@ class MAVProxy:
             if time.monotonic() > deadline:
                 raise AssertionError(f"MAVProxy still has {held.group(0)} after {timeout_s} s")
 
+    def printed(self) -> list[str]:
+        """Every line printed so far."""
+        self._drain()
+        return self.transcript
+
     def close(self) -> None:
         if self.proc.stdin is not None and not self.proc.stdin.closed:
             self.proc.stdin.close()
@@ -114,3 +122,30 @@ class MAVProxy:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+
+
+def heard_on(port: int, timeout_s: float = 30.0) -> None:
+    """Until something sends to 127.0.0.1:``port`` (the daemon's first datagram), then free it."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", port))
+        probe.settimeout(timeout_s)
+        try:
+            probe.recv(1)
+        except TimeoutError as exc:
+            raise AssertionError(f"nothing sent to port {port} within {timeout_s} s") from exc
+
+
+@contextmanager
+def mavproxy_beside(port: int, log_path: Path) -> Iterator[MAVProxy]:
+    """MAVProxy started once the daemon sends to ``port``, closed at the end.
+
+    Started before, it asks for the parameters over FTP before any vehicle is there, and if the
+    daemon takes longer to start than that request's ten retries (a loaded machine), it prints
+    ``FTP: request timed out`` for a vehicle that was not yet running.
+    """
+    heard_on(port)
+    mavproxy = MAVProxy(port, log_path)
+    try:
+        yield mavproxy
+    finally:
+        mavproxy.close()
