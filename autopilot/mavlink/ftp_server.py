@@ -12,16 +12,17 @@ of (message, peer) pairs. The tree is
                            the config's defaults where they differ
 =========================  ==================================================================
 
-so MAVProxy's and QGroundControl's parameter fetch (they ask for ``@PARAM/param.pck`` before
-PARAM_REQUEST_LIST) is answered at once. The file is built from the parameter server's values
+so a ground station that fetches the parameters over FTP before PARAM_REQUEST_LIST (MAVProxy
+does, as from ArduPilot) is answered at once. The file is built from the parameter server's values
 when it is opened (``param_file`` is asked, nothing is kept between sessions), so every read of
 one session sees one set.
 
 The protocol (mavlink.io "File Transfer Protocol"; ArduPilot's ``GCS_FTP.cpp`` where the spec is
 silent): every reply carries the request's session and opcode, and its sequence number plus one;
 a request repeated with the same bytes (its reply was lost) gets the same replies again. Sessions
-are the client's own ids, as ArduPilot keeps them (MAVProxy picks its own; QGroundControl takes
-the id the ACK carries, which is the one it sent), per peer and sender ids. Answers:
+are the client's own ids, as ArduPilot keeps them (MAVProxy picks its own; a client that takes
+the id the ACK carries, as the spec has it, gets the one it sent), per peer and sender ids.
+Answers:
 
 ====================================  ==========================================================
 None                                  ACK

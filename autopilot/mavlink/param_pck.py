@@ -1,7 +1,8 @@
 """ArduPilot's packed parameter file, ``@PARAM/param.pck``, as ground stations fetch it over FTP.
 
-The layout is ArduPilot's (``libraries/AP_Filesystem/AP_Filesystem_Param.cpp``), which MAVProxy's
-``param ftp`` and QGroundControl parse, all little-endian:
+The layout is ArduPilot's (``libraries/AP_Filesystem/AP_Filesystem_Param.cpp``), which ground
+stations parse (MAVProxy's ``param ftp``, ``MAVProxy/modules/lib/param_ftp.py``), all
+little-endian:
 
 * a header of three uint16: the magic (:data:`MAGIC`, or :data:`MAGIC_WITH_DEFAULTS` when the
   file carries defaults), the number of parameters in the file and the total;

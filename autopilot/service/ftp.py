@@ -2,8 +2,8 @@
 ground stations' FILE_TRANSFER_PROTOCOL messages, its replies sent back to the asker.
 
 Its one file, ``@PARAM/param.pck``, is packed from the parameter server's values in force
-whenever a session opens it, so ground stations that fetch parameters over FTP first (MAVProxy,
-QGroundControl) get them at once, equal to what PARAM_REQUEST_LIST answers.
+whenever a session opens it, so a ground station that fetches the parameters over FTP first
+(MAVProxy) gets them at once, equal to what PARAM_REQUEST_LIST answers.
 """
 
 from __future__ import annotations
