@@ -451,6 +451,13 @@ def test_a_repeated_request_gets_the_same_replies_not_a_second_execution(gcs: St
     assert gcs.open(session=9).error == ERR["FAIL"], "a new sequence number is a new request"
 
 
+def test_a_request_repeated_after_the_session_expired_is_a_new_one(gcs: Station) -> None:
+    first = gcs.open(session=9)
+    gcs.now_s = SESSION_EXPIRY_S + 0.001  # the session and its last reply are forgotten
+    again = gcs.one(OP["OPENFILERO"], PARAMS.encode(), session=9, seq=gcs.seq)  # same bytes
+    assert again == first and gcs.server.open_sessions == 1, "opened again, not replayed"
+
+
 def test_replies_come_out_of_one_budget_for_every_peer(server: FtpServer) -> None:
     stations = [Station(server, peer=f"gcs{i}") for i in range(int(REPLY_BURST) + 1)]
     for station in stations[:-1]:

@@ -54,6 +54,7 @@ def test_identity_version_and_unsupported_commands(tmp_path: Path) -> None:
         assert version is not None
         assert version.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
         assert version.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+        assert version.capabilities & mavlink2.MAV_PROTOCOL_CAPABILITY_FTP
         assert f.gcs.command(mavlink2.MAV_CMD_NAV_LAND) == mavlink2.MAV_RESULT_UNSUPPORTED
         assert (
             f.gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 9999.0)

@@ -148,6 +148,15 @@ class _Session:
     last_s: float
 
 
+@dataclass(frozen=True)
+class _Remembered:
+    """The last request of a (peer, sender, session) and what it was answered."""
+
+    request: bytes
+    replies: list[Request]
+    at_s: float
+
+
 Sender = tuple[Hashable, int, int]
 """(peer, sender's system id, sender's component id)."""
 
@@ -164,9 +173,7 @@ class FtpServer:
     def __init__(self, param_file: ParamFile) -> None:
         self._param_file = param_file
         self._sessions: dict[tuple[Sender, int], _Session] = {}
-        self._remembered: OrderedDict[tuple[Sender, int], tuple[bytes, list[Request]]] = (
-            OrderedDict()
-        )
+        self._remembered: OrderedDict[tuple[Sender, int], _Remembered] = OrderedDict()
         self._budget = SendBudget(REPLIES_PER_S, REPLY_BURST)
 
     @property
@@ -188,11 +195,11 @@ class FtpServer:
         sender: Sender = (peer, msg.get_srcSystem(), msg.get_srcComponent())
         key = (sender, request.session)
         remembered = self._remembered.get(key)
-        if remembered is not None and remembered[0] == raw:
-            replies = remembered[1]  # our reply was lost: the same again
+        if remembered is not None and remembered.request == raw:
+            replies = remembered.replies  # our reply was lost: the same again
         else:
             replies = self._answer(request, sender, now_s)
-            self._remembered[key] = (raw, replies)
+            self._remembered[key] = _Remembered(raw, replies, now_s)
             while len(self._remembered) > MAX_REMEMBERED:
                 self._remembered.popitem(last=False)
         self._remembered.move_to_end(key)
@@ -305,8 +312,12 @@ class FtpServer:
         return replies
 
     def _expire(self, now_s: float) -> None:
+        """Sessions, and replies remembered, older than :data:`SESSION_EXPIRY_S` are forgotten:
+        a request repeated later is a new one (a restarted client reusing a session id)."""
         for key in [k for k, s in self._sessions.items() if now_s - s.last_s > SESSION_EXPIRY_S]:
             del self._sessions[key]
+        for key in [k for k, r in self._remembered.items() if now_s - r.at_s > SESSION_EXPIRY_S]:
+            del self._remembered[key]
 
     @staticmethod
     def _message(sender: Sender, reply: Request) -> Message:
