@@ -5,14 +5,18 @@ from __future__ import annotations
 import queue
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import threading
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-MODULES = "wp,param,mode,arm,cmdlong,misc,link,signing"
-"""MAVProxy modules the tests need (no map, console or fence GUI)."""
+MODULES = "wp,param,mode,arm,cmdlong,misc,link,signing,ftp,log"
+"""MAVProxy modules the tests need (no map, console or fence GUI); ``ftp`` makes MAVProxy fetch
+the parameters over MAVLink FTP first, as it does by default."""
 
 
 def mavproxy_executable() -> str:
@@ -90,6 +94,25 @@ class MAVProxy:
             f"MAVProxy never printed /{pattern}/; it printed:\n{''.join(self.transcript[-40:])}"
         )
 
+    def parameters_held(self, timeout_s: float = 30.0) -> int:
+        """Until MAVProxy holds every parameter of the vehicle (``param status``); their number.
+
+        Its "Received N parameters" is no such sign: MAVProxy fetches once for the target system
+        it has before the first HEARTBEAT (0) and again for the vehicle's, into another store.
+        """
+        deadline = time.monotonic() + timeout_s
+        while True:
+            held = self.expect(r"Have (\d+)/(\d+) params", since=self.send("param status"))
+            if held.group(1) == held.group(2) != "0":
+                return int(held.group(1))
+            if time.monotonic() > deadline:
+                raise AssertionError(f"MAVProxy still has {held.group(0)} after {timeout_s} s")
+
+    def printed(self) -> list[str]:
+        """Every line printed so far."""
+        self._drain()
+        return self.transcript
+
     def close(self) -> None:
         if self.proc.stdin is not None and not self.proc.stdin.closed:
             self.proc.stdin.close()
@@ -99,3 +122,30 @@ class MAVProxy:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait()
+
+
+def heard_on(port: int, timeout_s: float = 30.0) -> None:
+    """Until something sends to 127.0.0.1:``port`` (the daemon's first datagram), then free it."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", port))
+        probe.settimeout(timeout_s)
+        try:
+            probe.recv(1)
+        except TimeoutError as exc:
+            raise AssertionError(f"nothing sent to port {port} within {timeout_s} s") from exc
+
+
+@contextmanager
+def mavproxy_beside(port: int, log_path: Path) -> Iterator[MAVProxy]:
+    """MAVProxy started once the daemon sends to ``port``, closed at the end.
+
+    Started before, it asks for the parameters over FTP before any vehicle is there, and if the
+    daemon takes longer to start than that request's ten retries (a loaded machine), it prints
+    ``FTP: request timed out`` for a vehicle that was not yet running.
+    """
+    heard_on(port)
+    mavproxy = MAVProxy(port, log_path)
+    try:
+        yield mavproxy
+    finally:
+        mavproxy.close()

@@ -17,6 +17,8 @@ with what to send, and may run tasks.
 :mod:`.supervision`    wall-clock checks: silent board, lost GCS, stalled loop
 :mod:`.streams`        periodic telemetry
 :mod:`.logs`           run log and tlog
+:mod:`.log_transfer`   the logs listed, downloaded and erased over MAVLink
+:mod:`.ftp`            MAVLink FTP: the packed parameter file
 :mod:`.stores`         the state directory, written in a worker thread
 =====================  ===========================================================
 
@@ -45,7 +47,9 @@ from autopilot.mavlink.param_server import ParamStore
 from autopilot.mavlink.signing import SigningStore, keep_saved
 from autopilot.service.announce import Announcer
 from autopilot.service.board import Board
+from autopilot.service.ftp import FileTransfer
 from autopilot.service.ground import GroundStations
+from autopilot.service.log_transfer import LogTransfer
 from autopilot.service.logs import FlightLogs
 from autopilot.service.missions import Missions
 from autopilot.service.operator import Operator
@@ -119,10 +123,14 @@ class Autopilot:
         self.announcer = Announcer(
             self.vehicle, self.ground, self.missions, self.notifier, self.writer, self.surface_store
         )
+        self.ftp = FileTransfer(self.params.server)
+        self.log_transfer = LogTransfer(self.logs, self.ground.broadcast)
         self.parts: tuple[Part, ...] = (
             self.operator,
             self.missions,
             self.params,
+            self.ftp,
+            self.log_transfer,
             self.streams,
             self.supervision,
             self.announcer,
