@@ -455,7 +455,7 @@ def test_a_storage_failure_is_mission_error_and_keeps_the_old_mission(
     def disk_full(*args: object) -> None:
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr("autopilot.atomic.os.replace", disk_full)
+    monkeypatch.setattr("autopilot.files.os.replace", disk_full)
     assert gcs.upload(OTHER).type == m.MAV_MISSION_ERROR
     monkeypatch.undo()
     assert vehicle.unchanged(stored)

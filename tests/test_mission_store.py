@@ -17,8 +17,7 @@ from autopilot.config import load_config
 from autopilot.core.vehicle.params import ParamTable
 from autopilot.errors import MissionError
 from autopilot.mavlink.mission_items import as_transmitted, mission_id, waypoint
-from autopilot.mavlink.param_server import ParamStore
-from autopilot.service.stores import MISSION_FILE, MissionStore, SurfaceStore
+from autopilot.service.stores import MISSION_FILE, MissionStore, ParamStore, SurfaceStore
 from autopilot_tools.ground.missionfile import load_mission
 from tests.conftest import CONFIG_PATH, ROOT
 
@@ -159,13 +158,15 @@ def test_replace_refuses_an_invalid_mission_and_keeps_the_old(tmp_path: Path) ->
 def test_state_files_nested_beyond_the_stack_are_corrupt_not_fatal(tmp_path: Path) -> None:
     """A hand-made or hostile mission.json, params.json or surface.json must not crash a start
     (a RecursionError exits 1, and systemd restarts a crash for ever)."""
-    nested = "[" * 100_000 + "]" * 100_000
+    nested = "[" * 2000 + "]" * 2000  # within every file's bound, beyond the recursion limit
     for name in (MISSION_FILE, "surface.json", "params.json"):
         (tmp_path / name).write_text(nested, encoding="utf-8")
     assert MissionStore(tmp_path).load(MAX_DEPTH_M) == ()
     assert (tmp_path / f"{MISSION_FILE}.corrupt-1").exists()
-    assert SurfaceStore(tmp_path).load() is None
     config = load_config(CONFIG_PATH)
+    assert SurfaceStore(tmp_path).load(config.service.atmospheric_hpa) is None
     table = ParamTable(config)
-    values, note = ParamStore(tmp_path / "params.json").load(table)
-    assert values == table.defaults() and note is not None and "RecursionError" in note
+    params = ParamStore(tmp_path)
+    assert params.load(table) == table.defaults()
+    assert any("RecursionError" in note for note in params.notes)
+    assert (tmp_path / "params.json.corrupt-1").exists()

@@ -26,11 +26,10 @@ from autopilot.mavlink.param_server import (
     MAX_PENDING_LISTS,
     Batch,
     ParamServer,
-    ParamStore,
     Proposal,
     Refusal,
 )
-from autopilot.mavlink.signing import SigningStore
+from autopilot.service.stores import ParamStore, SigningStore
 from tests.flight import Flight, Station, flight
 
 BURST = {
@@ -171,7 +170,7 @@ def test_stale_temporaries_of_an_interrupted_save_are_removed_at_start(
         path.write_text("{half a fi")
     unrelated = tmp_path / "notes.tmp"
     unrelated.write_text("kept")
-    ParamStore(tmp_path / "params.json").load(ParamTable(config))
+    ParamStore(tmp_path).load(ParamTable(config))
     SigningStore(tmp_path)
     assert not stale[0].exists(), "the parameter store's own leftovers are removed"
     assert not stale[1].exists(), "and the signing store's"

@@ -24,20 +24,16 @@ import pytest
 from autopilot.errors import LinkError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.signing import (
-    KEY_FILE,
     MAX_STREAMS,
     NEW_STREAM_WINDOW,
-    TIMESTAMP_FILE,
     TIMESTAMP_MAX,
     SigningState,
-    SigningStore,
     Verdict,
     clock_timestamp,
-    load_key,
     signature_of,
     strip_signature,
-    write_key,
 )
+from autopilot.service.stores import KEY_FILE, TIMESTAMP_FILE, SigningStore, load_key, write_key
 from autopilot_tools.ground.missionfile import load_mission
 from tests.conftest import CONFIG_PATH, ROOT
 from tests.flight import Flight, flight
@@ -147,22 +143,24 @@ def test_a_full_stream_table_makes_room_for_a_new_key_holder_without_a_replay() 
     assert state.verify(again, 76) is Verdict.ACCEPTED, "the evicted station itself carries on"
 
 
-def test_streams_a_minute_old_expire_and_are_not_saved(tmp_path: Path) -> None:
+def test_a_live_stream_lagging_the_local_timestamp_is_never_forgotten(tmp_path: Path) -> None:
+    """The spec's one-minute rule is for new streams: a key holder that does not adopt the
+    vehicle's timestamps goes on however far behind it falls, across a save and a restart."""
     write_key(tmp_path / KEY_FILE, KEY)
     store = SigningStore(tmp_path)
     state = store.load(time.time())
-    old = now_stamp() - NEW_STREAM_WINDOW // 2
-    assert state.verify(signed_frame(arm_message(), KEY, old, source=(9, 9)), 76) is (
-        Verdict.ACCEPTED
-    )
-    captured = signed_frame(arm_message(), KEY, old + 1, source=(9, 9))
-    state.timestamp += NEW_STREAM_WINDOW  # a minute on
-    state.expire()
-    assert state.streams == {}
+    start = now_stamp() - NEW_STREAM_WINDOW // 2
+    lagging = [signed_frame(arm_message(), KEY, start + i, source=(9, 9)) for i in range(4)]
+    assert state.verify(lagging[0], 76) is Verdict.ACCEPTED
+    state.timestamp += 10 * NEW_STREAM_WINDOW  # ten minutes on: another key holder ahead
+    assert state.verify(lagging[1], 76) is Verdict.ACCEPTED, "live: obeyed however far behind"
     store.save(state)
     again = store.load(time.time())
-    assert again.streams == {}
-    assert again.verify(captured, 76) is Verdict.STALE, "an expired stream's frames stay old"
+    assert again.streams == {(GCS_LINK_ID, 9, 9): start + 1}
+    assert again.verify(lagging[1], 76) is Verdict.REPLAYED, "its frames stay old"
+    assert again.verify(lagging[2], 76) is Verdict.ACCEPTED, "and it carries on after a restart"
+    stranger = signed_frame(arm_message(), KEY, start + 3, source=(10, 10))
+    assert again.verify(stranger, 76) is Verdict.STALE, "a new stream that far behind is not"
 
 
 def test_outgoing_timestamps_increase_and_follow_the_clock() -> None:

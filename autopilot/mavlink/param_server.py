@@ -29,21 +29,15 @@ one more list once the interval is over, and lists to everyone together go out a
 
 from __future__ import annotations
 
-import json
-import logging
 import math
 from collections.abc import Hashable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-from autopilot.atomic import remove_stale_temporaries, write_atomic
 from autopilot.core.vehicle.params import INT, ParamTable, Resolved
 from autopilot.errors import AutopilotError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.param_pck import PackedParam
-
-log = logging.getLogger(__name__)
 
 Message = Any
 
@@ -93,41 +87,6 @@ class _ListPacer:
     done_at: dict[Hashable, float] = field(default_factory=dict)
     tokens: float = 0.0
     refilled_at: float = -math.inf
-
-
-class ParamStore:
-    """The parameter set as JSON in the state directory, replaced atomically."""
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-
-    def load(self, table: ParamTable) -> tuple[dict[str, float], str | None]:
-        """The persisted set over the defaults; a note when the file was ignored, and why.
-
-        Temporary files left by a save that was interrupted (SIGKILL, power loss) go first.
-        """
-        for stale in remove_stale_temporaries(self.path):
-            log.info("removed %s, left by an interrupted parameter save", stale)
-        values = table.defaults()
-        if not self.path.exists():
-            return values, None
-        try:
-            stored = json.loads(self.path.read_text(encoding="utf-8"))
-            if not isinstance(stored, dict):
-                raise ValueError("not a JSON object")
-        except (OSError, ValueError, RecursionError) as exc:  # nested beyond the stack too
-            return values, f"{self.path}: unreadable ({exc!r}); using the config's values"
-        merged = dict(values)
-        for name, value in stored.items():
-            if name in table.by_name and isinstance(value, int | float):
-                merged[name] = float(value)
-        _, reason = table.build(merged)
-        if reason is not None:
-            return values, f"{self.path}: {reason}; using the config's values"
-        return merged, None
-
-    def save(self, values: dict[str, float]) -> None:
-        write_atomic(self.path, (json.dumps(values, indent=1, sort_keys=True) + "\n").encode())
 
 
 class ParamServer:

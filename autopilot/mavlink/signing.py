@@ -5,10 +5,14 @@ bytes, link id (1), timestamp (6, little-endian, 10 µs units since 2015-01-01 G
 6 bytes of SHA-256(key + frame up to and including the timestamp). A stream is the tuple
 (link id, system id, component id). A signed packet is discarded if its signature is wrong,
 if its timestamp is not newer than the last one of its stream, or, for a stream not seen
-before, if it is more than one minute behind the local timestamp. The local timestamp is
-replaced by a *correctly signed* packet's when that is greater, and "must never be updated with
-the timestamp from an incorrectly signed packet". It is stored at least once a minute, and on
-start the local timestamp is the larger of the clock and the stored one.
+before, if it is more than one minute behind the local timestamp. That minute is the rule for
+a *new* stream only (the spec's timestamp rules; the C library checks it only where it adds a
+stream): a stream once accepted goes on for as long as its timestamps increase, however far
+behind the local timestamp they are, so a key holder that does not adopt the vehicle's
+timestamps is never locked out for lagging. The local timestamp is replaced by a *correctly
+signed* packet's when that is greater, and "must never be updated with the timestamp from an
+incorrectly signed packet". It is stored at least once a minute, and on start the local
+timestamp is the larger of the clock and the stored one.
 
 Why not pymavlink's ``check_signature`` (2.4.50): it records the stream's timestamp *before* it
 compares the signature. Anyone, without the key, can send one frame with a garbage signature
@@ -19,31 +23,20 @@ entry per forged tuple, 2^24 of them possible. So frames are checked here, on th
 pymavlink framed and CRC-checked, before any handler sees them; the link's decoders hold no
 key. Only this module's table advances, only on a good signature.
 
-Sans I/O except :class:`SigningStore`; time comes in as an argument.
+Sans I/O: time comes in as an argument; the key file and the stored timestamps are the
+service's (:mod:`autopilot.service.stores`).
 """
 
 from __future__ import annotations
 
-import asyncio
 import enum
 import hashlib
 import hmac
-import json
-import logging
-import os
-import stat
 import struct
 from dataclasses import dataclass, field
-from pathlib import Path
 
-from autopilot.atomic import remove_stale_temporaries, write_atomic
-from autopilot.errors import LinkError
 from autopilot.mavlink.dialect import delphin as mavlink2
 
-log = logging.getLogger(__name__)
-
-KEY_FILE = "signing.key"
-TIMESTAMP_FILE = "signing-timestamps.json"
 KEY_BYTES = 32
 EPOCH_2015_S = 1420070400
 """The signing epoch, 2015-01-01 00:00 GMT, in Unix seconds (the spec's offset)."""
@@ -55,7 +48,8 @@ TIMESTAMP_MAX = 2**48 - 1
 SIGNATURE_BLOCK = 13
 MAX_STREAMS = 64
 """Streams remembered; only correctly signed frames make one, so only key holders fill it. A
-full table makes room by forgetting the stream heard from longest ago (see ``floor``)."""
+full table makes room by forgetting the stream heard from longest ago (see ``floor``); no
+stream is forgotten for anything else."""
 UNSIGNED_ALLOWED = frozenset({mavlink2.MAVLINK_MSG_ID_RADIO_STATUS})
 """What a signed link accepts without a signature: a telemetry radio's own RADIO_STATUS, which
 the radio cannot sign (the spec's example) and the daemon only ever ignores. Nothing that
@@ -115,6 +109,7 @@ class SigningState:
     key: bytes = field(repr=False)
     timestamp: int = 0
     streams: dict[Stream, int] = field(default_factory=dict)
+    """Each stream's last accepted timestamp, in the order they were last heard (oldest first)."""
     floor: int = 0
     """The last timestamp of every stream forgotten so far, at most: a new stream must start
     after it. So forgetting a stream never lets its captured frames count as new again."""
@@ -137,23 +132,15 @@ class SigningState:
             if stamp + NEW_STREAM_WINDOW < self.timestamp or stamp <= self.floor:
                 return Verdict.STALE
             if len(self.streams) >= MAX_STREAMS:
-                self.expire()
-            if len(self.streams) >= MAX_STREAMS:
-                oldest = min(self.streams, key=self.streams.__getitem__)
-                self._forget(oldest)
+                self._forget(next(iter(self.streams)))  # the one heard from longest ago
         elif stamp <= last:
             return Verdict.REPLAYED
+        else:
+            del self.streams[stream]  # heard now: to the end of the order
         self.streams[stream] = stamp
         self.timestamp = max(self.timestamp, stamp)
         self.changed = True
         return Verdict.ACCEPTED
-
-    def expire(self) -> None:
-        """Forget streams more than a minute behind the local timestamp. Safe by the spec's own
-        rule: a frame that old could not open a new stream anyway."""
-        cutoff = self.timestamp - NEW_STREAM_WINDOW
-        for stream in [s for s, stamp in self.streams.items() if stamp < cutoff]:
-            self._forget(stream)
 
     def _forget(self, stream: Stream) -> None:
         self.floor = max(self.floor, self.streams.pop(stream))
@@ -181,129 +168,3 @@ class SigningState:
         self.timestamp = min(TIMESTAMP_MAX, max(self.timestamp + 1, clock_timestamp(wall_s)))
         self.changed = True
         return self.timestamp
-
-    def to_json(self) -> bytes:
-        self.expire()
-        streams = [[*stream, stamp] for stream, stamp in sorted(self.streams.items())]
-        return json.dumps(
-            {"timestamp": self.timestamp, "floor": self.floor, "streams": streams}
-        ).encode()
-
-
-class SigningStore:
-    """The key file (read only) and the timestamps (replaced atomically) in the state dir."""
-
-    def __init__(self, state_dir: Path) -> None:
-        self.key_path = state_dir / KEY_FILE
-        self.timestamp_path = state_dir / TIMESTAMP_FILE
-        for stale in remove_stale_temporaries(self.timestamp_path):
-            log.info("removed %s, left by an interrupted save", stale)
-
-    def open(self, mode: str, wall_s: float) -> SigningState | None:
-        """The signing state for ``service.gcs_signing``: None when links are unsigned."""
-        if mode == "required":
-            return self.load(wall_s)
-        if self.key_path.exists():
-            log.warning("%s exists but ground-station links are unsigned", self.key_path)
-        return None
-
-    def close(self, state: SigningState | None) -> None:
-        """The last save, on the way out; a failure is reported, not raised."""
-        if state is None:
-            return
-        try:
-            self.save(state)
-        except OSError as exc:
-            log.error("cannot save signing timestamps to %s: %s", self.timestamp_path, exc)
-
-    def load(self, wall_s: float) -> SigningState:
-        """The key and the persisted timestamps; raises LinkError naming the file and why."""
-        state = SigningState(load_key(self.key_path))
-        stored, note = self._load_timestamps()
-        if note is not None:
-            log.warning("%s", note)
-        if stored is not None:
-            state.timestamp, state.floor, state.streams = stored
-        state.timestamp = max(state.timestamp, clock_timestamp(wall_s))
-        state.expire()
-        log.info(
-            "signing on ground-station links: key %s, %d streams remembered",
-            self.key_path,
-            len(state.streams),
-        )
-        return state
-
-    def _load_timestamps(self) -> tuple[tuple[int, int, dict[Stream, int]] | None, str | None]:
-        if not self.timestamp_path.exists():
-            return None, None
-        try:
-            data = json.loads(self.timestamp_path.read_text(encoding="utf-8"))
-            timestamp = int(data["timestamp"])
-            floor = int(data.get("floor", 0))
-            streams: dict[Stream, int] = {}
-            for link_id, system, component, stamp in data["streams"]:
-                streams[(int(link_id), int(system), int(component))] = int(stamp)
-        except (OSError, ValueError, KeyError, TypeError, RecursionError) as exc:
-            # Losing the stream table reopens the replay window of the spec's new-stream rule
-            # (one minute) for packets captured before; say so loudly rather than refuse to fly.
-            return None, f"signing timestamps in {self.timestamp_path} unreadable ({exc}): ignored"
-        return (timestamp, floor, streams), None
-
-    def save(self, state: SigningState) -> None:
-        write_atomic(self.timestamp_path, state.to_json())
-
-
-def load_key(path: Path) -> bytes:
-    """32 raw bytes, or 64 hex digits (with or without a newline); never logged."""
-    try:
-        mode = path.stat().st_mode
-        data = path.read_bytes()
-    except OSError as exc:
-        raise LinkError(f"signing key {path}: {exc.strerror or exc}") from None
-    if mode & (stat.S_IRWXG | stat.S_IRWXO):
-        raise LinkError(
-            f"signing key {path} is accessible by group or others "
-            f"(mode {stat.S_IMODE(mode):04o}): chmod 600 it"
-        )
-    if len(data) == KEY_BYTES:
-        return data
-    text = data.strip()
-    if len(text) == 2 * KEY_BYTES:
-        try:
-            return bytes.fromhex(text.decode("ascii"))
-        except (UnicodeDecodeError, ValueError):
-            pass
-    raise LinkError(
-        f"signing key {path}: expected {KEY_BYTES} bytes or {2 * KEY_BYTES} hex digits, "
-        f"got {len(data)} bytes"
-    )
-
-
-def write_key(path: Path, key: bytes) -> None:
-    """Store a key as hex, readable by the owner only (for tools and tests)."""
-    if len(key) != KEY_BYTES:
-        raise ValueError(f"a signing key is {KEY_BYTES} bytes")
-    write_atomic(path, key.hex().encode() + b"\n")
-    os.chmod(path, 0o600)
-
-
-SAVE_PERIOD_S = 5.0
-"""How often changed timestamps are written: the spec asks for at least once a minute; a
-shorter period narrows what a replay after a crash (SIGKILL, power loss) could reuse."""
-
-
-async def keep_saved(
-    store: SigningStore, state: SigningState, period_s: float = SAVE_PERIOD_S
-) -> None:
-    """Write the timestamps every ``period_s`` while they change, off the event loop."""
-    while True:
-        await asyncio.sleep(period_s)
-        if not state.changed:
-            continue
-        data = state.to_json()
-        state.changed = False
-        try:
-            await asyncio.to_thread(write_atomic, store.timestamp_path, data)
-        except OSError as exc:
-            log.error("cannot save signing timestamps to %s: %s", store.timestamp_path, exc)
-            state.changed = True

@@ -43,8 +43,6 @@ from autopilot.core.vehicle.events import Severity
 from autopilot.core.vehicle.flight import Flight
 from autopilot.core.vehicle.params import ParamTable
 from autopilot.mavlink.mission_items import setpoints
-from autopilot.mavlink.param_server import ParamStore
-from autopilot.mavlink.signing import SigningStore, keep_saved
 from autopilot.service.announce import Announcer
 from autopilot.service.board import Board
 from autopilot.service.ftp import FileTransfer
@@ -56,7 +54,13 @@ from autopilot.service.operator import Operator
 from autopilot.service.params import LiveParams, initial
 from autopilot.service.parts import Part
 from autopilot.service.sdnotify import Notifier, WatchdogPolicy
-from autopilot.service.stores import DiskWriter, MissionStore, SurfaceStore
+from autopilot.service.stores import (
+    DiskWriter,
+    MissionStore,
+    ParamStore,
+    SigningStore,
+    SurfaceStore,
+)
 from autopilot.service.streams import Streams, every
 from autopilot.service.supervision import Supervision
 from autopilot.service.vehicle import Vehicle
@@ -88,13 +92,22 @@ class Autopilot:
         urls = gcs_urls if gcs_urls is not None else svc.gcs_links
         self.ground = GroundStations(urls, svc, self.signing)
         table = ParamTable(config)
-        param_store = ParamStore(state_dir / "params.json")
-        values, resolved, self.params_note = initial(table, param_store)
+        param_store = ParamStore(state_dir)
+        values, resolved = initial(table, param_store)
         mission_store = MissionStore(state_dir)
         items = mission_store.load(resolved.failsafe.max_depth_m)
         self.surface_store = SurfaceStore(state_dir)
         context = assembly.assemble(config, resolved, svc.surface_pressure_hpa)
-        state = cs.start(Flight(plan=setpoints(items)), context.surface, self.surface_store.load())
+        stored_hpa = self.surface_store.load(svc.atmospheric_hpa)
+        state = cs.start(Flight(plan=setpoints(items)), context.surface, stored_hpa)
+        self.start_notes = [
+            *self.signing_store.notes,
+            *param_store.notes,
+            *mission_store.notes,
+            *self.surface_store.notes,
+        ]
+        """What the stores refused or found odd at start, said to ground stations once the
+        links are up (each is in the log already)."""
         watchdog = WatchdogPolicy(self.notifier.watchdog_timeout_s)
         self.vehicle = Vehicle(context, state, self.logs, self.notifier, watchdog)
         self.board = Board(
@@ -150,18 +163,18 @@ class Autopilot:
         if self.logs.tlog is not None:
             for link in links:
                 link.tlog = self.logs.tlog
-        if self.params_note is not None:
-            log.warning("%s", self.params_note)
         try:
             for link in links:
                 await link.open()
             if self.logs.problem is not None:
                 self.ground.say(Severity.ERROR, f"logging off: {self.logs.problem}")
+            for note in self.start_notes:
+                self.ground.say(Severity.WARNING, note, logged=False)
             for advice in self.params.advice():
                 self.ground.say(Severity.WARNING, advice)
             tasks = [task for part in self.parts for task in part.tasks()]
             if self.signing:
-                tasks.append(keep_saved(self.signing_store, self.signing))
+                tasks.append(self.signing_store.keep_saved(self.signing, self.writer))
             await serve_until(stop, *tasks, every(LOG_FLUSH_S, self._flush_logs))
         finally:
             self.signing_store.close(self.signing)

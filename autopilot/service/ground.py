@@ -82,15 +82,16 @@ class GroundStations:
                 link, peer = reply.to
                 link.send(reply.msg, peer)
 
-    def say(self, severity: Severity, text: str) -> None:
-        """STATUSTEXT to every ground station, and the service log."""
-        self.send(self.statustext(severity, text))
+    def say(self, severity: Severity, text: str, logged: bool = True) -> None:
+        """STATUSTEXT to every ground station, and the service log (unless it is there)."""
+        self.send(self.statustext(severity, text, logged))
 
-    def statustext(self, severity: Severity, text: str) -> list[Reply]:
-        """The STATUSTEXT chunks of ``text`` for every ground station, logged now; for a part
-        that answers with them after its reply."""
-        level = logging.WARNING if severity <= Severity.WARNING else logging.INFO
-        log.log(level, "%s", text)
+    def statustext(self, severity: Severity, text: str, logged: bool = True) -> list[Reply]:
+        """The STATUSTEXT chunks of ``text`` for every ground station, logged now (unless it
+        is there); for a part that answers with them after its reply."""
+        if logged:
+            level = logging.WARNING if severity <= Severity.WARNING else logging.INFO
+            log.log(level, "%s", text)
         self._statustext_id = self._statustext_id % 255 + 1
         return [Reply(msg) for msg in statustext_chunks(severity, text, self._statustext_id)]
 

@@ -32,10 +32,11 @@ from autopilot.core.vehicle.params import MAX_DEPTH_PARAM, ParamTable, Resolved,
 from autopilot.errors import AutopilotError
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.messages import statustext_chunks
-from autopilot.mavlink.param_server import Batch, ParamServer, ParamStore, Proposal, Refusal
+from autopilot.mavlink.param_server import Batch, ParamServer, Proposal, Refusal
 from autopilot.mavlink.peers import Message, Peer
 from autopilot.service.ground import GroundStations
 from autopilot.service.parts import Part, Reply, Task
+from autopilot.service.stores import ParamStore
 from autopilot.service.vehicle import Vehicle
 
 log = logging.getLogger(__name__)
@@ -50,16 +51,14 @@ class MissionDepth(Protocol):
     def deepest_in_play_m(self) -> float: ...
 
 
-def initial(
-    table: ParamTable, store: ParamStore | None
-) -> tuple[dict[str, float], Resolved, str | None]:
-    """The parameter set to start with: the stored one, else the config's, what it stands for,
-    and a note when the stored set could not be used as it was."""
-    values, note = store.load(table) if store is not None else (table.defaults(), None)
+def initial(table: ParamTable, store: ParamStore | None) -> tuple[dict[str, float], Resolved]:
+    """The parameter set to start with: the stored one, else the config's, and what it stands
+    for (why a stored set was refused is in ``store.notes``)."""
+    values = store.load(table) if store is not None else table.defaults()
     resolved, reason = table.build(values)
     if resolved is None:  # the defaults come from a validated config, a stored set is checked
         raise AutopilotError(f"parameters from the config are invalid: {reason}")
-    return values, resolved, note
+    return values, resolved
 
 
 class LiveParams(Part):

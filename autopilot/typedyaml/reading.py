@@ -3,14 +3,13 @@ size, its nesting and node count after aliases; and the parser's errors as Confi
 
 from __future__ import annotations
 
-import os
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
 
 from autopilot.errors import ConfigError
+from autopilot.files import FileRefusedError, read_bounded
 
 
 @dataclass(frozen=True)
@@ -33,23 +32,13 @@ def read_text(file: str | Path, max_bytes: int) -> str:
     """The text of a regular file of at most ``max_bytes``, or :class:`ConfigError` saying why.
 
     A FIFO, a device (``/dev/zero``) or a directory is refused before anything is read from
-    it: opening is non-blocking and the type is checked on the open descriptor.
+    it (:func:`autopilot.files.read_bounded`, which the state directory's files share).
     """
     name = str(file)
     try:
-        fd = os.open(file, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY)
-    except OSError as exc:
-        raise ConfigError(name, "", f"cannot read file: {exc.strerror or exc}") from None
-    try:
-        with os.fdopen(fd, "rb") as stream:
-            mode = os.fstat(stream.fileno()).st_mode
-            if not stat.S_ISREG(mode):
-                raise ConfigError(name, "", "cannot read file: not a regular file")
-            data = stream.read(max_bytes + 1)
-    except OSError as exc:
-        raise ConfigError(name, "", f"cannot read file: {exc.strerror or exc}") from None
-    if len(data) > max_bytes:
-        raise ConfigError(name, "", f"file is larger than {max_bytes} bytes")
+        data = read_bounded(file, max_bytes)
+    except FileRefusedError as exc:
+        raise ConfigError(name, "", exc.reason) from None
     try:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

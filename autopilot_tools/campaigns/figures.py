@@ -17,7 +17,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from autopilot.atomic import write_atomic
+from autopilot.files import write_atomic
 from autopilot.mavlink.mission_items import setpoints
 from autopilot.runlog import Sample
 from autopilot_tools.campaigns.report import (

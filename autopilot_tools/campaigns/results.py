@@ -10,8 +10,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from autopilot.atomic import write_atomic
 from autopilot.errors import AutopilotError
+from autopilot.files import write_atomic
 from autopilot_tools.analysis.metrics import metric_columns
 from autopilot_tools.campaigns.runner import STATUS_ERROR, STATUS_INCOMPLETE, STATUS_OK
 from autopilot_tools.campaigns.schema import KNOBS
