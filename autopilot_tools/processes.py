@@ -27,6 +27,9 @@ from autopilot.resources import DEFAULT_CONFIG
 SITL_READY = re.compile(r"SITL ready: \w+:[\d.]+:(\d+)")
 START_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 15.0
+MEMORY_CAP_BYTES = 3 << 30
+"""An address-space cap for a child fed hostile input: a read without a bound passes it in
+seconds and the child dies of MemoryError instead of starving the machine."""
 
 
 class ProcessError(AutopilotError):
@@ -36,6 +39,17 @@ class ProcessError(AutopilotError):
 def child_env(extra: dict[str, str] | None = None) -> dict[str, str]:
     """The environment of a child: ours, unbuffered, with ``extra`` on top."""
     return dict(os.environ, PYTHONUNBUFFERED="1", **(extra or {}))
+
+
+def capped(args: Sequence[str], cap_bytes: int = MEMORY_CAP_BYTES) -> list[str]:
+    """``args`` (a Python command, the interpreter first) under an address-space cap, which the
+    child sets on itself before it runs the command (no preexec_fn in this process)."""
+    code = (
+        "import os, resource, sys; "
+        f"resource.setrlimit(resource.RLIMIT_AS, ({cap_bytes}, {cap_bytes})); "
+        "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])"
+    )
+    return [args[0], "-c", code, *args[1:]]
 
 
 class Process:
@@ -166,9 +180,12 @@ def start_daemon(
     config: Path | str = DEFAULT_CONFIG,
     log: Path | None = None,
     env: dict[str, str] | None = None,
+    memory_capped: bool = False,
 ) -> Process:
-    """The daemon talking to the board at ``board_port`` and a ground station at ``gcs_port``."""
-    proc = Process(daemon_args(board_port, gcs_port, work, *extra, config=config), log, env)
+    """The daemon talking to the board at ``board_port`` and a ground station at ``gcs_port``
+    (under :func:`capped` when ``memory_capped``)."""
+    args = daemon_args(board_port, gcs_port, work, *extra, config=config)
+    proc = Process(capped(args) if memory_capped else args, log, env)
     proc.drain_stdout()
     return proc
 
@@ -205,10 +222,18 @@ def running_daemon(
     *extra: str,
     config: Path | str = DEFAULT_CONFIG,
     env: dict[str, str] | None = None,
+    memory_capped: bool = False,
 ) -> Iterator[Process]:
     """The daemon for the length of a ``with``, its log ``work/daemon.log``."""
     proc = start_daemon(
-        board_port, gcs_port, work, *extra, config=config, log=work / "daemon.log", env=env
+        board_port,
+        gcs_port,
+        work,
+        *extra,
+        config=config,
+        log=work / "daemon.log",
+        env=env,
+        memory_capped=memory_capped,
     )
     try:
         yield proc

@@ -116,6 +116,7 @@ def flight(
     ready: bool = True,
     lockstep: bool = True,
     daemon_env: dict[str, str] | None = None,
+    memory_capped: bool = False,
 ) -> Iterator[Flight]:
     gcs = GroundStation()
     sitl_args = ("--config", str(config), *sitl_extra)
@@ -123,7 +124,13 @@ def flight(
         with (
             running_sitl(tmp_path, *sitl_args, lockstep=lockstep) as (sitl, port),
             running_daemon(
-                port, gcs.port, tmp_path, *daemon_extra, config=config, env=daemon_env
+                port,
+                gcs.port,
+                tmp_path,
+                *daemon_extra,
+                config=config,
+                env=daemon_env,
+                memory_capped=memory_capped,
             ) as daemon,
         ):
             f = Flight(sitl, daemon, gcs, tmp_path, port)

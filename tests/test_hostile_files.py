@@ -20,12 +20,11 @@ from autopilot.config import load_config
 from autopilot.errors import ConfigError
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.ground.missionfile.checks import MissionFileError
+from autopilot_tools.processes import capped
 from tests.conftest import CONFIG_PATH, ROOT
 
 TANK_TEST_YAML = ROOT / "configs" / "missions" / "tank_test.yaml"
 COMMAND_TIMEOUT_S = 60.0
-MEMORY_CAP_BYTES = 3 << 30
-"""A process that expands an alias bomb passes this in seconds and dies instead of the host."""
 
 ALIAS_BOMB = """\
 a: &a ["lol","lol","lol","lol","lol","lol","lol","lol","lol"]
@@ -161,19 +160,11 @@ EVERY_KIND = ("nested", "alias_bomb", "device", "fifo", "nul", "python_tag", "hu
               "unreadable", "symlink_loop", "binary")  # fmt: skip
 
 
-CAPPED = (
-    "import os, resource, sys; "
-    f"resource.setrlimit(resource.RLIMIT_AS, ({MEMORY_CAP_BYTES}, {MEMORY_CAP_BYTES})); "
-    "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])"
-)
-"""Runs the command under a memory cap (set in the child, not by preexec_fn in this process)."""
-
-
 @pytest.mark.parametrize(("command", "kind"), CASES, ids=[f"{c.__name__}-{k}" for c, k in CASES])
 def test_a_hostile_file_exits_2_naming_it(tmp_path: Path, command: Command, kind: str) -> None:
     path = _hostile(tmp_path, kind)
     done = subprocess.run(
-        [sys.executable, "-c", CAPPED, *command(path, tmp_path)],
+        capped([sys.executable, *command(path, tmp_path)]),
         capture_output=True,
         text=True,
         timeout=COMMAND_TIMEOUT_S,

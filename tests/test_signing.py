@@ -27,6 +27,7 @@ from autopilot.mavlink.signing import (
     MAX_STREAMS,
     NEW_STREAM_WINDOW,
     TIMESTAMP_MAX,
+    UNITS_PER_S,
     SigningState,
     Verdict,
     clock_timestamp,
@@ -36,7 +37,7 @@ from autopilot.mavlink.signing import (
 from autopilot.service.stores import KEY_FILE, TIMESTAMP_FILE, SigningStore, load_key, write_key
 from autopilot_tools.ground.missionfile import load_mission
 from tests.conftest import CONFIG_PATH, ROOT
-from tests.flight import Flight, flight
+from tests.flight import Flight, Station, flight
 
 KEY = bytes(range(32))
 WRONG_KEY = bytes(range(1, 33))
@@ -46,6 +47,14 @@ TANK_TEST = ROOT / "configs" / "missions" / "tank_test.yaml"
 SIGNED = ("--gcs-signing", "required")
 PERSIST_TIMEOUT_S = 20.0
 """Longer than the daemon's 5 s save period, with room for a loaded machine."""
+LAGGING_ID = (250, 190)
+LAGGING_LINK_ID = 9
+LAG_START_MARGIN = 2 * UNITS_PER_S
+"""The lagging station starts this much inside the new-stream minute (58 s behind)."""
+LAG_PAST = UNITS_PER_S
+"""How far past a minute behind the vehicle's saved timestamp must be before it is tested."""
+HEARD_EVERY_S = 0.5
+ANSWER_TIMEOUT_S = 5.0
 
 
 def signed_frame(
@@ -372,6 +381,58 @@ def test_a_full_stream_table_does_not_lock_out_a_new_keyed_station(
         f.gcs.setup_signing(KEY, link_id=GCS_LINK_ID + 1)  # a new stream
         _answered_after(f)
         f.stop()
+
+
+def _stored_timestamps(tmp_path: Path) -> dict[str, Any] | None:
+    try:
+        stored = json.loads((tmp_path / "state" / TIMESTAMP_FILE).read_text())
+    except (OSError, ValueError):
+        return None
+    return stored if isinstance(stored, dict) else None
+
+
+def test_a_keyed_station_lagging_more_than_a_minute_is_obeyed_while_it_is_heard(
+    tmp_path: Path,
+) -> None:
+    """A station that signs correctly but does not adopt the vehicle's timestamps (its own
+    stay where they started, one more per frame), heard every 0.5 s: it starts 58 s behind the
+    vehicle, within the new-stream minute, and falls further behind with every second. Once
+    the vehicle has saved its timestamps more than a minute ahead of the station's, the station
+    is still obeyed: a live stream is never forgotten for lagging (were it forgotten at that
+    save, its next frame would be a new stream more than a minute behind, and refused)."""
+    _keyed(tmp_path)
+    with flight(tmp_path, daemon_extra=SIGNED) as f:
+        _sign_gcs(f)
+        station = Station(f, system_id=LAGGING_ID[0])
+        stamps = iter(range(now_stamp() - NEW_STREAM_WINDOW + LAG_START_MARGIN, TIMESTAMP_MAX))
+        last = 0
+
+        def send(msg: Any) -> None:
+            nonlocal last
+            last = next(stamps)
+            frame = signed_frame(msg, KEY, last, link_id=LAGGING_LINK_ID, source=LAGGING_ID)
+            station.sock.sendto(frame, station.daemon)
+
+        heartbeat = mavlink2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+        deadline = time.monotonic() + PERSIST_TIMEOUT_S
+        while time.monotonic() < deadline:
+            send(heartbeat)
+            station.wait("HEARTBEAT", HEARD_EVERY_S)  # paces the station, as it hears us
+            stored = _stored_timestamps(tmp_path)
+            if stored is not None and stored["timestamp"] > last + NEW_STREAM_WINDOW + LAG_PAST:
+                break
+        else:
+            pytest.fail("the vehicle saved no timestamps a minute ahead of the station's")
+        send(mavlink2.MAVLink_command_long_message(
+            1, 1, mavlink2.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+        ack = station.wait("COMMAND_ACK", ANSWER_TIMEOUT_S)
+        assert ack is not None, f"the lagging station was refused; log:\n{f.daemon.log()}"
+        assert ack.result == mavlink2.MAV_RESULT_UNSUPPORTED
+        streams = {tuple(s[:3]) for s in stored["streams"]}
+        assert (LAGGING_LINK_ID, *LAGGING_ID) in streams, "saved as a live stream"
+        station.close()
+        f.stop()
+    assert "new stream more than a minute behind" not in f.daemon.log()
 
 
 def test_the_ground_station_is_not_locked_out_by_a_forged_frame_in_the_vehicles_name(

@@ -176,11 +176,10 @@ class StateFile:
         except (ValueError, RecursionError) as exc:  # RecursionError: nested beyond the stack
             raise _Corrupt(f"is not valid JSON ({type(exc).__name__}: {exc})") from None
 
-    def refuse(self, reason: str, instead: str = "") -> None:
+    def refuse(self, reason: str, instead: str) -> None:
         where = set_aside(self.path)
-        text = f"{self.what} {self.path} refused: {reason}"
-        note = f"{text}; {instead} (the file {where})" if instead else f"{text} (the file {where})"
-        log.warning("%s", note)
+        note = f"{self.what} {self.path.name} refused: {reason}; {instead} (the file {where})"
+        log.warning("%s, in %s", note, self.path.parent)
         self.notes.append(note)
 
     def write(self, data: bytes) -> None:
@@ -190,7 +189,7 @@ class StateFile:
 def shown(value: Any) -> str:
     """A value from a file, quoted short enough for a STATUSTEXT."""
     text = repr(value)
-    return text if len(text) <= SHOWN_CHARS else text[: SHOWN_CHARS - 1] + "…"
+    return text if len(text) <= SHOWN_CHARS else text[: SHOWN_CHARS - 3] + "..."
 
 
 # ---- the mission ---------------------------------------------------------------------------
@@ -352,17 +351,22 @@ class ParamStore:
             _, reason = table.build(merged)
             wrong += [reason] if reason is not None else []
         if wrong:
-            more = f" and {len(wrong) - 2} more" if len(wrong) > 2 else ""
-            self.file.refuse("; ".join(wrong[:2]) + more, instead)
+            self.file.refuse(_some(wrong, "; "), instead)
             return values
         if unknown:
-            note = f"stored parameters {self.path}: no parameter {', '.join(unknown)}; skipped"
-            log.warning("%s", note)
+            note = f"stored parameters {self.path.name}: no parameter {_some(unknown)}; skipped"
+            log.warning("%s, in %s", note, self.path.parent)
             self.file.notes.append(note)
         return merged
 
     def save(self, values: dict[str, float]) -> None:
         self.file.write((json.dumps(values, indent=1, sort_keys=True) + "\n").encode())
+
+
+def _some(reasons: list[str], sep: str = ", ", shown: int = 2) -> str:
+    """The first few of a list, and how many more: a message stays short whatever the file."""
+    more = f" and {len(reasons) - shown} more" if len(reasons) > shown else ""
+    return sep.join(reasons[:shown]) + more
 
 
 def _number(value: Any) -> float | None:
