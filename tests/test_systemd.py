@@ -481,6 +481,11 @@ MAX_EXPOSURE = 2.0
 # A ping interval (half of WatchdogSec) must span this many control samples, so that one
 # late sample cannot make the service miss its watchdog.
 MIN_SAMPLES_PER_PING = 5
+PEAK_RESIDENT_BYTES = 81 << 20
+"""The daemon's peak resident memory flying depth hold through tuning changes (docs/deploy.md)."""
+MEMORY_MARGIN = 3.0
+"""MemoryMax must leave the service this many times its peak."""
+MEMORY_SIZE = re.compile(r"(\d+)([KMG])")
 EXPOSURE = re.compile(r"Overall exposure level for (\S+): (\d+(?:\.\d+)?)")
 ANSI = re.compile(r"\x1b\[[0-9;]*m")
 
@@ -611,3 +616,9 @@ def test_the_autopilot_unit_runs_the_daemon_as_the_issue_says(config: VehicleCon
     (watchdog,) = d[("Service", "WatchdogSec")]
     ping_interval_s = _seconds(watchdog) / 2
     assert ping_interval_s >= MIN_SAMPLES_PER_PING * config.controller.sample_time_s
+    (memory_max,) = d[("Service", "MemoryMax")]
+    size = MEMORY_SIZE.fullmatch(memory_max)
+    assert size is not None, f"MemoryMax={memory_max} is not of the form these tests read"
+    limit = int(size.group(1)) << {"K": 10, "M": 20, "G": 30}[size.group(2)]
+    assert limit >= MEMORY_MARGIN * PEAK_RESIDENT_BYTES, "room for the service's own peak"
+    assert d[("Service", "MemorySwapMax")] == ["0"]
