@@ -19,7 +19,7 @@ with what to send, and may run tasks.
 :mod:`.logs`           run log and tlog
 :mod:`.log_transfer`   the logs listed, downloaded and erased over MAVLink
 :mod:`.ftp`            MAVLink FTP: the packed parameter file
-:mod:`.stores`         the state directory, written in a worker thread
+:mod:`.stores`         the state directory: each file read within its bound, written off the loop
 =====================  ===========================================================
 
 :class:`Autopilot` assembles them from the config (the vehicle's context by
