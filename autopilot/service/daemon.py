@@ -117,7 +117,9 @@ class Autopilot:
             self.vehicle,
             config.controller.sample_time_s,
         )
-        self.params = LiveParams(config, table, values, param_store, self.vehicle, self.ground)
+        self.params = LiveParams(
+            config, table, values, param_store, self.writer, self.vehicle, self.ground
+        )
         self.missions = Missions(
             self.vehicle,
             (svc.system_id, svc.component_id),

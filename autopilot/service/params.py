@@ -36,7 +36,7 @@ from autopilot.mavlink.param_server import Batch, ParamServer, Proposal, Refusal
 from autopilot.mavlink.peers import Message, Peer
 from autopilot.service.ground import GroundStations
 from autopilot.service.parts import Part, Reply, Task
-from autopilot.service.stores import ParamStore
+from autopilot.service.stores import DiskWriter, ParamStore
 from autopilot.service.vehicle import Vehicle
 
 log = logging.getLogger(__name__)
@@ -74,14 +74,16 @@ class LiveParams(Part):
         table: ParamTable,
         values: dict[str, float],
         store: ParamStore | None,
+        writer: DiskWriter,
         vehicle: Vehicle,
         ground: GroundStations,
     ) -> None:
         """``values`` is the parameter set in force (the vehicle's context is built from it);
-        ``store`` persists an accepted set (``save(values)``), or None."""
+        ``store`` persists an accepted set (``save(values)``) through ``writer``, or None."""
         self.config = config
         self.server = ParamServer(table, values)
         self.store = store
+        self.writer = writer
         self.vehicle = vehicle
         self.ground = ground
         self.missions: MissionDepth | None = None
@@ -180,7 +182,7 @@ class LiveParams(Part):
                 return
         if self.store is not None:
             try:
-                await asyncio.to_thread(self.store.save, batch.values)
+                await self.writer.write(self.store.save, batch.values)
             except OSError as exc:
                 self._abandon(batch, f"not saved ({exc.strerror}): {names} unchanged")
                 return
