@@ -18,6 +18,7 @@ import pytest
 from MAVProxy.modules.lib.param_ftp import ftp_param_decode
 
 from autopilot.config import VehicleConfig
+from autopilot.core.vehicle.params import ParamTable
 from autopilot.mavlink import param_pck
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.ftp_server import (
@@ -32,7 +33,6 @@ from autopilot.mavlink.ftp_server import (
 )
 from autopilot.mavlink.param_pck import PackedParam
 from autopilot.mavlink.param_server import ParamServer, Proposal
-from autopilot.service.params import LiveParams
 
 VEHICLE = (1, 1)
 GCS = (255, 190)
@@ -153,7 +153,8 @@ class Station:
 @pytest.fixture
 def params(config: VehicleConfig) -> ParamServer:
     """The service's parameter server, on the config's values (no state directory)."""
-    return LiveParams(config, None, lambda *_: None).server
+    table = ParamTable(config)
+    return ParamServer(table, table.defaults())
 
 
 @pytest.fixture

@@ -109,7 +109,8 @@ def test_a_download_over_a_socket_comes_in_batches_and_stops_when_the_peer_falls
             request = mavlink2.MAVLink_log_request_data_message(1, 1, 1, 0, 0xFFFFFFFF)
             await loop.sock_sendto(gcs, bytes(request.pack(encoder)), link.local_address)
             async with asyncio.TaskGroup() as group:
-                serving = group.create_task(transfer.run())
+                (task,) = transfer.tasks()
+                serving = group.create_task(task)
                 datagrams = [
                     await asyncio.wait_for(loop.sock_recv(gcs, 65536), TIMEOUT_S)
                     for _ in range(DATAGRAMS)
