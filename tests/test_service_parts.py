@@ -6,7 +6,9 @@ operator, supervision and board parts are driven directly, as the event loop wou
 
 from __future__ import annotations
 
+import asyncio
 import math
+import time
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -14,13 +16,16 @@ from typing import Any
 import pytest
 
 from autopilot.config import VehicleConfig
+from autopilot.core.vehicle import assembly
 from autopilot.core.vehicle.board import BoardSample
 from autopilot.core.vehicle.failsafe import Fault
 from autopilot.core.vehicle.modes import Mode
+from autopilot.core.vehicle.params import ParamTable
 from autopilot.core.vehicle.sensing import pressure_from_depth
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.service.daemon import Autopilot
 from autopilot.service.supervision import STALL_REPORT_S, WATCH_PERIOD_S
+from autopilot.service.vehicle import SAMPLES_FLOWING_S
 
 SURFACE_HPA = 1013.25
 
@@ -115,3 +120,31 @@ def test_the_supervision_tick_tells_a_stall_from_a_silent_board(service: Autopil
     assert not flight.failsafes.is_latched(Fault.SENSOR), "a stalled tick does not judge the board"
     service.supervision.check(now + stalled_s + WATCH_PERIOD_S, WATCH_PERIOD_S)
     assert service.vehicle.flight.failsafes.is_latched(Fault.SENSOR), "then the board is silent"
+
+
+def test_a_parameter_change_waits_for_no_silent_board(service: Autopilot) -> None:
+    """Offered while samples flow, a new context is put in at the next sample; when the board
+    falls silent instead, the supervision tick puts it in, so the PARAM_VALUE that waits for it
+    is never withheld."""
+    table = ParamTable(service.config)
+    values, reason = table.propose(table.defaults(), "MPC_RW", 2.0)
+    assert reason is None
+    resolved, _ = table.build(values)
+    assert resolved is not None
+
+    async def offer_then_fall_silent() -> None:
+        _sample(service, 0)
+        assert service.vehicle.arm(True).accepted
+        context = assembly.assemble(service.config, resolved, SURFACE_HPA)
+        installed = service.vehicle.offer(context)
+        assert not installed.done(), "samples are flowing: it waits for the next"
+        service.supervision.check(time.monotonic(), WATCH_PERIOD_S)
+        assert not installed.done()
+        silent_since = service.vehicle.last_sample_wall
+        while time.monotonic() - silent_since < SAMPLES_FLOWING_S:
+            await asyncio.sleep(WATCH_PERIOD_S)
+        service.supervision.check(time.monotonic(), WATCH_PERIOD_S)
+        assert installed.done()
+        assert service.vehicle.resolved.tuning.r_w == 2.0
+
+    asyncio.run(offer_then_fall_silent())

@@ -60,6 +60,7 @@ class Supervision(Part):
             if silent_s > timeout_s:
                 command = vehicle.board_silent(silent_s, self.board.missing(now_s, timeout_s))
                 self.board.send_command(vehicle.state.t_ms or 0, command)
+        vehicle.idle()
         vehicle.ground_station(self.ground.quiet_s())
         if self.logs.log_dir is not None:
             vehicle.logging(self.logs.problem)

@@ -131,6 +131,13 @@ class Vehicle:
             self._install()
         return done
 
+    def idle(self) -> None:
+        """A context offered while samples were flowing goes in now if they have stopped (the
+        supervision tick): a parameter change is never left waiting on a silent board."""
+        recent = time.monotonic() - self.last_sample_wall < SAMPLES_FLOWING_S
+        if self._pending is not None and not recent:
+            self._install()
+
     def _install(self) -> None:
         if self._pending is None:
             return
