@@ -53,6 +53,10 @@ STANDARD = {
         Field("target_system", "B", 1, 2), Field("target_component", "B", 1, 3),
         Field("count", "H", 1, 0), Field("mission_type", "B", 1, 4), Field("opaque_id", "I", 1, 5),
     )),
+    "CURRENT_MODE": Standard(436, 193, 9, (
+        Field("custom_mode", "I", 1, 0), Field("intended_custom_mode", "I", 1, 4),
+        Field("standard_mode", "B", 1, 8),
+    )),
     "MISSION_CURRENT": Standard(42, 28, 18, (
         Field("seq", "H", 1, 0), Field("total", "H", 1, 2), Field("mission_state", "B", 1, 4),
         Field("mission_mode", "B", 1, 5), Field("mission_id", "I", 1, 6),
@@ -62,7 +66,8 @@ STANDARD = {
 """What the project adds to pymavlink's common set, as the MAVLink standard defines it."""
 
 EXTENDED = {"MISSION_ACK", "MISSION_COUNT", "MISSION_CURRENT"}
-ADDED = {"ESC_STATUS"}
+ADDED = {"ESC_STATUS", "AVAILABLE_MODES", "CURRENT_MODE"}
+ADDED_ENUMS = {"MAV_MODE_PROPERTY"}
 HEADER_LEN = 10
 SYSID, COMPID = 1, 1
 
@@ -111,7 +116,7 @@ def test_every_message_pymavlink_ships_comes_out_unchanged() -> None:
         assert mine.unpacker.format.startswith(cls.unpacker.format), cls.msgname
         if cls.msgname not in EXTENDED:
             assert mine.unpacker.format == cls.unpacker.format, cls.msgname
-    assert mavlink2.enums.keys() == pymavlink_common.enums.keys()
+    assert mavlink2.enums.keys() - pymavlink_common.enums.keys() == ADDED_ENUMS
 
 
 @pytest.mark.parametrize("name", sorted(EXTENDED))
@@ -244,3 +249,17 @@ def test_nothing_but_this_test_imports_pymavlinks_own_dialects() -> None:
     ]
     assert len(paths) > 100
     assert offenders == []
+
+
+def test_available_modes_is_the_standards() -> None:
+    """AVAILABLE_MODES (its name a char[35], which the layout test above does not encode)."""
+    cls = mavlink2.mavlink_map[435]
+    assert (cls.msgname, cls.crc_extra, cls.unpacker.size) == ("AVAILABLE_MODES", 134, 46)
+    sent = cls(4, 2, mavlink2.MAV_STANDARD_MODE_ALTITUDE_HOLD, 2, 0, b"DEPTH_HOLD")
+    (got,) = mavlink2.MAVLink(None).parse_buffer(sent.pack(mavlink2.MAVLink(None)))
+    assert (got.number_modes, got.mode_index, got.custom_mode, got.mode_name) == (
+        4,
+        2,
+        2,
+        "DEPTH_HOLD",
+    )

@@ -148,3 +148,22 @@ def test_a_parameter_change_waits_for_no_silent_board(service: Autopilot) -> Non
         assert service.vehicle.resolved.tuning.r_w == 2.0
 
     asyncio.run(offer_then_fall_silent())
+
+
+def test_ground_stations_can_ask_for_the_vehicles_own_mode_names(service: Autopilot) -> None:
+    """AVAILABLE_MODES (MAV_CMD_REQUEST_MESSAGE, param2 0: all) names each mode as the vehicle
+    does, beside the standard mode it is; CURRENT_MODE says which is in force."""
+    link = RecordingLink(service)
+    link.ask(_command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 435.0, 0.0))
+    modes = link.of("AVAILABLE_MODES")
+    named = [(m.mode_index, m.custom_mode, m.mode_name) for m in modes]
+    assert named == [(1, 0, "STANDBY"), (2, 2, "DEPTH_HOLD"), (3, 3, "AUTO"), (4, 9, "SURFACE")]
+    assert modes[1].standard_mode == mavlink2.MAV_STANDARD_MODE_ALTITUDE_HOLD
+    link.ask(_command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 435.0, 3.0))
+    assert [m.mode_name for m in link.of("AVAILABLE_MODES")[4:]] == ["AUTO"]
+    link.ask(_command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 436.0))
+    (current,) = link.of("CURRENT_MODE")
+    assert (current.custom_mode, current.standard_mode) == (
+        0,
+        mavlink2.MAV_STANDARD_MODE_NON_STANDARD,
+    )

@@ -45,9 +45,9 @@ class Operator(Part):
         vehicle: Vehicle,
         missions: Missions,
         ground: GroundStations,
-        requested: Callable[[int], Message | None],
+        requested: Callable[[int, float], list[Message]],
     ) -> None:
-        """``requested(msg_id)`` builds a message MAV_CMD_REQUEST_MESSAGE may ask for, or None."""
+        """``requested(msg_id, param2)`` builds what MAV_CMD_REQUEST_MESSAGE may ask for."""
         self.vehicle = vehicle
         self.missions = missions
         self.ground = ground
@@ -69,7 +69,7 @@ class Operator(Part):
             mavlink2.MAV_CMD_REQUEST_MESSAGE,
             mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
         ):
-            return self._request_message(link, peer, command, params[0])
+            return self._request_message(link, peer, command, params[0], params[1])
         decision = self._decide(command, params)
         if decision is None:
             return self.answer(
@@ -110,16 +110,19 @@ class Operator(Part):
         decision = self.vehicle.set_mode(int(msg.custom_mode))
         return self.answer(link, peer, mavlink2.MAV_CMD_DO_SET_MODE, decision)
 
-    def _request_message(self, link: Link, peer: Peer, command: int, param1: float) -> list[Reply]:
+    def _request_message(
+        self, link: Link, peer: Peer, command: int, param1: float, param2: float
+    ) -> list[Reply]:
         wanted: int | None = mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
         if command == mavlink2.MAV_CMD_REQUEST_MESSAGE:
             wanted = whole(param1)
-        reply = self._requested(wanted) if wanted is not None else None
-        if reply is None:
+        replies = self._requested(wanted, param2) if wanted is not None else []
+        if not replies:
             return self.answer(
                 link, peer, command, Decision(False, f"cannot send {wanted}"), unsupported=True
             )
-        return [*self.answer(link, peer, command, Decision(True, "")), Reply(reply, (link, peer))]
+        ack = self.answer(link, peer, command, Decision(True, ""))
+        return [*ack, *(Reply(reply, (link, peer)) for reply in replies)]
 
     def answer(
         self, link: Link, peer: Peer, command: int, decision: Decision, unsupported: bool = False

@@ -88,8 +88,12 @@ class Streams(Part):
             logging_ok=self.logs.problem is None,
         )
 
-    def requested(self, msg_id: int) -> Message | None:
-        """The message MAV_CMD_REQUEST_MESSAGE asks for, or None if it is not one of ours."""
+    def requested(self, msg_id: int, param2: float = 0.0) -> list[Message]:
+        """What MAV_CMD_REQUEST_MESSAGE asks for (empty if it is not one of ours); param2
+        selects AVAILABLE_MODES's mode (0: every one)."""
+        if msg_id == mavlink2.MAVLINK_MSG_ID_AVAILABLE_MODES:
+            index = int(param2) if 0.0 <= param2 <= 255.0 else 255  # NaN: none
+            return list(telemetry.available_modes(index))
         builders: dict[int, Callable[[], Message]] = {
             mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION: lambda: telemetry.autopilot_version(
                 self.config.service.system_id, SOFTWARE_VERSION
@@ -102,9 +106,10 @@ class Streams(Part):
             mavlink2.MAVLINK_MSG_ID_VFR_HUD: lambda: telemetry.vfr_hud(self.snapshot()),
             mavlink2.MAVLINK_MSG_ID_SYS_STATUS: lambda: telemetry.sys_status(self.snapshot()),
             mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: self.missions.mission_current,
+            mavlink2.MAVLINK_MSG_ID_CURRENT_MODE: lambda: telemetry.current_mode(self.snapshot()),
         }
         builder = builders.get(msg_id)
-        return builder() if builder is not None else None
+        return [builder()] if builder is not None else []
 
     def heartbeats(self) -> None:
         snap = self.snapshot()
@@ -116,6 +121,7 @@ class Streams(Part):
             samples = vehicle.state.samples
             self.notifier.status(f"{flight.mode.name} {state}{failsafe}, {samples} samples")
         self.ground.broadcast(telemetry.heartbeat(snap))
+        self.ground.broadcast(telemetry.current_mode(snap))
         self.board.send(telemetry.heartbeat(snap))
 
     def attitude(self) -> None:

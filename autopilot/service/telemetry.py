@@ -117,3 +117,36 @@ def autopilot_version(
 
 def finite_or(value: float, default: float) -> float:
     return value if math.isfinite(value) else default
+
+
+STANDARD_MODES = {
+    Mode.STANDBY: mavlink2.MAV_STANDARD_MODE_NON_STANDARD,
+    Mode.DEPTH_HOLD: mavlink2.MAV_STANDARD_MODE_ALTITUDE_HOLD,
+    Mode.AUTO: mavlink2.MAV_STANDARD_MODE_MISSION,
+    Mode.SURFACE: mavlink2.MAV_STANDARD_MODE_SAFE_RECOVERY,
+}
+"""The standard mode each of the vehicle's modes is (MAV_STANDARD_MODE): depth hold is the
+altitude hold of a submarine, SURFACE its safe recovery."""
+MODES = tuple(Mode)
+
+
+def available_modes(index: int) -> list[mavlink2.MAVLink_available_modes_message]:
+    """AVAILABLE_MODES: each of the vehicle's modes with its own name (index 0: every one, else
+    the one at that 1-based index; none for an index beyond them)."""
+    chosen = range(1, len(MODES) + 1) if index == 0 else [index] if index <= len(MODES) else []
+    return [
+        mavlink2.MAVLink_available_modes_message(
+            len(MODES),
+            i,
+            STANDARD_MODES[MODES[i - 1]],
+            int(MODES[i - 1]),
+            0,
+            MODES[i - 1].name.encode("ascii"),
+        )
+        for i in chosen
+    ]
+
+
+def current_mode(s: Snapshot) -> mavlink2.MAVLink_current_mode_message:
+    """CURRENT_MODE (the intended mode unknown: 0, as the standard allows)."""
+    return mavlink2.MAVLink_current_mode_message(STANDARD_MODES[s.mode], int(s.mode), 0)
