@@ -13,7 +13,7 @@ samples by the service's own :class:`~autopilot.core.vehicle.board.BoardReadings
 float32 as SCALED_PRESSURE2, ATTITUDE and ESC_STATUS carry them, and the ESCs get the sample's
 :class:`~autopilot.core.control.thrusters.ActuatorCommand` as SET_ACTUATOR_CONTROL_TARGET carries
 it, so a run here equals, row for row, the service flying the same samples
-(tests/test_one_sample.py). The context is the service's assembly
+(tests/service/test_one_sample.py). The context is the service's assembly
 (:func:`autopilot.core.vehicle.assembly.assemble`). The surface pressure is known (as if the
 operator had configured the simulator's), and the run starts as an operator starts one: the
 first sample finds the vehicle disarmed and gives the first estimate (READY); then the

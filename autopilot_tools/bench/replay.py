@@ -9,7 +9,7 @@ in the same order from a fresh setup reproduces the logged moves bit for bit, wh
 reports as a check that the recording is faithful.
 
 The exact reference is DAQP (an active-set solver, exact up to its 1e-6 primal tolerance) solved
-cold on every problem, the same oracle as ``tests/test_mpc.py``.
+cold on every problem, the same oracle as ``tests/unit/test_mpc.py``.
 """
 
 from __future__ import annotations

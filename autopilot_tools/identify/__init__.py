@@ -37,7 +37,7 @@ class FitOptions:
     """RK4 steps per sample in the fit (None: the simulator's own). The rigid body's fastest
     motion, the pitch oscillation at ω ≈ 0.5 rad/s, makes 0.05 s steps exact to ~1e-8; the
     thrust is averaged over each step from the simulator's ESC substeps, so the impulse is the
-    same (tests/test_identify.py checks that the fit does not move with it)."""
+    same (tests/unit/test_identify.py checks that the fit does not move with it)."""
     ftol: float = 1e-7
     """Stop when a step lowers the cost (χ²/2, about half the number of samples) by less than
     this fraction: the parameters are then within a few hundredths of a standard deviation

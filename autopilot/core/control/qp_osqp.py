@@ -36,9 +36,9 @@ class OsqpSolver(QpSolver):
     the solve itself on this small QP (``update`` clips l and u against OSQP_INFTY, looking the
     constant up on every call; ``solve`` copies every info field into a new namespace), so by
     default a sample calls the same two methods on the bound C++ solver that the public ones
-    wrap. Both give the same solutions bit for bit (``tests/test_mpc.py``); what the public path
-    costs is the row ``osqp-public`` beside ``osqp`` in ``autopilot-bench --section controller``
-    (docs/benchmarks.md). The status is OSQP's own ``SolverStatus`` either way.
+    wrap. Both give the same solutions bit for bit (``tests/unit/test_mpc.py``); what the public
+    path costs is the row ``osqp-public`` beside ``osqp`` in ``autopilot-bench --section
+    controller`` (docs/benchmarks.md). The status is OSQP's own ``SolverStatus`` either way.
     """
 
     def __init__(self, problem: QpProblem, settings: SolverSettings, public: bool = False) -> None:
@@ -60,7 +60,7 @@ class OsqpSolver(QpSolver):
                 # Polishing stays off: OSQP 1.x prints "Polishing not needed" on stdout whenever
                 # no bound is active, whatever `verbose` says (osqp/osqp#785), and it can accept a
                 # polished point far outside tolerance (osqp/osqp#790). Tight ADMM tolerances
-                # give the 1e-3 N first-move accuracy instead (tests/test_mpc.py shows it).
+                # give the 1e-3 N first-move accuracy instead (tests/unit/test_mpc.py shows it).
                 polishing=False,
                 warm_starting=True,
                 # OSQP_SETTINGS: termination is checked every 10 iterations instead of OSQP's 25:

@@ -58,7 +58,7 @@ TAKEOVER_FRACTION = 0.7
 """Beyond this fraction of the band the MPC flies the item's depth instead of the steps, so that
 its braking stays inside the band: taking over at the band's edge, the MPC carried the heavier,
 stiffer, less draggy test vehicle 0.08 m past it; at 0.7 the four SITL vehicles stay within
-1.59-2.48 m of a 1.5-2.5 m band and step 126-155 s (tests/test_identify_mission.py)."""
+1.59-2.48 m of a 1.5-2.5 m band and step 126-155 s (tests/e2e/test_identify_mission.py)."""
 RESUME_FRACTION = 0.5
 """After the MPC took over at the band's edge, the steps resume within this fraction of it."""
 DEFAULT_BAND_M = 0.5

@@ -145,7 +145,7 @@ SATURATION_MARGIN_N = 0.3
 
 Not the controllers' exact clip (1e-6 N): with the disturbance option on, the paper's MPC holds
 both thrusters 0.1 N above their 0.7 N floor while a 10 N loss of buoyancy sinks the vehicle to
-the tank floor (``tests/test_disturbance_watch.py``), the feedforward adding back each sample a
+the tank floor (``tests/unit/test_disturbance_watch.py``), the feedforward adding back each sample a
 little of what the plan takes off. 0.3 N is under half the smallest margin a holdable hover of
 the shipped scenarios leaves (1.41 N front against the 0.7 N floor, B − W = 3 N)."""
 

@@ -3,7 +3,7 @@ and prediction, compiled when the install built ``_kernels.c``, else in Python.
 
 Both paths take the same arguments and write the same floats: each product is written in the
 same order in both, the C is compiled without fused multiply-adds (setup.py), and the covariance
-sums run in index order in both. ``tests/test_kernels.py`` holds them to bit-for-bit equality.
+sums run in index order in both. ``tests/unit/test_kernels.py`` holds them to bit-for-bit equality.
 :data:`IMPLEMENTATION` names the path in force, for the service's log and ``autopilot-bench``.
 
 The Python path is the reference; the compiled one saves some microseconds of a sample, which
