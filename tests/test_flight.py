@@ -4,6 +4,7 @@ pure."""
 from __future__ import annotations
 
 from autopilot.core.vehicle import flight as fl
+from autopilot.core.vehicle.events import Say
 from autopilot.core.vehicle.failsafe import Action, Fault
 from autopilot.core.vehicle.mission import Setpoint
 from autopilot.core.vehicle.modes import Mode
@@ -79,3 +80,20 @@ def test_mission_start_refuses_an_item_beyond_the_mission() -> None:
     flight = fl.arm(fl.Flight(plan=PLAN), True, force=False, not_ready=None).flight
     refused = fl.mission_start(flight, 9)
     assert not refused.decision.accepted and refused.flight.mode is Mode.STANDBY
+
+
+def test_texts_name_a_mode_as_the_vehicle_and_as_ardusub_ground_stations_do() -> None:
+    """MAVProxy and QGC show mode 2 as ALT_HOLD (ArduSub's numbers): the texts say both."""
+    assert [m.shown for m in Mode] == [
+        "STANDBY (STABILIZE)", "DEPTH_HOLD (ALT_HOLD)", "AUTO", "SURFACE"
+    ]  # fmt: skip
+    held = fl.set_mode(fl.Flight(armed=True), Mode.DEPTH_HOLD, 1.0)
+    assert [e.text for e in held.events if isinstance(e, Say)] == ["mode DEPTH_HOLD (ALT_HOLD)"]
+    flying = fl.set_mode(fl.Flight(armed=True, plan=(Setpoint(0, 1.0, 1.0, 0.2),)), Mode.AUTO, 1.0)
+    assert fl.upload_refusal(flying.flight) == (
+        "AUTO is flying the mission: switch to DEPTH_HOLD (ALT_HOLD) to change it"
+    )
+    latched = fl.Flight(failsafes=fl.Failsafes(((Fault.GCS, "gone"),)))
+    assert fl.set_mode(latched, Mode.DEPTH_HOLD, 0.0).decision.reason == (
+        "DEPTH_HOLD (ALT_HOLD) refused: failsafe gcs is latched"
+    )

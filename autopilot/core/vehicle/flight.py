@@ -177,7 +177,7 @@ def set_mode(flight: Flight, custom_mode: int, depth_now_m: float) -> Outcome:
         changed = replace(changed, hold_depth_m=depth_now_m)
     if mode is Mode.AUTO:
         changed = replace(changed, running=True)
-    return Outcome(changed, decision, (*events, Say(Severity.INFO, f"mode {mode.name}")))
+    return Outcome(changed, decision, (*events, Say(Severity.INFO, f"mode {mode.shown}")))
 
 
 def mission_start(flight: Flight, first: int, too_long: str | None = None) -> Outcome:
@@ -243,7 +243,7 @@ def upload_refusal(flight: Flight) -> str | None:
         and flight.running
         and not flight.progress.complete
     ):
-        return "AUTO is flying the mission: switch to DEPTH_HOLD to change it"
+        return f"AUTO is flying the mission: switch to {Mode.DEPTH_HOLD.shown} to change it"
     return None
 
 

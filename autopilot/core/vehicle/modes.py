@@ -10,7 +10,8 @@ show sensible names and their ``mode`` commands work:
     SURFACE     9   safe command (minimum thrust): the positively buoyant vehicle rises
 
 Arming allows the thrusters to run; the controller flies only when armed in DEPTH_HOLD or AUTO.
-Disarming returns to STANDBY.
+Disarming returns to STANDBY. Texts for the operator name a mode as :attr:`Mode.shown` does, with
+the name ArduSub-aware ground stations show beside the vehicle's own where the two differ.
 """
 
 from __future__ import annotations
@@ -25,6 +26,13 @@ class Mode(IntEnum):
     AUTO = 3
     SURFACE = 9
 
+    @property
+    def shown(self) -> str:
+        """The name for operators: ``DEPTH_HOLD (ALT_HOLD)``, the ArduSub name that ground
+        stations show in brackets where it differs from the vehicle's."""
+        ardusub = ARDUSUB_NAMES[self]
+        return self.name if ardusub == self.name else f"{self.name} ({ardusub})"
+
     @classmethod
     def from_name(cls, name: str) -> Mode | None:
         aliases = {"ALT_HOLD": cls.DEPTH_HOLD, "STABILIZE": cls.STANDBY, "MANUAL": cls.STANDBY}
@@ -32,6 +40,16 @@ class Mode(IntEnum):
         if upper in cls.__members__:
             return cls[upper]
         return aliases.get(upper)
+
+
+ARDUSUB_NAMES = {
+    Mode.STANDBY: "STABILIZE",
+    Mode.DEPTH_HOLD: "ALT_HOLD",
+    Mode.AUTO: "AUTO",
+    Mode.SURFACE: "SURFACE",
+}
+"""ArduSub's names for these custom mode numbers (its ``control_mode_t``, as pymavlink's
+``mode_mapping_sub`` lists them): what MAVProxy and QGroundControl display."""
 
 
 @dataclass(frozen=True)
@@ -55,7 +73,7 @@ def can_arm(ready: bool, not_ready_reason: str, failsafe: str | None) -> Decisio
 def can_enter(mode: Mode, has_mission: bool, failsafe: str | None) -> Decision:
     """Whether a request to switch to ``mode`` is accepted."""
     if failsafe is not None and mode in (Mode.DEPTH_HOLD, Mode.AUTO):
-        return Decision(False, f"{mode.name} refused: failsafe {failsafe} is latched")
+        return Decision(False, f"{mode.shown} refused: failsafe {failsafe} is latched")
     if mode is Mode.AUTO and not has_mission:
         return Decision(False, "AUTO refused: no mission stored", temporary=True)
     return Decision(True, f"mode {mode.name}")
