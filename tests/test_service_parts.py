@@ -167,3 +167,44 @@ def test_ground_stations_can_ask_for_the_vehicles_own_mode_names(service: Autopi
         0,
         mavlink2.MAV_STANDARD_MODE_NON_STANDARD,
     )
+
+
+def test_prearm_checks_say_every_reason_arming_would_be_refused(
+    config: VehicleConfig, tmp_path: Path
+) -> None:
+    """MAV_CMD_RUN_PREARM_CHECKS: one "PreArm:" STATUSTEXT per reason, latched failsafes with
+    theirs, or that the checks passed; then the ACK, accepted either way."""
+    reports_off = replace(config.failsafe, battery_low_v=0.0, leak_action="disabled")
+    known = replace(
+        config,
+        service=replace(config.service, surface_pressure_hpa=SURFACE_HPA),
+        failsafe=reports_off,  # the samples below carry no battery or leak reports
+    )
+    service = Autopilot(known, gcs_urls=(), log_dir=None, state_dir=tmp_path / "state")
+    link = RecordingLink(service)
+
+    def run() -> list[tuple[int, str]]:
+        link.sent.clear()
+        link.ask(_command(mavlink2.MAV_CMD_RUN_PREARM_CHECKS))
+        assert link.sent[-1].get_type() == "COMMAND_ACK", "the texts come before the ACK"
+        assert link.sent[-1].result == mavlink2.MAV_RESULT_ACCEPTED
+        texts: list[tuple[int, str]] = []
+        for m in link.of("STATUSTEXT"):  # MAVLink 2 chunks of one text share an id (not 0)
+            if m.id and texts and m.chunk_seq:
+                texts[-1] = (texts[-1][0], texts[-1][1] + m.text)
+            else:
+                texts.append((m.severity, m.text))
+        return texts
+
+    critical, info = mavlink2.MAV_SEVERITY_CRITICAL, mavlink2.MAV_SEVERITY_INFO
+    said = run()
+    assert said[0] == (critical, "PreArm: no depth data from the board")
+    assert all(severity == critical and text.startswith("PreArm: ") for severity, text in said)
+    _sample(service, 0)
+    assert run() == [(info, "PreArm: checks passed")]
+    assert service.vehicle.arm(True).accepted
+    service.vehicle.ground_station(10.0)
+    service.vehicle.arm(False)
+    assert run() == [
+        (critical, "PreArm: failsafe latched: gcs (no ground-station heartbeat for 10.0 s)")
+    ]

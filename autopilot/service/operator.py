@@ -2,7 +2,9 @@
 
 Every command gets a COMMAND_ACK: ACCEPTED; TEMPORARILY_REJECTED when it may succeed later (not
 calibrated yet, no mission yet); DENIED with a STATUSTEXT saying why; UNSUPPORTED for a command this
-vehicle does not implement. Parameters arrive as floats, possibly NaN or infinite from a hostile or
+vehicle does not implement. MAV_CMD_RUN_PREARM_CHECKS is answered with one "PreArm: ..."
+STATUSTEXT per reason arming would be refused now (or "PreArm: checks passed"), then ACCEPTED, as
+ArduPilot answers it. Parameters arrive as floats, possibly NaN or infinite from a hostile or
 broken sender: they are checked before use. The decisions are the pure transitions of
 :mod:`autopilot.core.vehicle.flight`, applied by :class:`~autopilot.service.vehicle.Vehicle`.
 """
@@ -65,6 +67,8 @@ class Operator(Part):
         if command == mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT:
             result, replies = self.missions.set_current_command(*params[:2])
             return [self._ack(link, peer, command, result), *replies]
+        if command == mavlink2.MAV_CMD_RUN_PREARM_CHECKS:
+            return self._prearm_checks(link, peer, command)
         if command in (
             mavlink2.MAV_CMD_REQUEST_MESSAGE,
             mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
@@ -102,6 +106,17 @@ class Operator(Part):
         if command == mavlink2.MAV_CMD_DO_MOTOR_TEST:
             return v.thruster_check()
         return None
+
+    def _prearm_checks(self, link: Link, peer: Peer, command: int) -> list[Reply]:
+        """The "PreArm:" texts, then the ACK, so that an asker has them all once it is acked."""
+        texts = [f"PreArm: {problem}" for problem in self.vehicle.prearm()]
+        severity = Severity.CRITICAL if texts else Severity.INFO
+        said = [
+            r
+            for t in texts or ["PreArm: checks passed"]
+            for r in self.ground.statustext(severity, t)
+        ]
+        return [*said, self._ack(link, peer, command, mavlink2.MAV_RESULT_ACCEPTED)]
 
     def _set_mode(self, link: Link, peer: Peer, msg: Message) -> list[Reply]:
         """The deprecated SET_MODE message, still sent by some ground stations."""
