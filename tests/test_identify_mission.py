@@ -25,7 +25,11 @@ from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.ground.missionfile.checks import MissionFileError
 from autopilot_tools.ground.missionfile.plan import write_plan
 from autopilot_tools.ground.missionfile.wpl import write_waypoints
-from autopilot_tools.ground.missionfile.yamlfile import dump_yaml_mission, write_yaml_mission
+from autopilot_tools.ground.missionfile.yamlfile import (
+    dump_yaml_mission,
+    parse_yaml_mission,
+    write_yaml_mission,
+)
 from sitl.closed_loop import RunOutcome, closed_loop
 from tests.conftest import ROOT
 from tests.flight import flight
@@ -141,12 +145,14 @@ def test_the_item_round_trips_through_every_file_format(tmp_path: Path) -> None:
         path = tmp_path / name
         write(path, items)
         again = load_mission(path)
-        # A .plan holds frames 3 and 6 as 3 (QGC edits only that one): the same set-points.
-        assert setpoints(again) == setpoints(items), name
-        assert [i.command for i in again] == [i.command for i in items], name
-        if name != "again.plan":
-            assert again == items, name
+        # A .waypoints file begins with a (placeholder) home line, which YAML leaves out.
+        assert [i.command for i in setpoints_items(again)] == [i.command for i in items], name
+        assert load_mission(IDENTIFY) == parse_yaml_mission(dump_yaml_mission(again)), name
     assert "identify: {sum_n: 1.2, difference_n: 1.0}" in dump_yaml_mission(items)
+
+
+def setpoints_items(items: tuple[m.MissionItem, ...]) -> tuple[m.MissionItem, ...]:
+    return tuple(item for item in items if not m.is_home(item))
 
 
 def test_the_item_round_trips_through_a_mavlink_upload(tmp_path: Path) -> None:

@@ -21,6 +21,7 @@ from autopilot_tools.ground.missionfile.wpl import dump_waypoints, parse_waypoin
 from autopilot_tools.ground.missionfile.yamlfile import (
     dump_yaml_mission,
     load_yaml_mission,
+    parse_yaml_mission,
     write_yaml_mission,
 )
 from tests.conftest import ROOT
@@ -140,21 +141,26 @@ def test_mavproxy_wp_load_reads_a_written_file_back_identically(tmp_path: Path) 
     assert same_items(tuple(sent), MIXED)
 
 
-def test_plan_round_trips_to_what_qgc_sends(tmp_path: Path) -> None:
+def sp(seq: int, **change: float) -> MissionItem:
+    """A flown item as YAML and QGC number them: item 0 alone current."""
+    return item(seq, **{"current": 1 if seq == 0 else 0, **change})
+
+
+PLANNABLE = (
+    sp(0, x=509_345_679, y=-14_123_457, param4=math.nan),
+    item(1, x=-1, y=1, param3=0.1234567, z=-3.75),
+    item(2, command=MAV_CMD_DO_CHANGE_SPEED, frame=2, x=5, y=-7, autocontinue=0),
+    item(3, x=2**31 - 1, y=-(2**31)),
+)
+"""What a .plan carries: no home, frame 3 (and 2), item 0 alone current."""
+
+
+def test_plan_round_trips_exactly(tmp_path: Path) -> None:
     path = tmp_path / "mixed.plan"
-    write_plan(path, MIXED)
+    write_plan(path, PLANNABLE)
     plan = json.loads(path.read_text())
-    assert plan["mission"]["plannedHomePosition"] == [50.93456785, -1.41234565, 584.09]
-    _, without = without_home(MIXED)
-    expected = tuple(
-        replace(
-            x,
-            frame=m.MAV_FRAME_GLOBAL_RELATIVE_ALT if x.frame == 6 else x.frame,
-            current=1 if x.seq == 0 else 0,
-        )
-        for x in without
-    )
-    assert same_items(load_mission(path), expected)
+    assert plan["mission"]["plannedHomePosition"] == [0.0, 0.0, 0.0]
+    assert same_items(load_mission(path), PLANNABLE)
     assert plan["mission"]["items"][0]["params"][3] is None  # NaN is null, as QGC writes it
 
 
@@ -165,7 +171,7 @@ def test_plan_written_from_items_without_home_reads_back_identically(tmp_path: P
     assert load_mission(path) == items
 
 
-def test_yaml_round_trips_and_refuses_what_it_cannot_hold(tmp_path: Path) -> None:
+def test_yaml_round_trips_what_the_other_formats_carry(tmp_path: Path) -> None:
     items = load_mission(MISSIONS / "tank_test.yaml")
     path = tmp_path / "again.yaml"
     write_yaml_mission(path, items)
@@ -173,15 +179,52 @@ def test_yaml_round_trips_and_refuses_what_it_cannot_hold(tmp_path: Path) -> Non
     assert dump_yaml_mission(items) == "setpoints:\n" + "".join(
         f"  - {{depth_m: {d}, hold_s: 60.0, band_m: 0.2}}\n" for d in TANK_TEST_DEPTHS_M
     )
-    for bad in (
-        (HOME, *items[1:]),
-        (replace(items[0], param2=0.0), *items[1:]),
-        (replace(items[0], x=1), *items[1:]),
-        (replace(items[0], frame=3), *items[1:]),
-        (),
-    ):
-        with pytest.raises(MissionError):
-            dump_yaml_mission(bad)
+    home = as_transmitted(replace(HOME, x=509_345_678, y=-14_123_456, z=584.09))
+    rich = (
+        home,
+        sp(1, x=509_345_679, y=-14_123_457, param4=math.nan, param2=0.0),
+        sp(2, frame=m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, param4=90.0, x=-1, y=1),
+    )
+    text = dump_yaml_mission(rich)
+    assert text.startswith("home: {lat_deg: 50.93456785, lon_deg: -1.41234565, alt_m: 584.09}")
+    assert "yaw_deg: null" in text and "frame: 6" in text and "band_m: 0.0" in text
+    path.write_text(text)
+    assert same_items(load_mission(path), rich)
+
+
+@pytest.mark.parametrize(
+    ("items", "dump", "words"),
+    [
+        ((sp(0, param3=5.0),), dump_yaml_mission, "item 0: param3 5.0 (the pass radius"),
+        ((sp(0, autocontinue=0),), dump_yaml_mission, "item 0: autocontinue 0"),
+        ((sp(0), sp(1, current=1)), dump_yaml_mission, "item 1 is marked current"),
+        ((sp(0, frame=10),), dump_yaml_mission, "frame 10 (GLOBAL_TERRAIN_ALT) cannot"),
+        ((sp(0, command=MAV_CMD_DO_CHANGE_SPEED),), dump_yaml_mission, "command 178"),
+        ((sp(0, z=0.5),), dump_yaml_mission, "item 0: depth_m: must be at least 0.0"),
+        ((sp(0, frame=6),), dump_plan, "item 0: frame 6 (GLOBAL_RELATIVE_ALT_INT) cannot"),
+        ((sp(0, current=0), sp(1)), dump_plan, "item 0 is not marked current"),
+        (MIXED, dump_plan, "item 0 is a home position (50.93456785, -1.41234565, 584.09 m)"),
+        ((), dump_yaml_mission, "empty"),
+    ],
+)
+def test_a_writer_refuses_naming_the_one_thing_its_format_cannot_carry(
+    items: tuple[MissionItem, ...], dump: object, words: str
+) -> None:
+    with pytest.raises(MissionError) as caught:
+        dump(items)  # type: ignore[operator]
+    assert words in str(caught.value)
+
+
+def test_the_placeholder_home_is_line_0_of_a_waypoint_file_and_no_item_elsewhere() -> None:
+    """QGC and Mission Planner take line 0 of a .waypoints as the home, whatever it holds: a
+    mission without home gets MAVProxy's placeholder there, which YAML and .plan leave out."""
+    plan = load_mission(MISSIONS / "tank_test.plan")
+    text = dump_waypoints(plan)
+    assert text == (MISSIONS / "tank_test.waypoints").read_text()
+    with_home = parse_waypoints(text)
+    assert dump_plan(with_home) == dump_plan(plan)
+    assert dump_yaml_mission(with_home) == dump_yaml_mission(plan)
+    assert load_mission(MISSIONS / "tank_test.yaml") == parse_yaml_mission(dump_yaml_mission(plan))
 
 
 def test_writers_refuse_items_that_do_not_count_from_zero() -> None:

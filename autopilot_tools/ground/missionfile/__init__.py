@@ -3,7 +3,11 @@
 Each reader returns the MAVLink items a ground station would send for the file, field for
 field as MISSION_ITEM_INT carries them (x, y in degE7, floats rounded to float32), so what a
 file says is what the vehicle stores; each writer produces a file its reader reads back
-identically. How each format maps is in ``docs/missions.md``; in short:
+identically, or refuses naming the one thing its format cannot carry (:func:`dump_mission`),
+so a mission converts between the three formats and back unchanged. The one liberty: a home
+at 0, 0, 0 with no params is the placeholder every format implies
+(:func:`~.checks.is_placeholder_home`), which a .waypoints file writes as its line 0 and YAML
+and .plan leave out. How each format maps is in ``docs/missions.md``; in short:
 
 * YAML (``configs/missions/tank_test.yaml``) holds depth set-points and identification
   manoeuvres (``configs/missions/identify.yaml``)::
@@ -12,9 +16,10 @@ identically. How each format maps is in ``docs/missions.md``; in short:
         - {depth_m: 1.0, hold_s: 60.0, band_m: 0.2}
         - {depth_m: 2.0, hold_s: 200.0, band_m: 0.5, identify: {sum_n: 1.2, difference_n: 1.0}}
 
-  Each entry becomes a MAV_CMD_NAV_WAYPOINT in MAV_FRAME_GLOBAL_RELATIVE_ALT_INT with
-  z = −depth (see :mod:`autopilot.core.vehicle.mission`); one with ``identify`` becomes a
-  MAV_CMD_NAV_IDENTIFY in the same frame (:mod:`.yamlfile`).
+  Each entry becomes a MAV_CMD_NAV_WAYPOINT in MAV_FRAME_GLOBAL_RELATIVE_ALT with
+  z = −depth (see :mod:`autopilot.mavlink.mission_items`); one with ``identify`` becomes a
+  MAV_CMD_NAV_IDENTIFY in the same frame; optional keys carry a home, positions, yaw and the
+  ``_INT`` frame (:mod:`.yamlfile`).
 * QGC WPL 110, as MAVProxy and Mission Planner save it: a ``QGC WPL 110`` line, then one item
   per line, ``seq current frame command p1 p2 p3 p4 x y z autocontinue`` separated by tabs,
   x/y in degrees; item 0 is the home position. MAVProxy and Mission Planner send every line,
@@ -26,7 +31,7 @@ identically. How each format maps is in ``docs/missions.md``; in short:
 
 The file readers (``load_*``) refuse a file with no mission items (a home position alone is
 none): an upload of nothing would clear the stored mission, which ``autopilot-mission clear``
-does on purpose. Every reader refuses more than :data:`~autopilot.core.vehicle.mission.MAX_ITEMS`
+does on purpose. Every reader refuses more than :data:`~autopilot.mavlink.mission_items.MAX_ITEMS`
 items (the vehicle's limit, far below what MISSION_COUNT's 16 bits can say), a file over
 :data:`~autopilot_tools.ground.missionfile.checks.MAX_FILE_BYTES`, and nesting deeper than
 :data:`~autopilot_tools.ground.missionfile.checks.MAX_NESTING` (YAML aliases count as
@@ -42,18 +47,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from autopilot.errors import ConfigError
-from autopilot.mavlink.mission_items import MAX_ITEMS, MissionItem
-from autopilot.typedyaml import parse_yaml_dataclass
-from autopilot_tools.ground.missionfile.checks import (
-    MissionFileError,
-    a_mission,
-    read_mission_text,
-    too_many,
+from autopilot.errors import MissionError
+from autopilot.mavlink.mission_items import MissionItem
+from autopilot_tools.ground.missionfile.checks import a_mission, read_mission_text
+from autopilot_tools.ground.missionfile.plan import dump_plan, parse_plan
+from autopilot_tools.ground.missionfile.wpl import (
+    WPL_PREFIX,
+    dump_waypoints,
+    looks_like_wpl_item,
+    parse_waypoints,
 )
-from autopilot_tools.ground.missionfile.plan import parse_plan
-from autopilot_tools.ground.missionfile.wpl import WPL_PREFIX, looks_like_wpl_item, parse_waypoints
-from autopilot_tools.ground.missionfile.yamlfile import YAML_LIMITS, YamlMission, yaml_items
+from autopilot_tools.ground.missionfile.yamlfile import dump_yaml_mission, parse_yaml_mission
 
 WAYPOINTS, PLAN, YAML = "waypoints", "plan", "yaml"
 
@@ -92,10 +96,36 @@ def load_mission(path: str | Path) -> tuple[MissionItem, ...]:
         return a_mission(parse_waypoints(text, name), name)
     if kind == PLAN:
         return a_mission(parse_plan(text, name), name)
-    try:
-        mission = parse_yaml_dataclass(YamlMission, text, name, YAML_LIMITS)
-    except ConfigError as exc:
-        raise MissionFileError(name, exc.reason, line=exc.line, field=exc.key or None) from None
-    if len(mission.setpoints) > MAX_ITEMS:
-        raise MissionFileError(name, too_many(len(mission.setpoints)), field="setpoints")
-    return yaml_items(mission)
+    return parse_yaml_mission(text, name)
+
+
+SUFFIXES = {".yaml": YAML, ".yml": YAML, ".plan": PLAN, ".waypoints": WAYPOINTS}
+"""What a file to write is by its name."""
+
+
+def output_format(path: str | Path) -> str:
+    """The format a file of this name is written in; an unknown extension is a MissionError
+    naming the ones there are."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in SUFFIXES:
+        found = f"extension {suffix!r}" if suffix else "no extension"
+        raise MissionError(
+            f"{path}: {found}; a mission file is .yaml (or .yml), .plan or .waypoints"
+        )
+    return SUFFIXES[suffix]
+
+
+def dump_mission(items: tuple[MissionItem, ...], kind: str) -> str:
+    """The text of ``items`` as a file of format ``kind``; a MissionError names the one thing
+    about them that this format cannot carry (a round trip through it would change them)."""
+    dump = {YAML: dump_yaml_mission, PLAN: dump_plan, WAYPOINTS: dump_waypoints}[kind]
+    return dump(items)
+
+
+def write_mission(path: str | Path, items: tuple[MissionItem, ...]) -> Path:
+    """Write ``items`` to ``path`` in the format its extension names (:func:`output_format`);
+    nothing is written when they cannot be (:func:`dump_mission`)."""
+    text = dump_mission(items, output_format(path))
+    out = Path(path)
+    out.write_text(text, encoding="utf-8")
+    return out

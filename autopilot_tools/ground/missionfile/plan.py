@@ -17,15 +17,21 @@ from autopilot.mavlink.mission_items import (
     MAV_FRAME_MISSION,
     MAX_ITEMS,
     MissionItem,
+    as_transmitted,
     float32,
+    is_home,
 )
 from autopilot_tools.ground.missionfile.checks import (
     MAX_NESTING,
     MissionFileError,
     a_mission,
+    canonical_current,
+    current_problem,
+    first_difference,
+    frame_name,
     read_mission_text,
     too_many,
-    without_home,
+    without_placeholder_home,
 )
 from autopilot_tools.ground.missionfile.numbertext import (
     DEG_E7,
@@ -248,30 +254,48 @@ def _json_number(value: float) -> float | None:
     return None if math.isnan(value) else float(float_text(value))
 
 
-def dump_plan(items: tuple[MissionItem, ...]) -> str:
-    """A .plan for the items; a leading home item becomes ``plannedHomePosition``.
-
-    QGC edits only the non-_INT global frames, so _INT frames are written as their twins (the
-    vehicle flies both). The reader returns the items without home, renumbered, with the frames
-    and current flags QGC sends.
-    """
-    home, rest = without_home(items)
-    if not rest:
-        raise MissionError("no mission items to write (the reader would refuse the file)")
-    planned_home = [0.0, 0.0, 0.0]
-    if home is not None:
-        planned_home = [
-            float(coordinate_text(home.x)),
-            float(coordinate_text(home.y)),
-            _json_number(home.z) or 0.0,
-        ]
-    entries = []
-    for index, item in enumerate(rest):
+def plan_problem(items: tuple[MissionItem, ...]) -> str | None:
+    """The one thing about ``items`` (a placeholder home left out) that a .plan cannot carry
+    through an upload by QGroundControl's rules, or None."""
+    if not items:
+        return "no mission items to write (the reader would refuse the file)"
+    if is_home(items[0]):
+        home = items[0]
+        return (
+            f"item 0 is a home position ({coordinate_text(home.x)}, {coordinate_text(home.y)}, "
+            f"{float_text(home.z)} m): a .plan keeps the home as plannedHomePosition, which "
+            "QGroundControl does not upload to this vehicle, so the file would lose it; write "
+            ".waypoints (QGroundControl opens those too) or YAML"
+        )
+    if not canonical_current(items):
+        return current_problem(items, "a .plan")
+    for index, item in enumerate(items):
         if item.seq != index:
-            raise MissionError(f"item {index} has seq {item.seq}; items must count from 0")
-        frame = PLAN_FRAMES_WITHOUT_INT.get(item.frame, item.frame)
-        if item.seq == 0 and frame == MAV_FRAME_GLOBAL:
-            raise MissionError("the first item after home is in frame 0; QGC would send it as home")
+            return f"item {index} has seq {item.seq}; items must count from 0"
+        if item.frame in PLAN_FRAMES_WITHOUT_INT:
+            twin = PLAN_FRAMES_WITHOUT_INT[item.frame]
+            return (
+                f"item {item.seq}: frame {frame_name(item.frame)} cannot be written as .plan: "
+                f"QGroundControl edits frame {frame_name(twin)} and uploads that; write "
+                ".waypoints or YAML"
+            )
+        if item.seq == 0 and item.frame == MAV_FRAME_GLOBAL:
+            return "the first item is in frame 0; QGroundControl would send it as home"
+    return None
+
+
+def dump_plan(items: tuple[MissionItem, ...]) -> str:
+    """A .plan for the items, which :func:`parse_plan` reads back to exactly (a placeholder
+    home left out, see :func:`~.checks.is_placeholder_home`): what QGC uploads from it is what
+    the vehicle stored. Anything it cannot carry is a MissionError naming the first such thing
+    (:func:`plan_problem`)."""
+    sent = without_placeholder_home(tuple(as_transmitted(item) for item in items))
+    problem = plan_problem(sent)
+    if problem is not None:
+        raise MissionError(problem)
+    entries = []
+    for item in sent:
+        frame = item.frame
         scaled = frame != MAV_FRAME_MISSION
         x = float(coordinate_text(item.x)) if scaled else float(item.x)
         y = float(coordinate_text(item.y)) if scaled else float(item.y)
@@ -296,6 +320,7 @@ def dump_plan(items: tuple[MissionItem, ...]) -> str:
             entry["Altitude"] = _json_number(item.z)
             entry["AltitudeMode"] = PLAN_FRAME_ALTITUDE_MODES[frame]
         entries.append(entry)
+    planned_home = [0.0, 0.0, 0.0]
     plan = {
         "fileType": "Plan",
         "geoFence": {"circles": [], "polygons": [], "version": 2},
@@ -313,7 +338,11 @@ def dump_plan(items: tuple[MissionItem, ...]) -> str:
         "rallyPoints": {"points": [], "version": 2},
         "version": 1,
     }
-    return json.dumps(plan, indent=4, sort_keys=True, allow_nan=False) + "\n"
+    text = json.dumps(plan, indent=4, sort_keys=True, allow_nan=False) + "\n"
+    difference = first_difference(sent, parse_plan(text))
+    if difference is not None:
+        raise MissionError(f"cannot be written as .plan: {difference}")
+    return text
 
 
 def load_plan(path: str | Path) -> tuple[MissionItem, ...]:

@@ -13,6 +13,7 @@ from autopilot_tools.ground.missionfile.checks import (
     MissionFileError,
     a_mission,
     read_mission_text,
+    with_placeholder_home,
     without_home,
 )
 from autopilot_tools.ground.missionfile.numbertext import (
@@ -129,13 +130,16 @@ def _wpl_item(values: list[str], index: int, file: str, line: int) -> MissionIte
 
 
 def dump_waypoints(items: tuple[MissionItem, ...]) -> str:
-    """QGC WPL 110 text for the items, one tab-separated line each, in the order given."""
+    """QGC WPL 110 text for the items, one tab-separated line each, in the order given, behind
+    a placeholder home line when they have no home item (QGC and Mission Planner take line 0 as
+    the home position, whatever it holds: :func:`~.checks.is_placeholder_home`)."""
     if not without_home(items)[1]:
         raise MissionError("no mission items to write (the reader would refuse the file)")
-    lines = [WPL_HEADER]
     for index, item in enumerate(items):
         if item.seq != index:
             raise MissionError(f"item {index} has seq {item.seq}; items must count from 0")
+    lines = [WPL_HEADER]
+    for item in with_placeholder_home(items):
         location = has_location(item.command)
         x = coordinate_text(item.x) if location else str(item.x)
         y = coordinate_text(item.y) if location else str(item.y)

@@ -1,34 +1,96 @@
-"""The project's YAML mission files: depth set-points, each a MAV_CMD_NAV_WAYPOINT in
-MAV_FRAME_GLOBAL_RELATIVE_ALT_INT with z = −depth (see :mod:`autopilot.core.vehicle.mission`), and
-identification manoeuvres (``identify: {sum_n, difference_n}``), each a MAV_CMD_NAV_IDENTIFY in
-the same frame: ``hold_s`` the time of its steps and ``band_m`` its safe band (param1, param2),
-``sum_n`` and ``difference_n`` its steps (param3, param4)."""
+"""The project's YAML mission files: depth set-points and identification manoeuvres, and what
+the other formats carry beside them.
+
+Each entry of ``setpoints`` becomes a MAV_CMD_NAV_WAYPOINT in MAV_FRAME_GLOBAL_RELATIVE_ALT (3),
+the frame MAVProxy and QGroundControl send, with z = −depth (see
+:mod:`autopilot.mavlink.mission_items`): ``hold_s`` is param1 and ``band_m`` param2 (0: the
+vehicle's default). One with ``identify``
+becomes a MAV_CMD_NAV_IDENTIFY in the same frame: ``hold_s`` the time of its steps and
+``band_m`` its safe band, ``sum_n`` and ``difference_n`` its steps (param3, param4).
+
+The optional keys carry what a ``.waypoints`` or ``.plan`` file may hold and this vehicle
+ignores, so that a mission converts to YAML and back unchanged: ``lat_deg``/``lon_deg`` (x, y;
+default 0), ``yaw_deg`` (a waypoint's param4; null is NaN, MAVLink's "keep the heading", as QGC
+writes it; default 0), ``frame: 6`` (the ``_INT`` twin of frame 3), and a top-level
+``home: {lat_deg, lon_deg, alt_m}``, the home position that MAVProxy and Mission Planner put
+first (item 0 in MAV_FRAME_GLOBAL). A home at 0, 0, 0 is the placeholder that every format
+implies (:func:`~autopilot_tools.ground.missionfile.checks.is_placeholder_home`), so YAML leaves
+it out.
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from autopilot.core.vehicle import excitation as ex
 from autopilot.core.vehicle.mission import DEFAULT_BAND_M, MAX_HOLD_S
 from autopilot.errors import ConfigError, MissionError
 from autopilot.mavlink.mission_items import (
+    FLOWN_FRAMES,
     MAV_CMD_NAV_IDENTIFY,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAX_ITEMS,
     MissionItem,
     as_transmitted,
     identify,
     waypoint,
 )
-from autopilot.typedyaml import load_yaml_dataclass
+from autopilot.typedyaml import load_yaml_dataclass, parse_yaml_dataclass
 from autopilot.typedyaml.building import Invalid
 from autopilot.typedyaml.reading import ParseLimits
-from autopilot_tools.ground.missionfile.checks import MAX_NESTING, too_many
-from autopilot_tools.ground.missionfile.numbertext import float_text
+from autopilot_tools.ground.missionfile.checks import (
+    MAX_NESTING,
+    MissionFileError,
+    canonical_current,
+    command_name,
+    current_problem,
+    first_difference,
+    frame_name,
+    too_many,
+    without_placeholder_home,
+)
+from autopilot_tools.ground.missionfile.numbertext import (
+    DEG_E7,
+    INT32_MAX,
+    INT32_MIN,
+    coordinate_text,
+    float_text,
+)
 
-YAML_LIMITS = ParseLimits(max_bytes=1 << 20, max_depth=MAX_NESTING, max_nodes=10 * MAX_ITEMS + 100)
-"""A set-point is 7 nodes; past these the pure-Python parser would spend seconds per MiB."""
+YAML_LIMITS = ParseLimits(max_bytes=1 << 20, max_depth=MAX_NESTING, max_nodes=12 * MAX_ITEMS + 100)
+"""A set-point is at most 11 nodes; past these the pure-Python parser would spend seconds per
+MiB."""
+YAML_FRAMES = FLOWN_FRAMES
+"""Frames a YAML entry may name (3, the default, and its ``_INT`` twin 6)."""
+
+
+def _degrees_e7(key: str, degrees: float) -> int:
+    """degE7 as MAVProxy and QGC make it (truncated toward zero), or Invalid for ``key``."""
+    value = degrees * DEG_E7
+    if not INT32_MIN <= int(value) <= INT32_MAX:
+        raise Invalid(key, f"{degrees:g}° cannot be sent as an int32 of degE7")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class YamlHome:
+    """The home position (item 0 in MAV_FRAME_GLOBAL, never flown): degrees and AMSL metres."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float
+
+    def validate(self) -> None:
+        _degrees_e7("lat_deg", self.lat_deg)
+        _degrees_e7("lon_deg", self.lon_deg)
+        if self.lat_deg == self.lon_deg == self.alt_m == 0.0:
+            raise Invalid(
+                "lat_deg", "a home at 0, 0, 0 is the placeholder every file implies: leave it out"
+            )
 
 
 @dataclass(frozen=True)
@@ -47,9 +109,15 @@ class YamlIdentify:
 class YamlSetpoint:
     depth_m: float = field(metadata={"ge": 0.0})
     hold_s: float = field(metadata={"ge": 0.0, "le": MAX_HOLD_S})
-    band_m: float = field(default=DEFAULT_BAND_M, metadata={"gt": 0.0})
+    band_m: float = field(default=DEFAULT_BAND_M, metadata={"ge": 0.0})
+    """0 is the vehicle's default band (0.2 m, an identification's 0.5 m)."""
     identify: YamlIdentify | None = None
     """An identification manoeuvre: ``hold_s`` is then how long it steps, ``band_m`` its band."""
+    yaw_deg: float | None = 0.0
+    """A waypoint's param4, which this vehicle ignores; null is NaN."""
+    lat_deg: float = 0.0
+    lon_deg: float = 0.0
+    frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT
 
     def validate(self) -> None:
         if self.identify is not None and not 0.0 < self.hold_s <= ex.MAX_DURATION_S:
@@ -57,22 +125,50 @@ class YamlSetpoint:
                 "hold_s", f"an identification steps for more than 0 s, at most "
                 f"{ex.MAX_DURATION_S:g} s; got {self.hold_s:g}"
             )  # fmt: skip
+        if self.identify is not None and self.yaw_deg != 0.0:
+            raise Invalid("yaw_deg", "an identification's param4 is its difference step")
+        if self.frame not in YAML_FRAMES:
+            raise Invalid("frame", f"{self.frame} is not one of {', '.join(map(str, YAML_FRAMES))}")
+        _degrees_e7("lat_deg", self.lat_deg)
+        _degrees_e7("lon_deg", self.lon_deg)
 
 
 @dataclass(frozen=True)
 class YamlMission:
     setpoints: tuple[YamlSetpoint, ...]
+    home: YamlHome | None = None
 
 
 def _yaml_item(seq: int, sp: YamlSetpoint) -> MissionItem:
     if sp.identify is None:
-        return waypoint(seq, sp.depth_m, sp.hold_s, sp.band_m)
-    steps = sp.identify
-    return identify(seq, sp.depth_m, sp.hold_s, sp.band_m, steps.sum_n, steps.difference_n)
+        yaw = math.nan if sp.yaw_deg is None else sp.yaw_deg
+        item = replace(waypoint(seq, sp.depth_m, sp.hold_s, sp.band_m), param4=yaw)
+    else:
+        steps = sp.identify
+        item = identify(seq, sp.depth_m, sp.hold_s, sp.band_m, steps.sum_n, steps.difference_n)
+    return replace(
+        item,
+        frame=sp.frame,
+        x=_degrees_e7("lat_deg", sp.lat_deg),
+        y=_degrees_e7("lon_deg", sp.lon_deg),
+    )
+
+
+def _home_item(home: YamlHome) -> MissionItem:
+    return MissionItem(
+        0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 1, 1, 0.0, 0.0, 0.0, 0.0,
+        _degrees_e7("lat_deg", home.lat_deg), _degrees_e7("lon_deg", home.lon_deg), home.alt_m,
+    )  # fmt: skip
 
 
 def yaml_items(mission: YamlMission) -> tuple[MissionItem, ...]:
-    return tuple(as_transmitted(_yaml_item(seq, sp)) for seq, sp in enumerate(mission.setpoints))
+    """The items a ground station sends for the file: home first if there is one, then the
+    set-points, current = 1 on item 0 alone."""
+    head = () if mission.home is None else (_home_item(mission.home),)
+    points = [_yaml_item(len(head) + i, sp) for i, sp in enumerate(mission.setpoints)]
+    if head:
+        points = [replace(item, current=0) for item in points]
+    return tuple(as_transmitted(item) for item in (*head, *points))
 
 
 def load_yaml_mission(path: str | Path) -> tuple[MissionItem, ...]:
@@ -83,38 +179,106 @@ def load_yaml_mission(path: str | Path) -> tuple[MissionItem, ...]:
     return yaml_items(mission)
 
 
-def dump_yaml_mission(items: tuple[MissionItem, ...]) -> str:
-    """YAML text for items that are depth set-points or identification manoeuvres; anything
-    else is a MissionError."""
+def parse_yaml_mission(text: str, file: str = "<text>") -> tuple[MissionItem, ...]:
+    """Items from YAML text; a bad one raises MissionFileError naming the line and key."""
+    try:
+        mission = parse_yaml_dataclass(YamlMission, text, file, YAML_LIMITS)
+    except ConfigError as exc:
+        raise MissionFileError(file, exc.reason, line=exc.line, field=exc.key or None) from None
+    if len(mission.setpoints) > MAX_ITEMS:
+        raise MissionFileError(file, too_many(len(mission.setpoints)), field="setpoints")
+    return yaml_items(mission)
+
+
+def yaml_problem(items: tuple[MissionItem, ...]) -> str | None:
+    """The one thing about ``items`` (a placeholder home left out) that YAML cannot hold, or
+    None; the checks of what the reader would refuse come from the reader itself."""
     if not items:
-        raise MissionError("YAML cannot hold an empty mission")
-    lines = ["setpoints:"]
-    for seq, item in enumerate(items):
-        sent = as_transmitted(item)
-        depth_m, hold_s, band_m = -sent.z, sent.param1, sent.param2
-        expressible = band_m > 0.0 and math.isfinite(depth_m) and depth_m >= 0.0
-        steps = sent.command == MAV_CMD_NAV_IDENTIFY
-        if steps:
-            like = identify(seq, depth_m, hold_s, band_m, sent.param3, sent.param4)
-        else:
-            like = waypoint(seq, depth_m, hold_s, band_m)
-        if not expressible or sent != as_transmitted(like):
-            raise MissionError(
-                f"item {seq} is neither a plain depth set-point nor an identification (home, "
-                "frame, command, lat/lon, param3/4, current, autocontinue or band 0); YAML "
-                "cannot hold it"
+        return "YAML cannot hold an empty mission"
+    if not canonical_current(items):
+        return current_problem(items, "YAML")
+    for item in items:
+        where = f"item {item.seq}"
+        if item.seq == 0 and item.frame == MAV_FRAME_GLOBAL:
+            params = (item.param1, item.param2, item.param3, item.param4)
+            if item.command != MAV_CMD_NAV_WAYPOINT or any(params) or item.autocontinue != 1:
+                return f"{where} is a home item with a command or params; YAML's home is a position"
+            continue
+        if item.command not in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_IDENTIFY):
+            return (
+                f"{where}: command {command_name(item.command)} cannot be written as YAML, which "
+                "holds depth set-points (16) and identifications (46100)"
             )
-        extra = (
-            f", identify: {{sum_n: {float_text(sent.param3)}, "
-            f"difference_n: {float_text(sent.param4)}}}"
-            if steps
-            else ""
-        )
+        if item.frame not in YAML_FRAMES:
+            return (
+                f"{where}: frame {frame_name(item.frame)} cannot be written as YAML, which holds "
+                f"frames {' and '.join(frame_name(f) for f in YAML_FRAMES)}"
+            )
+        if item.command == MAV_CMD_NAV_WAYPOINT and item.param3 != 0.0:
+            return (
+                f"{where}: param3 {float_text(item.param3)} (the pass radius, which this vehicle "
+                "ignores) cannot be written as YAML; write .waypoints or .plan"
+            )
+        if item.autocontinue != 1:
+            return f"{where}: autocontinue {item.autocontinue} cannot be written as YAML"
+    return None
+
+
+def _entry(item: MissionItem) -> str:
+    parts = [
+        f"depth_m: {float_text(-item.z)}",
+        f"hold_s: {float_text(item.param1)}",
+        f"band_m: {float_text(item.param2)}",
+    ]
+    if item.command == MAV_CMD_NAV_IDENTIFY:
+        steps = f"sum_n: {float_text(item.param3)}, difference_n: {float_text(item.param4)}"
+        parts.append(f"identify: {{{steps}}}")
+    elif math.isnan(item.param4):
+        parts.append("yaw_deg: null")
+    elif item.param4 != 0.0:
+        parts.append(f"yaw_deg: {float_text(item.param4)}")
+    if item.x or item.y:
+        parts += [f"lat_deg: {coordinate_text(item.x)}", f"lon_deg: {coordinate_text(item.y)}"]
+    if item.frame != MAV_FRAME_GLOBAL_RELATIVE_ALT:
+        parts.append(f"frame: {item.frame}")
+    return "  - {" + ", ".join(parts) + "}"
+
+
+def dump_yaml_mission(items: tuple[MissionItem, ...]) -> str:
+    """YAML text for ``items``, which it reads back to exactly (a placeholder home left out);
+    anything it cannot hold is a MissionError naming the first such thing."""
+    sent = without_placeholder_home(tuple(as_transmitted(item) for item in items))
+    problem = yaml_problem(sent)
+    if problem is not None:
+        raise MissionError(problem)
+    lines = []
+    home = sent[0] if sent[0].frame == MAV_FRAME_GLOBAL else None
+    if home is not None:
         lines.append(
-            f"  - {{depth_m: {float_text(depth_m)}, hold_s: {float_text(hold_s)}, "
-            f"band_m: {float_text(band_m)}{extra}}}"
+            f"home: {{lat_deg: {coordinate_text(home.x)}, lon_deg: {coordinate_text(home.y)}, "
+            f"alt_m: {float_text(home.z)}}}"
         )
-    return "\n".join(lines) + "\n"
+    lines.append("setpoints:")
+    lines += [_entry(item) for item in sent if item is not home]
+    text = "\n".join(lines) + "\n"
+    try:
+        back = parse_yaml_mission(text, "<YAML written>")
+    except MissionFileError as exc:
+        raise MissionError(f"cannot be written as YAML: {_in_item_terms(exc, home)}") from None
+    difference = first_difference(sent, back)
+    if difference is not None:
+        raise MissionError(f"cannot be written as YAML: {difference}")
+    return text
+
+
+def _in_item_terms(exc: MissionFileError, home: MissionItem | None) -> str:
+    """The reader's refusal of the written text, with ``setpoints.N`` as the item it came from."""
+    field_path, reason = exc.field or "", exc.reason
+    parts = field_path.split(".")
+    if len(parts) >= 2 and parts[0] == "setpoints" and parts[1].isdigit():
+        seq = int(parts[1]) + (1 if home is not None else 0)
+        return f"item {seq}: {'.'.join(parts[2:]) or 'the entry'}: {reason}"
+    return f"{field_path}: {reason}" if field_path else reason
 
 
 def write_yaml_mission(path: str | Path, items: tuple[MissionItem, ...]) -> None:
