@@ -30,12 +30,14 @@ def mavproxy_executable() -> str:
 class MAVProxy:
     """A MAVProxy process whose master is ``udpin:127.0.0.1:PORT`` (the autopilot's GCS link)."""
 
-    def __init__(self, port: int, log_path: Path) -> None:
+    def __init__(self, port: int, log_path: Path, outputs: tuple[str, ...] = ()) -> None:
+        """``outputs``: MAVProxy's ``--out`` links, which it passes the vehicle's link on to."""
         self.log_path = log_path
         self.proc = subprocess.Popen(
             [
                 mavproxy_executable(), f"--master=udpin:127.0.0.1:{port}", "--no-state",
                 "--mav20", f"--default-modules={MODULES}", "--source-system=255",
+                *(f"--out={url}" for url in outputs),
             ],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, bufsize=1,

@@ -1,7 +1,17 @@
 """A small ground station on pymavlink: what the demo, ``autopilot-mission`` and the tests speak.
 
 Blocking by design (it is a client tool, not the vehicle): each call waits for its answer with
-a timeout. It implements the ground-station side of the MAVLink command and mission protocols.
+a timeout. It implements the ground-station side of the MAVLink command, parameter and mission
+protocols.
+
+Given ``heartbeat_period_s``, the station sends its own HEARTBEAT (MAV_TYPE_GCS) at that period
+whenever it waits for the vehicle, from the first moment it can reach it (a ``udpin`` link knows
+where the vehicle is once it has heard from it), so the vehicle counts it as a ground station
+for as long as it is connected: its GCS failsafe (FS_GCS_TOUT) judges exactly these heartbeats.
+
+A ``udpin`` port held by another program is refused with :class:`PortTakenError`: pymavlink binds
+with SO_REUSEADDR, so without that check two listeners share the port and the vehicle's
+datagrams reach only one of them.
 
 Signing (:meth:`GroundStation.setup_signing`): pymavlink signs what the station sends, but the
 vehicle's signatures are checked by :class:`autopilot.mavlink.signing.SigningState`, the
@@ -12,8 +22,11 @@ the vehicle's name would make every genuine frame from the vehicle "old" for goo
 
 from __future__ import annotations
 
+import errno
+import socket
 import time
 from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from typing import Any
 
 from pymavlink import mavutil
@@ -31,10 +44,80 @@ GCS_COMPONENT_ID = mavlink2.MAV_COMP_ID_MISSIONPLANNER
 ITEM_TIMEOUT_S = 1.5
 RETRIES = 5
 STATUSTEXT_LEN = 50
+TEXT_GRACE_S = 0.5
+"""How long after a COMMAND_ACK to wait for the STATUSTEXT that says what the vehicle did or why
+it refused, which it sends right after the ACK (autopilot/service/operator.py)."""
+RESULT_NAMES = {
+    k: v.name.removeprefix("MAV_RESULT_") for k, v in mavlink2.enums["MAV_RESULT"].items()
+}
 
 
 class GcsError(AutopilotError):
     """The vehicle did not answer, or answered with an error."""
+
+
+class NoHeartbeatError(GcsError):
+    """No vehicle HEARTBEAT arrived on the link within the time allowed."""
+
+    def __init__(self, url: str, timeout_s: float) -> None:
+        self.url, self.timeout_s = url, timeout_s
+        super().__init__(f"no vehicle heartbeat within {timeout_s:g} s on {url}")
+
+
+class PortTakenError(GcsError):
+    """The UDP port to listen on is held by another program."""
+
+    def __init__(self, host: str, port: int) -> None:
+        self.host, self.port = host, port
+        super().__init__(f"UDP port {port} ({host}) is taken: another program listens on it")
+
+
+@dataclass(frozen=True)
+class Answer:
+    """The vehicle's answer to a command: its MAV_RESULT, and the STATUSTEXTs that came with it
+    (from the moment the command was sent to the ACK, and the first within a short grace after)."""
+
+    result: int
+    texts: tuple[str, ...] = ()
+
+    @property
+    def accepted(self) -> bool:
+        return bool(self.result == mavlink2.MAV_RESULT_ACCEPTED)
+
+    @property
+    def result_name(self) -> str:
+        """``DENIED``, ``TEMPORARILY_REJECTED`` … (MAV_RESULT without its prefix)."""
+        return str(RESULT_NAMES.get(self.result, self.result))
+
+
+def udp_listen_address(url: str) -> tuple[str, int] | None:
+    """(host, port) a pymavlink ``udpin:``/``udp:`` URL binds, or None for any other link."""
+    kind, _, rest = url.partition(":")
+    if kind not in ("udpin", "udp"):
+        return None
+    host, _, port = rest.rpartition(":")
+    try:
+        return host, int(port)
+    except ValueError:
+        return None
+
+
+def check_port_free(url: str) -> None:
+    """Raise :class:`PortTakenError` if the UDP port ``url`` listens on is bound by anyone.
+
+    A bind without SO_REUSEADDR fails with EADDRINUSE on any port already bound, whether the
+    holder set SO_REUSEADDR (pymavlink, MAVProxy) or not.
+    """
+    address = udp_listen_address(url)
+    if address is None or address[1] == 0:
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        try:
+            probe.bind(address)
+        except OSError as exc:
+            if exc.errno == errno.EADDRINUSE:
+                raise PortTakenError(*address) from None
+            raise
 
 
 class GroundStation:
@@ -46,7 +129,10 @@ class GroundStation:
         system_id: int = GCS_SYSTEM_ID,
         component_id: int = GCS_COMPONENT_ID,
         on_message: Callable[[Message], None] | None = None,
+        heartbeat_period_s: float | None = None,
     ) -> None:
+        self.url = url
+        check_port_free(url)
         self.conn = mavutil.mavlink_connection(
             url, source_system=system_id, source_component=component_id, dialect="common"
         )
@@ -59,6 +145,8 @@ class GroundStation:
         self.target_system = 1
         self.target_component = 1
         self.on_message = on_message
+        self.heartbeat_period_s = heartbeat_period_s
+        self._next_heartbeat = 0.0
         self.statustexts: list[str] = []
         self._chunks: dict[int, list[str]] = {}
         self._signing: SigningState | None = None
@@ -105,12 +193,35 @@ class GroundStation:
         mav.signing.timestamp = max(mav.signing.timestamp, self._signing.timestamp)
         return True
 
+    # ---- heartbeat ---------------------------------------------------------------------
+    def _reachable(self) -> bool:
+        """Whether a frame sent now goes anywhere: a udpin link sends only to those it heard."""
+        return not getattr(self.conn, "udp_server", False) or bool(self.conn.clients)
+
+    def _beat(self) -> float | None:
+        """Send the periodic HEARTBEAT if it is due; returns seconds until the next one."""
+        if self.heartbeat_period_s is None:
+            return None
+        now = time.monotonic()
+        if now >= self._next_heartbeat and self._reachable():
+            self.heartbeat()
+            self._next_heartbeat = now + self.heartbeat_period_s
+        return max(0.0, self._next_heartbeat - now)
+
     # ---- receive -----------------------------------------------------------------------
     def recv(self, timeout_s: float) -> Message | None:
-        self._sign_with(self.conn.mav)
-        msg = self.conn.recv_match(blocking=True, timeout=max(0.0, timeout_s))
-        if msg is None:
-            return None
+        deadline = time.monotonic() + max(0.0, timeout_s)
+        while True:
+            self._sign_with(self.conn.mav)
+            until_beat = self._beat()
+            left = max(0.0, deadline - time.monotonic())
+            wait_s = left if until_beat is None else min(left, until_beat)
+            msg = self.conn.recv_match(blocking=True, timeout=wait_s)
+            if msg is not None:
+                self._beat()  # the first frame from the vehicle makes a udpin link reachable
+                break
+            if time.monotonic() >= deadline:
+                return None
         if self._signing is not None and self.conn.mav is not self._signed_mav:
             # pymavlink switched to a new (unkeyed) MAVLink 2 decoder while receiving this one
             self._sign_with(self.conn.mav)
@@ -153,7 +264,7 @@ class GroundStation:
     def wait_heartbeat(self, timeout_s: float = 10.0) -> Message:
         msg = self.wait("HEARTBEAT", timeout_s, lambda m: m.type == mavlink2.MAV_TYPE_SUBMARINE)
         if msg is None:
-            raise GcsError(f"no vehicle heartbeat within {timeout_s} s")
+            raise NoHeartbeatError(self.url, timeout_s)
         self.target_system = msg.get_srcSystem()
         self.target_component = msg.get_srcComponent()
         return msg
@@ -174,7 +285,28 @@ class GroundStation:
             ack = self.wait("COMMAND_ACK", timeout_s / RETRIES * 2, lambda m: m.command == command)
             if ack is not None:
                 return int(ack.result)
-        raise GcsError(f"no COMMAND_ACK for command {command}")
+        name = getattr(mavlink2.enums["MAV_CMD"].get(command), "name", str(command))
+        raise GcsError(f"no COMMAND_ACK for {name}")
+
+    def ask(
+        self, command: int, *params: float, timeout_s: float = 3.0, settle: bool = True
+    ) -> Answer:
+        """:meth:`command`, with the STATUSTEXTs that arrived from sending it to its ACK and,
+        with ``settle``, the first that follows the ACK within :data:`TEXT_GRACE_S` (what the
+        vehicle did, or why it refused). Without: a command whose texts all come before its
+        ACK (MAV_CMD_RUN_PREARM_CHECKS) waits for nothing more."""
+        mark = len(self.statustexts)
+        result = self.command(command, *params, timeout_s=timeout_s)
+        if settle:
+            self.wait_text(len(self.statustexts))
+        return Answer(result, tuple(self.statustexts[mark:]))
+
+    def wait_text(self, count: int, timeout_s: float = TEXT_GRACE_S) -> None:
+        """Until more than ``count`` STATUSTEXTs are complete, or ``timeout_s`` (the grace for
+        the text that follows an answer)."""
+        deadline = time.monotonic() + timeout_s
+        while len(self.statustexts) <= count and (left := deadline - time.monotonic()) > 0:
+            self.wait("STATUSTEXT", left)
 
     def arm(self, arm: bool = True) -> int:
         return self.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0 if arm else 0.0)
@@ -189,7 +321,35 @@ class GroundStation:
     def mission_start(self, first: int = 0) -> int:
         return self.command(mavlink2.MAV_CMD_MISSION_START, float(first), 0.0)
 
+    def request(self, msg_id: int, timeout_s: float = 3.0) -> Message | None:
+        """MAV_CMD_REQUEST_MESSAGE: the message itself, or None if the vehicle cannot send it."""
+        wanted = mavlink2.mavlink_map[msg_id].msgname
+        if self.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, float(msg_id)) != (
+            mavlink2.MAV_RESULT_ACCEPTED
+        ):
+            return None
+        return self.wait(wanted, timeout_s)
+
     # ---- parameters --------------------------------------------------------------------
+    def param(self, name: str, timeout_s: float = 3.0) -> float | None:
+        """PARAM_REQUEST_READ by name: the value, or None when the vehicle says it has no such
+        parameter (its STATUSTEXT "no parameter NAME")."""
+        for _ in range(RETRIES):
+            mark = len(self.statustexts)
+            self.mav.param_request_read_send(
+                self.target_system, self.target_component, name.encode("ascii"), -1
+            )
+            reply = self.wait(
+                ("PARAM_VALUE", "STATUSTEXT"),
+                timeout_s / RETRIES * 2,
+                lambda m: m.get_type() == "STATUSTEXT" or m.param_id == name,
+            )
+            if reply is not None and reply.get_type() == "PARAM_VALUE":
+                return float(reply.param_value)
+            if any(text == f"no parameter {name}" for text in self.statustexts[mark:]):
+                return None
+        raise GcsError(f"no PARAM_VALUE for {name}")
+
     def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> float:
         """PARAM_SET; returns the value the vehicle reports back (the old one if it refused)."""
         for _ in range(RETRIES):
