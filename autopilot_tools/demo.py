@@ -19,19 +19,19 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from autopilot import cli
 from autopilot.config import VehicleConfig, load_config
 from autopilot.core.vehicle.mission import Setpoint
 from autopilot.errors import AutopilotError, ConfigError, MissionError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.mission_items import MAV_MISSION_ACCEPTED, MissionItem, setpoints
-from autopilot.resources import DEFAULT_CONFIG, config_dir
+from autopilot.resources import DEFAULT_CONFIG, resolve_mission
 from autopilot.runlog import read_run_log
 from autopilot_tools.analysis.summary import format_summary, summarise
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.processes import Process, start_daemon, start_sitl, stop
 
-DEFAULT_MISSION = config_dir() / "missions" / "tank_test.yaml"
 START_TIMEOUT_S = 60.0
 MISSION_TIMEOUT_S = 600.0
 PROGRESS_EVERY_S = 15.0
@@ -164,7 +164,8 @@ def report(
 
 def run(args: argparse.Namespace) -> int:
     config = load_config(args.config)
-    items = load_mission(args.mission)
+    mission = resolve_mission(args.mission)
+    items = load_mission(mission)
     plan = setpoints(items)
     tuning = args.tuning or config.controller.tuning
     names = list(config.controller.tunings)
@@ -172,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
         raise DemoError(f"unknown tuning {tuning!r} (defined: {', '.join(names)})")
     out = Path(args.out_dir or f"runs/demo-{time.strftime('%Y%m%d-%H%M%S')}").resolve()
     (out / "logs").mkdir(parents=True, exist_ok=True)
-    print(f"delphin-autopilot demo: {Path(args.mission).name}, {tuning} tuning, in {out}")
+    print(f"delphin-autopilot demo: {mission.name}, {tuning} tuning, in {out}")
     processes = Processes(Path(args.config), out)
     gcs = GroundStation(on_message=Progress({sp.seq: sp.depth_m for sp in plan}))
     try:
@@ -196,13 +197,26 @@ def run(args: argparse.Namespace) -> int:
     return 0 if all(code == 0 for code in codes.values()) else 1
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="autopilot-demo", description=__doc__.split("\n")[0])
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
-    parser.add_argument("--mission", default=str(DEFAULT_MISSION), help="mission file to fly")
+def build_parser() -> argparse.ArgumentParser:
+    parser = cli.parser("autopilot-demo", __doc__, details=True)
+    parser.add_argument(
+        "--config",
+        default=str(DEFAULT_CONFIG),
+        help="vehicle config (YAML)",
+    )
+    parser.add_argument(
+        "--mission", default="tank_test", help="mission file to fly, or a packaged mission's name"
+    )
     parser.add_argument("--tuning", help="tuning to fly (default: the config's active one)")
-    parser.add_argument("--out-dir", help="where logs and the plot go (default runs/demo-TIME)")
-    args = parser.parse_args(argv)
+    parser.add_argument("--out-dir", help="where logs and the plot go (default: runs/demo-TIME)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if missing := cli.missing_extra("matplotlib", "plot", "autopilot-demo (its plot)"):
+        print(f"autopilot-demo: {missing}", file=sys.stderr)
+        return 2
     try:
         return run(args)
     except (ConfigError, MissionError) as exc:

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from autopilot import cli
 from autopilot.config import VehicleConfig, load_config
 from autopilot.errors import ConfigError, MissionError
 from autopilot.mavlink.mission_items import (
@@ -108,6 +109,8 @@ def _load(args: argparse.Namespace) -> tuple[VehicleConfig, tuple[MissionItem, .
 
 
 def simulate(args: argparse.Namespace) -> int:
+    if args.plot and (missing := cli.missing_extra("matplotlib", "plot", "--plot")):
+        return _fail("simulate", missing)
     loaded = _load(args)
     if isinstance(loaded, str):
         return _fail("simulate", loaded)
@@ -149,12 +152,14 @@ def simulate(args: argparse.Namespace) -> int:
     status = "complete" if result.complete else "NOT complete"
     print(
         f"mission {status} after {result.duration_s:.1f} s ({result.samples} samples); "
-        f"run log {out}"
+        f"run log {out}" + (f", plot {args.plot}" if args.plot else "")
     )
     return EXIT_COMPLETE if result.complete else EXIT_INCOMPLETE
 
 
 def plot(args: argparse.Namespace) -> int:
+    if missing := cli.missing_extra("matplotlib", "plot", "plot"):
+        return _fail("plot", missing)
     try:
         limits = load_config(args.config).limits
     except ConfigError as exc:

@@ -86,7 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=BOARD_COMPONENT_ID,
         help=f"MAVLink component id, 1-255 (default {BOARD_COMPONENT_ID})",
     )
-    parser.add_argument("-v", "--verbose", action="store_true")
+    parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
 
 
 def _mavlink_id(text: str) -> int:

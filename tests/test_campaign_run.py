@@ -136,6 +136,9 @@ def test_the_cli_runs_a_campaign_on_a_local_process_pool(
     for png in ("pareto.png", "traces_dive_lighter.png", "overlay_step.png"):
         assert (out / png).read_bytes().startswith(PNG_SIGNATURE), png
     assert (out / "summary.md").read_text(encoding="utf-8") == captured.out
+    assert f"wrote {out / 'results.csv'}, {out / 'summary.md'}, {out / 'pareto.png'}" in (
+        captured.err
+    )
     assert cli.main(["sweep", str(path), "--out", str(out)]) == 2, "exists: needs --resume"
     assert cli.main(["sweep", str(path), "--out", str(out), "--resume"]) == 1
     assert "(0 this session)" not in capsys.readouterr().err, "nothing left, no progress lines"

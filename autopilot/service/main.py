@@ -23,6 +23,7 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from autopilot import cli
 from autopilot.config import load_config
 from autopilot.config.service import SIGNING_MODES
 from autopilot.core.control.drag_aware import kernels
@@ -35,13 +36,19 @@ log = logging.getLogger("autopilot")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="autopilot", description=__doc__.split("\n")[0])
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
+    parser = cli.parser("autopilot", __doc__, details=True)
+    parser.add_argument(
+        "--config",
+        default=str(DEFAULT_CONFIG),
+        help="vehicle config (YAML)",
+    )
     parser.add_argument("--vehicle", help="board link URL (default: service.vehicle_link)")
     parser.add_argument(
         "--gcs",
         action="append",
-        help="ground-station link URL (repeatable; default: service.gcs_links)",
+        help="ground-station link URL, repeatable: one link each, such as udpout:127.0.0.1:14550 "
+        "for MAVProxy and udpout:127.0.0.1:14551 for autopilot-mission beside it (default: "
+        "service.gcs_links)",
     )
     parser.add_argument("--log-dir", default="runs/logs", help="run log and tlog directory")
     parser.add_argument("--state-dir", default="runs/state", help="mission and parameter store")

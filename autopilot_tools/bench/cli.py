@@ -31,13 +31,13 @@ its load, which is why the machine line and the page carry both, and the calibra
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import shlex
 import sys
 from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
 
+from autopilot import cli
 from autopilot.config import load_config
 from autopilot.errors import ConfigError
 from autopilot.resources import DEFAULT_CONFIG
@@ -55,19 +55,21 @@ QUICK_STEPS = 600
 QUICK_PEER_STEPS = 150
 
 
-def _peers_available(wanted: Sequence[str]) -> tuple[tuple[str, ...], list[str]]:
-    modules = {"cvxpy": "cvxpy", "dompc": "do_mpc"}
-    found, notes = [], []
+PEER_MODULES = {"cvxpy": "cvxpy", "dompc": "do_mpc"}
+"""What each peer of ``--peers`` imports (the bench extra)."""
+
+
+def _peer_missing(wanted: Sequence[str]) -> str | None:
+    """Why a peer asked for cannot run, or None."""
     for peer in wanted:
-        if importlib.util.find_spec(modules[peer]) is None:
-            notes.append(f"{peer} is not installed (pip install -e '.[bench]'): left out")
-        else:
-            found.append(peer)
-    return tuple(found), notes
+        missing = cli.missing_extra(PEER_MODULES[peer], "bench", f"--peers {peer}")
+        if missing is not None:
+            return f"{missing} (or --peers '' to leave the peers out)"
+    return cli.missing_extra("daqp", "bench", "the controller section's exact reference")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="autopilot-bench", description=__doc__.split("\n")[0])
+    parser = cli.parser("autopilot-bench", __doc__)
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
     parser.add_argument("--steps", type=int, help=f"closed-loop samples (default {DEFAULT_STEPS})")
     parser.add_argument(
@@ -112,13 +114,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if bad:
         print(f"autopilot-bench: unknown peer {bad[0]!r} (known: cvxpy, dompc)", file=sys.stderr)
         return 2
-    if importlib.util.find_spec("daqp") is None:
-        print(
-            "autopilot-bench: needs daqp for the exact reference: pip install -e '.[bench]'",
-            file=sys.stderr,
-        )
+    sections = args.section or list(SECTIONS)
+    if "controller" in sections and (missing := _peer_missing(wanted)):
+        print(f"autopilot-bench: {missing}", file=sys.stderr)
         return 2
-    peers, notes = _peers_available(wanted)
+    peers = wanted
+    notes: list[str] = []  # a peer asked for and missing stops the bench above
     steps, peer_steps = (
         (QUICK_STEPS, QUICK_PEER_STEPS) if args.quick else (DEFAULT_STEPS, DEFAULT_PEER_STEPS)
     )
@@ -143,7 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         bench_machine.QUICK_CALIBRATION_REPEATS if args.quick else bench_machine.CALIBRATION_REPEATS
     )
     calibration = bench_machine.calibrate(repeats)
-    chosen = [SECTIONS[name] for name in args.section or SECTIONS]
+    chosen = [SECTIONS[name] for name in sections]
     results = [(section, section.run(config, options)) for section in chosen]
     load = bench_machine.load_between(before, bench_machine.snapshot())
 

@@ -21,6 +21,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import asdict
 
+from autopilot import cli
 from autopilot.config import load_config
 from autopilot.errors import AutopilotError, ConfigError, LinkError
 from autopilot.linkurl import parse_url
@@ -39,17 +40,28 @@ def _seconds(text: str) -> float:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="autopilot-board-check", description=__doc__.split("\n")[0]
-    )
+    parser = cli.parser("autopilot-board-check", __doc__, details=True)
     parser.add_argument("url", help="the board's link: udpout:HOST:PORT, serial:/dev/DEVICE:BAUD …")
-    parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
     parser.add_argument(
-        "--rpm", type=float, default=800.0, help="test speed (default 800; 0: none)"
+        "--config",
+        default=str(DEFAULT_CONFIG),
+        help="vehicle config (YAML)",
     )
-    parser.add_argument("--idle-s", type=_seconds, default=1.0)
-    parser.add_argument("--commanded-s", type=_seconds, default=3.0)
-    parser.add_argument("--silent-s", type=_seconds, default=2.0)
+    parser.add_argument(
+        "--rpm", type=float, default=800.0, help="test speed on both thrusters, rpm (0: none)"
+    )
+    parser.add_argument(
+        "--idle-s", type=_seconds, default=1.0, help="seconds answering every sample with 0 rpm"
+    )
+    parser.add_argument(
+        "--commanded-s", type=_seconds, default=3.0, help="seconds answering with --rpm"
+    )
+    parser.add_argument(
+        "--silent-s",
+        type=_seconds,
+        default=2.0,
+        help="seconds sending no command, to watch the ESC timeout stop the thrusters",
+    )
     parser.add_argument(
         "--esc-timeout-s", type=_seconds,
         help="the board's ESC timeout (default: the config's simulator.thruster.command_timeout_s)",

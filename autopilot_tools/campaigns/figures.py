@@ -183,17 +183,23 @@ def overlay_figure(
     fig.savefig(path, format="png")
 
 
-def write_report(campaign: Campaign, result: CampaignRun, out_dir: Path, machine: str) -> str:
-    """Write summary.md, pareto.png and the trace figures; returns the summary text."""
+def write_report(
+    campaign: Campaign, result: CampaignRun, out_dir: Path, machine: str
+) -> tuple[str, list[Path]]:
+    """Write summary.md, pareto.png and the trace figures; returns the summary text and the
+    files written."""
     all_settings = settings(campaign, result.rows)
     text, picks = summary_text(campaign, result, all_settings, machine)
-    write_atomic(out_dir / "summary.md", text.encode("utf-8"))
-    pareto_figure(all_settings, ranking(campaign), picks, out_dir / "pareto.png")
+    written = [out_dir / "summary.md", out_dir / "pareto.png"]
+    write_atomic(written[0], text.encode("utf-8"))
+    pareto_figure(all_settings, ranking(campaign), picks, written[1])
     drawn = campaign.spec.report.trace_rows
     by_label = {row.label: (row, pick) for row, pick in picks}
     traced = [by_label[label] for label in drawn] if drawn else list(picks)
     for scenario in campaign.spec.report.traces:
-        traces_figure(traced, scenario, out_dir / f"traces_{scenario}.png")
+        written.append(out_dir / f"traces_{scenario}.png")
+        traces_figure(traced, scenario, written[-1])
     for overlay in campaign.spec.report.overlays:
-        overlay_figure(overlay, picks, out_dir / f"overlay_{overlay.name}.png")
-    return text
+        written.append(out_dir / f"overlay_{overlay.name}.png")
+        overlay_figure(overlay, picks, written[-1])
+    return text, written

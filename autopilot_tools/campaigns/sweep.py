@@ -37,6 +37,7 @@ from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import IO
 
+from autopilot import cli
 from autopilot.errors import ConfigError
 from autopilot_tools.campaigns.digest import code_digest
 from autopilot_tools.campaigns.results import (
@@ -294,6 +295,12 @@ def _interrupt(signum: int, frame: object) -> None:
 
 def sweep(args: argparse.Namespace) -> int:
     """The ``sweep`` subcommand."""
+    needs = [("matplotlib", "a campaign's report (its figures)")]
+    if args.scheduler is not None:
+        needs.append(("distributed", "--scheduler"))
+    for module, what in needs:
+        if missing := cli.missing_extra(module, "campaign", what):
+            return _fail(missing)
     try:
         campaign = load_campaign(args.campaign)
     except ConfigError as exc:
@@ -325,7 +332,9 @@ def sweep(args: argparse.Namespace) -> int:
         signal.signal(signal.SIGTERM, previous)
     from autopilot_tools.campaigns.figures import write_report  # noqa: PLC0415 - matplotlib is the plot extra
 
-    text = write_report(campaign, result, out, machine())
+    text, written = write_report(campaign, result, out, machine())
     print(text, end="")
+    files = ", ".join(str(path) for path in [out / RESULTS_NAME, *written])
+    print(f"autopilot-sitl sweep: wrote {files}", file=sys.stderr)  # stdout is the summary
     statuses = [result.rows[s.key]["status"] for s in campaign.unique_runs]
     return EXIT_FAILURES if STATUS_ERROR in statuses else EXIT_DONE

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+from autopilot import cli
 from autopilot.config import VehicleConfig, load_config
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.resources import DEFAULT_CONFIG
@@ -119,6 +120,9 @@ def identify(args: argparse.Namespace) -> int:
         summary,
     )
 
+    if args.plot and (missing := cli.missing_extra("matplotlib", "plot", "--plot")):
+        print(f"autopilot-sitl identify: {missing}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     started = time.perf_counter()
     try:
         config = load_config(args.config)
