@@ -334,20 +334,18 @@ class GroundStation:
     def param(self, name: str, timeout_s: float = 3.0) -> float | None:
         """PARAM_REQUEST_READ by name: the value, or None when the vehicle says it has no such
         parameter (its STATUSTEXT "no parameter NAME")."""
+        unknown = f"no parameter {name}"
         for _ in range(RETRIES):
-            mark = len(self.statustexts)
             self.mav.param_request_read_send(
                 self.target_system, self.target_component, name.encode("ascii"), -1
             )
             reply = self.wait(
                 ("PARAM_VALUE", "STATUSTEXT"),
                 timeout_s / RETRIES * 2,
-                lambda m: m.get_type() == "STATUSTEXT" or m.param_id == name,
+                lambda m: m.text == unknown if m.get_type() == "STATUSTEXT" else m.param_id == name,
             )
-            if reply is not None and reply.get_type() == "PARAM_VALUE":
-                return float(reply.param_value)
-            if any(text == f"no parameter {name}" for text in self.statustexts[mark:]):
-                return None
+            if reply is not None:
+                return float(reply.param_value) if reply.get_type() == "PARAM_VALUE" else None
         raise GcsError(f"no PARAM_VALUE for {name}")
 
     def set_param(self, name: str, value: float, timeout_s: float = 5.0) -> float:

@@ -194,7 +194,10 @@ def start(gcs: GroundStation, args: argparse.Namespace, hb: Any) -> int:
 
 def _warn_about_leaving(gcs: GroundStation) -> None:
     """Say what the vehicle's GCS failsafe will do when this station's heartbeats stop."""
-    action, timeout_s = gcs.param("FS_GCS_ACTION"), gcs.param("FS_GCS_TOUT")
+    try:
+        action, timeout_s = gcs.param("FS_GCS_ACTION"), gcs.param("FS_GCS_TOUT")
+    except GcsError:
+        return  # no answer: the note is a courtesy, the command itself is done
     if action is None or timeout_s is None or not 0 <= int(action) < len(GCS_ACTIONS):
         return
     name = GCS_ACTIONS[int(action)]
