@@ -116,14 +116,16 @@ def fly(gcs: GroundStation, items: tuple[MissionItem, ...], tuning_index: int | 
     if result != MAV_MISSION_ACCEPTED:
         raise DemoError(f"mission upload refused: MAV_MISSION_RESULT {result}")
     print(f"  {len(items)} items accepted; arming and starting the mission")
-    if gcs.arm(True) != mavlink2.MAV_RESULT_ACCEPTED:
-        raise DemoError("arming refused: " + "; ".join(gcs.statustexts[-3:]))
+    armed = gcs.ask(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+    if not armed.accepted:
+        raise DemoError(f"arming refused: {armed.result_name}: " + "; ".join(armed.texts))
     progress = gcs.on_message
     if not isinstance(progress, Progress):
         raise DemoError("the ground station has no progress display")
     started = time.monotonic()
-    if gcs.mission_start() != mavlink2.MAV_RESULT_ACCEPTED:
-        raise DemoError("mission start refused: " + "; ".join(gcs.statustexts[-3:]))
+    go = gcs.ask(mavlink2.MAV_CMD_MISSION_START, 0.0, 0.0)
+    if not go.accepted:
+        raise DemoError(f"mission start refused: {go.result_name}: " + "; ".join(go.texts))
     progress.start(gcs.wait("GLOBAL_POSITION_INT", 5.0))
     deadline = started + MISSION_TIMEOUT_S
     while not progress.complete and time.monotonic() < deadline:
