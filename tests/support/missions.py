@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Hashable, Iterable
 from dataclasses import replace
 from pathlib import Path
@@ -205,3 +206,14 @@ def only(msgs: list[Any], kind: str) -> Any:
     found = [x for x in msgs if x.get_type() == kind]
     assert len(found) == 1, f"expected one {kind} in {kinds(msgs)}"
     return found[0]
+
+
+def same_items(a: tuple[MissionItem, ...], b: tuple[MissionItem, ...]) -> bool:
+    """Equality that treats NaN as equal to NaN (dataclass == does not)."""
+
+    def key(x: MissionItem) -> tuple[object, ...]:
+        return tuple(
+            "nan" if isinstance(v, float) and math.isnan(v) else v for v in vars(x).values()
+        )
+
+    return [key(x) for x in a] == [key(x) for x in b]
