@@ -180,7 +180,7 @@ def _esc(sent: ActuatorCommand | None, last: Command, max_rpm: float, t_s: float
         return last
     front, rear = wire(sent.controls[0]), wire(sent.controls[1])
     received = command_from_controls(front, rear, max_rpm, t_s)
-    return received if received is not None else last
+    return received.after(last) if received is not None else last
 
 
 def _operator(loop: cs.LoopState, said: list[str]) -> cs.LoopState:

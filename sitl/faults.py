@@ -3,6 +3,7 @@
 One mechanism for every fault: ``--fault KIND[@WHEN]`` (repeatable), WHEN being a time in
 seconds of simulated time (default 0, from the start) or ``SIGUSR1`` (when the process receives
 that signal, a bench switch). The older spelling ``--sensor-fault KIND:WHEN`` means the same.
+How big a fault is comes from the config's ``simulator.faults``.
 
 Sensor faults (the board keeps running, one stream goes bad):
 
@@ -12,15 +13,37 @@ Sensor faults (the board keeps running, one stream goes bad):
   attitude-nan       pitch is NaN
   stuck-pressure     press_abs keeps the value it had at WHEN, its time_boot_ms keeps advancing
   stuck-attitude     ATTITUDE keeps the pitch and pitch rate it had at WHEN, stamps advancing
+  glitch             every glitch_period_s one press_abs jumps by glitch_m of depth, deeper and
+                     shallower in turn, and the next is right again
   board-silent       no sensor samples at all (heartbeats go on)
+
+Vehicle faults (the physics; the board reports what its sensors see):
+
+  leak                     the leak detector trips; water comes in at leak_n_per_s (to leak_max_n)
+  heavy                    B − W falls by heavy_n at once (as --buoyancy-step WHEN:-heavy_n)
+  battery-sag              the battery's open-circuit voltage falls at battery_sag_v_per_s
+  temperature              overheat_w of heat inside the hull: its temperature runs away
+  thruster-stall-front     that thruster stops dead: 0 rpm (and no current) while commanded
+  thruster-stall-rear
+  thruster-reversed-front  that thruster spins against its command
+  thruster-reversed-rear
 
 Board faults (what a conformance check must catch, see docs/board.md):
 
   slow-rate          one sample in two is sent: half the configured rate
   frozen-timestamp   every message keeps the time_boot_ms (time_usec) it had at WHEN
+  clock-jump         time_boot_ms jumps forward by clock_jump_s at WHEN and stays ahead
+  clock-spike        the sample at WHEN is stamped clock_spike_s ahead, the next ones are right
+  clock-back         time_boot_ms steps back by clock_back_s at WHEN
+  reboot             time_boot_ms starts again from reboot_boot_s and the ESCs forget the command
+  reorder            samples arrive in swapped pairs: each odd one before the even one before it
   no-esc-timeout     the ESCs keep the last command for ever when commands stop
+  no-battery         no BATTERY_STATUS
+  no-leak-report     SYS_STATUS without its leak detector (a board that does not report one)
+  no-hull-report     no SCALED_PRESSURE (the hull's temperature and pressure)
 
-This module is pure: parsing and the decision "is this fault on now"; sitl/board.py applies them.
+This module is pure: parsing, and what each fault means at a given time; sitl/board.py and
+sitl/vehicle.py apply them.
 """
 
 from __future__ import annotations
@@ -31,6 +54,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
+from autopilot.config.simulator import BuoyancyStep, SimFaultParams
+from sitl.vehicle import VehicleFaults
+
 FAULT_KINDS: dict[str, str] = {
     "depth-stop": "no SCALED_PRESSURE2",
     "depth-nan": "press_abs NaN",
@@ -38,15 +64,33 @@ FAULT_KINDS: dict[str, str] = {
     "attitude-nan": "pitch NaN",
     "stuck-pressure": "press_abs frozen, stamps advancing",
     "stuck-attitude": "pitch and pitch rate frozen, stamps advancing",
+    "glitch": "a press_abs jumps now and then",
     "board-silent": "nothing sent",
+    "leak": "leak detected, water coming in",
+    "heavy": "B − W falls at once",
+    "battery-sag": "battery voltage falling fast",
+    "temperature": "hull temperature running away",
+    "thruster-stall-front": "front thruster stopped",
+    "thruster-stall-rear": "rear thruster stopped",
+    "thruster-reversed-front": "front thruster spinning against its command",
+    "thruster-reversed-rear": "rear thruster spinning against its command",
     "slow-rate": "half the sample rate",
     "frozen-timestamp": "time_boot_ms frozen",
+    "clock-jump": "time_boot_ms jumps forward",
+    "clock-spike": "one sample stamped far ahead",
+    "clock-back": "time_boot_ms steps back",
+    "reboot": "the board restarts its clock and ESCs",
+    "reorder": "samples in swapped pairs",
     "no-esc-timeout": "ESCs hold the last command for ever",
+    "no-battery": "no BATTERY_STATUS",
+    "no-leak-report": "no leak detector in SYS_STATUS",
+    "no-hull-report": "no SCALED_PRESSURE",
 }
 ON_SIGNAL = "SIGUSR1"
 """A fault given as ``KIND@SIGUSR1`` starts when the process receives SIGUSR1."""
 TIME_TOL_S = 1e-9
 """Simulated time is a running sum of samples; a fault due at T is on from the sample at T."""
+THRUSTERS = ("front", "rear")
 
 T = TypeVar("T")
 
@@ -138,3 +182,54 @@ class FaultSet:
 
     def kinds(self) -> Iterable[str]:
         return (f.kind for f in self.faults)
+
+    def onset(self, kind: str) -> float:
+        """When ``kind`` first comes on (inf: it is not given, or waits for SIGUSR1)."""
+        return min((f.time_s for f in self.faults if f.kind == kind), default=math.inf)
+
+    def vehicle(self) -> VehicleFaults:
+        """The faults of the physics, for :class:`sitl.vehicle.Delphin2`."""
+
+        def each(kind: str) -> tuple[float, float]:
+            front, rear = (self.onset(f"{kind}-{name}") for name in THRUSTERS)
+            return front, rear
+
+        return VehicleFaults(
+            leak_s=self.onset("leak"),
+            battery_sag_s=self.onset("battery-sag"),
+            overheat_s=self.onset("temperature"),
+            stall_s=each("thruster-stall"),
+            reversed_s=each("thruster-reversed"),
+        )
+
+    def buoyancy_steps(self, sizes: SimFaultParams) -> tuple[BuoyancyStep, ...]:
+        """``heavy`` as the buoyancy step it is (one per ``heavy`` given, once started)."""
+        return tuple(
+            BuoyancyStep(f.time_s, -sizes.heavy_n)
+            for f in self.faults
+            if f.kind == "heavy" and math.isfinite(f.time_s)
+        )
+
+    def stamp_offset_ms(self, t_s: float, sample_s: float, sizes: SimFaultParams) -> int:
+        """What the clock faults add to the ``time_boot_ms`` of the sample at ``t_s``."""
+        offset = 0
+        if self.active("clock-jump", t_s):
+            offset += round(1000.0 * sizes.clock_jump_s)
+        spike = self.onset("clock-spike")
+        if spike - TIME_TOL_S <= t_s < spike + sample_s - TIME_TOL_S:
+            offset += round(1000.0 * sizes.clock_spike_s)
+        if self.active("clock-back", t_s):
+            offset -= round(1000.0 * sizes.clock_back_s)
+        if self.active("reboot", t_s):
+            offset += round(1000.0 * sizes.reboot_boot_s) - round(1000.0 * self.onset("reboot"))
+        return offset
+
+    def glitch_m(self, t_s: float, sample_s: float, sizes: SimFaultParams) -> float:
+        """The depth the ``glitch`` fault adds to the pressure sample at ``t_s`` (0: none)."""
+        if not self.active("glitch", t_s):
+            return 0.0
+        since_s = t_s - self.onset("glitch")
+        k = round(since_s / sizes.glitch_period_s)
+        if abs(since_s - k * sizes.glitch_period_s) >= 0.5 * sample_s:
+            return 0.0
+        return sizes.glitch_m if k % 2 == 0 else -sizes.glitch_m

@@ -9,7 +9,13 @@ Eq. (1) as printed has −z_g W sin θ inside the bracket, an unstable pendulum 
 below the centre of buoyancy (z_g > 0); the sign here restores, as the linear model (4) does
 (see docs/model.md). The pipeline of one control sample, after ArduPilot's SIM_Submarine:
 disturbances → for each substep: ESC and rotor (lag, slew, dead band, timeout) → thrust by
-eq. (3) → forces → RK4 → surface and floor bounds.
+eq. (3) → forces → RK4 → surface and floor bounds → the electrics (:mod:`sitl.power`).
+
+Disturbances at the start of each sample: the configured buoyancy steps, water coming in through a
+leak, the drop-weight falling away (its release is one-way, see :class:`Command`). Faults of the
+physics (:class:`VehicleFaults`, from ``--fault``) are part of the model like the steps: a leak,
+a failing cell, heat in the hull, a stalled or reversed thruster. The RK4 step keeps its own
+length (``simulator.substep_s``) whatever the sample time ``step`` is called with.
 
 The rigid body (:func:`accelerations`, :func:`rk4_step`) is written once for plain floats and
 for numpy arrays alike (``xp`` is :mod:`math` or :mod:`numpy`): the SITL steps one vehicle,
@@ -20,7 +26,7 @@ through the same equations.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import ModuleType
 from typing import Generic, TypeVar
 
@@ -30,6 +36,7 @@ import numpy.typing as npt
 from autopilot.config.simulator import SimulatorParams
 from autopilot.config.vehicle import ThrusterParams, VehicleParams
 from autopilot.core.control.thrusters import ThrustMap
+from sitl.power import PowerModel, PowerState
 
 Num = TypeVar("Num", float, npt.NDArray[np.float64])
 """One vehicle (float) or a batch of them (arrays that broadcast together)."""
@@ -139,28 +146,64 @@ class VehicleState:
     """B − W now, after any disturbance."""
     applied_steps: int = 0
     """How many of the configured buoyancy steps have happened."""
+    power: PowerState | None = None
+    """The battery and the hull; None (a state made by hand): as the model starts them."""
+    flooded_n: float = 0.0
+    """The weight of the water a leak has let in (already in ``buoyancy_surplus_n``)."""
+    weight_dropped: bool = False
+    """The drop-weight has fallen away (already in ``buoyancy_surplus_n``)."""
 
 
 @dataclass(frozen=True)
 class Command:
-    """The last actuator command the ESCs received: signed rpm set-points and when."""
+    """The last actuator command the board received: signed rpm set-points and when, and when
+    it was first told to release the drop-weight (inf: never)."""
 
     rpm: tuple[float, float]
     received_s: float
+    release_s: float = math.inf
+
+    def after(self, previous: Command) -> Command:
+        """This command as the board holds it after ``previous``: a release, once commanded,
+        stays commanded (it is one-way), from the first time it was."""
+        if previous.release_s < self.release_s:
+            return replace(self, release_s=previous.release_s)
+        return self
 
 
 NO_COMMAND = Command((0.0, 0.0), -math.inf)
+RELEASE_ABOVE = 0.5
+"""The drop-weight's control value above which the board releases it (docs/board.md)."""
 
 
 def command_from_controls(
-    front: float, rear: float, max_rpm: float, received_s: float
+    front: float, rear: float, max_rpm: float, received_s: float, release: float = 0.0
 ) -> Command | None:
-    """What the ESCs make of SET_ACTUATOR_CONTROL_TARGET.controls[0:2] (±1 is ±``max_rpm``):
-    clipped to ±1; a non-finite set-point is ignored (None) and the last good one stays."""
+    """What the board makes of SET_ACTUATOR_CONTROL_TARGET.controls: the thrusters' set-points
+    (±1 is ±``max_rpm``) clipped to ±1, a non-finite one ignored (None: the last good command
+    stays); ``release``, the drop-weight's control, above :data:`RELEASE_ABOVE` (a NaN is not)."""
     if not (math.isfinite(front) and math.isfinite(rear)):
         return None
     front, rear = max(-1.0, min(1.0, front)), max(-1.0, min(1.0, rear))
-    return Command((front * max_rpm, rear * max_rpm), received_s)
+    release_s = received_s if release > RELEASE_ABOVE else math.inf
+    return Command((front * max_rpm, rear * max_rpm), received_s, release_s)
+
+
+@dataclass(frozen=True)
+class VehicleFaults:
+    """When each fault of the physics starts, in s of simulated time (inf: never); how big each
+    is comes from ``simulator.faults``. Per thruster: (front, rear)."""
+
+    leak_s: float = math.inf
+    battery_sag_s: float = math.inf
+    overheat_s: float = math.inf
+    stall_s: tuple[float, float] = (math.inf, math.inf)
+    """The rotor stops dead (a jammed propeller, a dead ESC): 0 rpm, no current."""
+    reversed_s: tuple[float, float] = (math.inf, math.inf)
+    """The rotor spins against its command (two motor phases swapped)."""
+
+
+NO_FAULTS = VehicleFaults()
 
 
 EVENT_TIME_TOL_S = 1e-6
@@ -169,19 +212,38 @@ EVENT_TIME_TOL_S = 1e-6
 
 
 class Delphin2:
-    """Eqs. (1)–(2) with the thrusters of Fig. 2; ``step`` is pure."""
+    """Eqs. (1)–(2) with the thrusters of Fig. 2 and their electrics; ``step`` is pure."""
 
     def __init__(
-        self, vehicle: VehicleParams, thrusters: ThrusterParams, sim: SimulatorParams
+        self,
+        vehicle: VehicleParams,
+        thrusters: ThrusterParams,
+        sim: SimulatorParams,
+        faults: VehicleFaults = NO_FAULTS,
     ) -> None:
         self.vehicle = vehicle
         self.sim = sim
+        self.faults = faults
         self.thrust_map = ThrustMap.from_config(thrusters, vehicle.rho_kg_m3)
         self.body = BodyCoefficients.of(vehicle)
+        self.power = PowerModel(thrusters, sim.thruster, sim.battery, sim.hull, vehicle.rho_kg_m3)
+        weight = sim.drop_weight
+        self.drop_weight_n = (
+            weight.mass_kg
+            * sim.sensors.gravity_m_s2
+            * (1.0 - vehicle.rho_kg_m3 / weight.density_kg_m3)
+        )
+        """What B − W gains when the drop-weight falls away: its weight in water."""
 
     def initial_state(self) -> VehicleState:
         body = RigidBody(self.sim.initial_depth_m, 0.0, self.sim.initial_pitch_rad, 0.0)
-        return VehicleState(0.0, body, (0.0, 0.0), self.vehicle.buoyancy_surplus_n)
+        return VehicleState(
+            0.0, body, (0.0, 0.0), self.vehicle.buoyancy_surplus_n, power=self.power.initial()
+        )
+
+    def substeps(self, dt_s: float) -> int:
+        """RK4 steps in a sample of ``dt_s``: as many as keep each at ``simulator.substep_s``."""
+        return max(1, round(dt_s / self.sim.substep_s))
 
     def accelerations(
         self, body: RigidBody, thrust_n: tuple[float, float], surplus_n: float
@@ -207,9 +269,9 @@ class Delphin2:
         return y
 
     def rotor(self, rpm: float, command_rpm: float, dt: float) -> float:
-        """One ESC and rotor over dt: dead band, first-order lag, slew limit."""
+        """One ESC and rotor over dt: dead band, reverse limit, first-order lag, slew limit."""
         p = self.sim.thruster
-        target = 0.0 if abs(command_rpm) < p.dead_band_rpm else command_rpm
+        target = 0.0 if abs(command_rpm) < p.dead_band_rpm else max(command_rpm, -p.max_reverse_rpm)
         change = (target - rpm) * (1.0 - math.exp(-dt / p.time_constant_s))
         limit = p.slew_rpm_per_s * dt
         return rpm + max(-limit, min(limit, change))
@@ -223,31 +285,65 @@ class Delphin2:
     ) -> list[tuple[float, float]]:
         """The rotor speeds at the end of each substep of one sample from ``t_s``, ESC timeout
         included: what the thrusters do in ``step``."""
-        n = self.sim.substeps
+        n = self.substeps(dt_s)
         dt = dt_s / n
         timeout = self.sim.thruster.command_timeout_s
+        stalled, reversed_ = self._thruster_faults(t_s)
         speeds = []
         t = t_s
         for _ in range(n):
             stale = t - command.received_s > timeout
-            commanded = (0.0, 0.0) if stale else command.rpm
-            rpm = (self.rotor(rpm[0], commanded[0], dt), self.rotor(rpm[1], commanded[1], dt))
+            front, rear = (0.0, 0.0) if stale else command.rpm
+            if reversed_:
+                front, rear = (-front if reversed_[0] else front), (-rear if reversed_[1] else rear)
+            rpm = (self.rotor(rpm[0], front, dt), self.rotor(rpm[1], rear, dt))
+            if stalled:
+                rpm = (0.0 if stalled[0] else rpm[0], 0.0 if stalled[1] else rpm[1])
             speeds.append(rpm)
             t += dt
         return speeds
 
+    def _thruster_faults(
+        self, t_s: float
+    ) -> tuple[tuple[bool, bool] | None, tuple[bool, bool] | None]:
+        """(stalled, reversed) per thruster in the sample from ``t_s``; None: neither is."""
+        f, on = self.faults, t_s + EVENT_TIME_TOL_S
+        stalled = (on >= f.stall_s[0], on >= f.stall_s[1])
+        reversed_ = (on >= f.reversed_s[0], on >= f.reversed_s[1])
+        return (stalled if any(stalled) else None, reversed_ if any(reversed_) else None)
+
     def step(self, state: VehicleState, command: Command, dt_s: float) -> VehicleState:
-        """Advance by dt_s (one control sample) with ``command`` held, in ``substeps`` steps."""
+        """Advance by dt_s (one sample) with ``command`` held, in steps of ``substep_s``."""
+        t_s, on = state.t_s, state.t_s + EVENT_TIME_TOL_S
         surplus, applied = state.buoyancy_surplus_n, state.applied_steps
         steps = self.sim.buoyancy_steps
-        while applied < len(steps) and steps[applied].time_s <= state.t_s + EVENT_TIME_TOL_S:
+        while applied < len(steps) and steps[applied].time_s <= on:
             surplus += steps[applied].change_n
             applied += 1
-        dt = dt_s / self.sim.substeps
+        faults, sizes = self.faults, self.sim.faults
+        flooded = state.flooded_n
+        if on >= faults.leak_s and flooded < sizes.leak_max_n:
+            inflow = min(sizes.leak_n_per_s * dt_s, sizes.leak_max_n - flooded)
+            flooded += inflow
+            surplus -= inflow
+        dropped = state.weight_dropped
+        if not dropped and on >= command.release_s + self.sim.drop_weight.release_time_s:
+            dropped = True
+            surplus += self.drop_weight_n
+        dt = dt_s / self.substeps(dt_s)
         b = state.body
         y = (b.depth_m, b.heave_m_s, b.pitch_rad, b.pitch_rate_rad_s)
-        speeds = self.rotor_speeds(state.rpm, command, state.t_s, dt_s)
+        speeds = self.rotor_speeds(state.rpm, command, t_s, dt_s)
         thrust, body = self.thrust_map.thrust_scalar, self.body
         for rpm in speeds:
             y = self._bounded(rk4_step(body, y, thrust(rpm[0]), thrust(rpm[1]), surplus, dt))
-        return VehicleState(state.t_s + dt_s, RigidBody(*y), speeds[-1], surplus, applied)
+        sag_v = 0.0
+        if on >= faults.battery_sag_s:
+            elapsed_s = t_s + dt_s - faults.battery_sag_s
+            sag_v = min(sizes.battery_sag_v_per_s * elapsed_s, sizes.battery_sag_max_v)
+        heat_w = sizes.overheat_w if on >= faults.overheat_s else 0.0
+        power = state.power if state.power is not None else self.power.initial()
+        power = self.power.step(power, speeds, dt, sag_v, heat_w)
+        return VehicleState(
+            t_s + dt_s, RigidBody(*y), speeds[-1], surplus, applied, power, flooded, dropped
+        )

@@ -81,7 +81,7 @@ controller:
     time_limit_s: 0.02       # a fifth of the sample: a slower solve is a failed solve
 
 simulator:                   # the SITL vehicle (sitl/); the paper gives none of these
-  substeps: 10               # assumed: RK4 steps per 0.1 s sample
+  substeps: 10               # assumed: RK4 steps per 0.1 s sample (sensors.rate_hz)
   tank_depth_m: 4.0          # text section 4: the tank is 4 m deep (the simulator's floor only)
   initial_depth_m: 0.0       # assumed: floating at the surface
   initial_pitch_rad: 0.0     # assumed
@@ -90,6 +90,10 @@ simulator:                   # the SITL vehicle (sitl/); the paper gives none of
     slew_rpm_per_s: 4000.0   # assumed
     dead_band_rpm: 300.0     # assumed: below this the motor stalls (text: nonlinear below 500 rpm)
     command_timeout_s: 0.5   # assumed: the ESC stops without a command for this long
+    max_reverse_rpm: 2500.0  # the Delphin2's thruster board takes set-points up to 2500 rpm either
+                             # way (DelphinROSv3 thruster_arduino.py; it zeroes those under 145 rpm)
+    torque_coefficient: 0.06 # assumed: K_Q about an eighth of K_T, as small propellers at bollard
+    motor_efficiency: 0.6    # assumed: a small brushless motor and its ESC
   sensors:
     rate_hz: 10.0            # text section 2: one sample per 0.1 s
     surface_pressure_hpa: 1013.25  # assumed: standard atmosphere
@@ -98,7 +102,42 @@ simulator:                   # the SITL vehicle (sitl/); the paper gives none of
     pitch_noise_rad: 0.003   # assumed: about 0.2 degrees
     pitch_rate_noise_rad_s: 0.002  # assumed
     rpm_noise: 5.0           # assumed
+    voltage_noise_v: 0.02    # assumed
+    current_noise_a: 0.01    # assumed
+    temperature_noise_c: 0.05  # assumed
     seed: 1                  # any fixed seed makes runs reproduce
+  battery:                   # assumed: a 24 V pack, 27 V full, spent at 20 V
+    full_v: 27.0             # assumed: open-circuit voltage when full
+    empty_v: 20.0            # the Delphin2's software starts no mission below 20 V at rest and aborts
+                             # one below 19 V (DelphinROSv3 state_initialise.py, default_parameters.yaml)
+    capacity_ah: 20.0        # assumed
+    internal_resistance_ohm: 0.15  # assumed: sags 1.2 V at full speed on both thrusters
+    initial_charge: 1.0      # assumed: charged before the dive
+    hotel_load_w: 60.0       # assumed: computer, sensors and board
+  hull:                      # assumed: one heat capacity inside the pressure vessel
+    water_temperature_c: 15.0  # assumed: as the SCALED_PRESSURE2 temperature the board reports
+    initial_temperature_c: 20.0  # assumed: sealed in a 20 C lab
+    thermal_resistance_k_per_w: 0.3  # assumed: the hotel load alone settles 18 K above the water,
+                             # below the Delphin2's 45 C abort (DelphinROSv3 default_parameters.yaml)
+    heat_capacity_j_per_k: 5000.0  # assumed: battery, electronics and air; 25 min time constant
+    esc_heat_fraction: 0.1   # assumed: the ESCs' losses, inside the hull
+  drop_weight:               # assumed: released by the board on controls[7] (docs/board.md)
+    mass_kg: 2.0             # assumed: 17.9 N in water, more than a 10 N loss of buoyancy
+    density_kg_m3: 11340.0   # lead
+    release_time_s: 1.0      # assumed: an electromagnet letting go
+  faults:                    # the sizes of the --fault kinds (sitl/faults.py); all assumed
+    leak_n_per_s: 0.5        # assumed: water adds 0.5 N of weight a second
+    leak_max_n: 20.0         # assumed: 2 litres, a flooded compartment
+    heavy_n: 10.0            # assumed: a flooded compartment, beyond the 0.7-10 N thrust range
+    battery_sag_v_per_s: 0.5 # assumed: a failing cell
+    battery_sag_max_v: 8.0   # assumed: a full pack ends at 19 V, the Delphin2's abort voltage
+    overheat_w: 1500.0       # assumed: a cell venting inside the hull, 0.3 K/s
+    glitch_m: 2.0            # assumed: 40 times what the vehicle can move in one sample
+    glitch_period_s: 5.0     # assumed
+    clock_jump_s: 10800.0    # assumed: 3 hours forward
+    clock_spike_s: 3600.0    # assumed: one sample 1 hour ahead
+    clock_back_s: 1.0        # assumed: 1 s back
+    reboot_boot_s: 0.1       # assumed: the first sample after a reboot at 0.1 s
   buoyancy_steps: []         # none by default; scenarios add e.g. {time_s: 200, change_n: -10}
 
 service:                     # the onboard daemon, `autopilot`

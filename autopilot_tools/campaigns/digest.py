@@ -25,6 +25,7 @@ RUN_MODULES = (
     "autopilot_tools.pid",
     "sitl.sensors",
     "sitl.closed_loop",
+    "sitl.power",
     "sitl.vehicle",
 )
 """The source that decides what a run does and what its row says (a package: the modules in its

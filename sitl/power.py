@@ -1,0 +1,133 @@
+"""The vehicle's electrics: the thrusters' load, the battery that feeds it and the hull it heats.
+
+Pure, like :mod:`sitl.vehicle`, which steps it once per substep of each sample:
+
+    shaft power of a thruster   P_s = 2π n Q,  Q = ρ K_Q n² D⁵   (n = rpm / 60, rev/s)
+    its electrical power        P_e = P_s / η                    (motor and ESC)
+    the battery's load          P   = P_hotel + P_e,front + P_e,rear
+    open-circuit voltage        E   = E_empty + (E_full − E_empty) · charge − sag
+    terminal voltage            V   = E − R I,  I = P / V   ⇒  V = (E + √(E² − 4 R P)) / 2
+    hull temperature            C dT/dt = P_heat − (T − T_water) / R_th,
+                                P_heat = P_hotel + f_ESC (P_e,front + P_e,rear) + R I²
+
+Eq. (3) gives the thrust of a thruster from the same ρ, n and D with K_T; K_Q and η are the
+simulator's (``simulator.thruster``), so the load follows thrust and rpm: about 3 W a thruster
+at hover, 29 W at 10 N. A pack that cannot deliver P (E² < 4 R P) gives the most it can, at
+V = E/2. The ESCs hold their speed whatever the voltage: no brown-out is modelled.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from autopilot.config.simulator import SimBatteryParams, SimHullParams, SimThrusterParams
+from autopilot.config.vehicle import ThrusterParams
+
+SECONDS_PER_HOUR = 3600.0
+KELVIN_OFFSET = 273.15
+"""0 °C in kelvin: the hull's sealed air follows the ideal gas law, p ∝ T in kelvin."""
+
+
+@dataclass(frozen=True)
+class PowerState:
+    """The battery and the hull at the end of a sample."""
+
+    charge_used_ah: float
+    """Drawn from the pack since the start."""
+    energy_used_j: float
+    voltage_v: float
+    """Terminal voltage under the load of the sample's last substep."""
+    current_a: float
+    """Total current drawn, then."""
+    thruster_current_a: tuple[float, float]
+    """Front and rear thrusters' share of it."""
+    hull_temp_c: float
+
+
+class PowerModel:
+    """The electrical and thermal model of the module docstring for one configured vehicle."""
+
+    def __init__(
+        self,
+        thrusters: ThrusterParams,
+        sim_thruster: SimThrusterParams,
+        battery: SimBatteryParams,
+        hull: SimHullParams,
+        rho_kg_m3: float,
+    ) -> None:
+        self.battery = battery
+        self.hull = hull
+        self._efficiency = sim_thruster.motor_efficiency
+        self._torque_per_rps2 = (
+            rho_kg_m3 * sim_thruster.torque_coefficient * thrusters.diameter_m**5
+        )
+        """ρ K_Q D⁵: the shaft torque is this times n²."""
+
+    def initial(self) -> PowerState:
+        b = self.battery
+        open_v = self.open_circuit_v(0.0, 0.0)
+        voltage, current = self.terminal(open_v, b.hotel_load_w)
+        return PowerState(0.0, 0.0, voltage, current, (0.0, 0.0), self.hull.initial_temperature_c)
+
+    def thruster_w(self, rpm: float) -> float:
+        """Electrical power of one thruster at ``rpm`` (either sign)."""
+        rps = abs(rpm) / 60.0
+        return 2.0 * math.pi * rps * self._torque_per_rps2 * rps * rps / self._efficiency
+
+    def open_circuit_v(self, charge_used_ah: float, sag_v: float) -> float:
+        b = self.battery
+        charge = max(0.0, b.initial_charge - charge_used_ah / b.capacity_ah)
+        return b.empty_v + (b.full_v - b.empty_v) * charge - sag_v
+
+    def terminal(self, open_v: float, load_w: float) -> tuple[float, float]:
+        """(V, I) of the pack delivering ``load_w`` through its internal resistance."""
+        r = self.battery.internal_resistance_ohm
+        discriminant = open_v * open_v - 4.0 * r * load_w
+        voltage = 0.5 * (open_v + math.sqrt(discriminant)) if discriminant > 0.0 else 0.5 * open_v
+        voltage = max(voltage, 0.0)
+        return voltage, (load_w / voltage if voltage > 0.0 else 0.0)
+
+    def step(
+        self,
+        state: PowerState,
+        speeds: list[tuple[float, float]],
+        dt_s: float,
+        sag_v: float = 0.0,
+        extra_heat_w: float = 0.0,
+    ) -> PowerState:
+        """The pack and the hull after one sample whose substeps of ``dt_s`` ran at ``speeds``.
+
+        ``sag_v`` lowers the open-circuit voltage (a failing cell); ``extra_heat_w`` heats the
+        hull (a fault).
+        """
+        b, hull = self.battery, self.hull
+        used_ah, used_j, heat_j = state.charge_used_ah, state.energy_used_j, 0.0
+        voltage, current, split = state.voltage_v, state.current_a, state.thruster_current_a
+        for front_rpm, rear_rpm in speeds:
+            front_w, rear_w = self.thruster_w(front_rpm), self.thruster_w(rear_rpm)
+            load_w = b.hotel_load_w + front_w + rear_w
+            voltage, current = self.terminal(self.open_circuit_v(used_ah, sag_v), load_w)
+            split = (front_w / voltage, rear_w / voltage) if voltage > 0.0 else (0.0, 0.0)
+            used_ah += current * dt_s / SECONDS_PER_HOUR
+            used_j += load_w * dt_s
+            loss_w = b.internal_resistance_ohm * current * current
+            heat_j += (b.hotel_load_w + hull.esc_heat_fraction * (front_w + rear_w) + loss_w) * dt_s
+        sample_s = dt_s * len(speeds)
+        heat_w = heat_j / sample_s + extra_heat_w
+        # Exact over the sample for its mean heat: T relaxes toward its steady value with
+        # the time constant R_th C.
+        steady_c = hull.water_temperature_c + hull.thermal_resistance_k_per_w * heat_w
+        decay = math.exp(-sample_s / (hull.thermal_resistance_k_per_w * hull.heat_capacity_j_per_k))
+        temp_c = steady_c + (state.hull_temp_c - steady_c) * decay
+        return PowerState(used_ah, used_j, voltage, current, split, temp_c)
+
+    def hull_pressure_hpa(self, temp_c: float, sealed_hpa: float) -> float:
+        """The hull's air, sealed at ``sealed_hpa`` and the initial temperature, at ``temp_c``."""
+        sealed_k = self.hull.initial_temperature_c + KELVIN_OFFSET
+        return sealed_hpa * (temp_c + KELVIN_OFFSET) / sealed_k
+
+    def remaining(self, state: PowerState) -> float:
+        """The fraction of the capacity left."""
+        b = self.battery
+        return max(0.0, b.initial_charge - state.charge_used_ah / b.capacity_ah)
