@@ -2,23 +2,29 @@
 
 Out (MAVLink 2, to every peer that has sent it anything):
   HEARTBEAT at 1 Hz (wall clock); per sample, at ``simulator.sensors.rate_hz`` of simulated
-  time and in one datagram: ATTITUDE, ESC_STATUS (rpm), SIM_STATE with the simulator's truth
-  (as ArduPilot's SITL sends SIMSTATE; an autopilot may log it but must not control on it), and
-  SCALED_PRESSURE2 (press_abs, hPa) last, all stamped with the simulated ``time_boot_ms``.
+  time (or ``--rate-hz``) and in one datagram: ATTITUDE, ESC_STATUS (rpm, voltage, current),
+  SCALED_PRESSURE (the hull's temperature), BATTERY_STATUS, SYS_STATUS (the leak detector),
+  SIM_STATE with the simulator's truth (as ArduPilot's SITL sends SIMSTATE; an autopilot may log
+  it but must not control on it), and SCALED_PRESSURE2 (press_abs, hPa) last, all stamped with
+  the simulated ``time_boot_ms`` (:mod:`sitl.wire`).
 In: SET_ACTUATOR_CONTROL_TARGET, controls[0] = front, controls[1] = rear, each the signed rpm
-  set-point divided by ``thrusters.max_rpm``; ``time_usec`` names the sample it answers.
+  set-point divided by ``thrusters.max_rpm``; controls[7] above 0.5 releases the drop-weight,
+  for good; ``time_usec`` names the sample it answers.
 
 Fault injection (``--fault KIND[@T]``, as ArduPilot's SIM_* parameters do; :mod:`sitl.faults`):
-from T s of simulated time, stop, corrupt (NaN) or freeze the depth or attitude stream, fall
-silent altogether, send at half the rate, freeze the timestamps, or keep the ESCs running when
-commands stop; ``KIND@SIGUSR1`` starts the fault when the process receives SIGUSR1.
+from T s of simulated time, the sensors (stop, NaN, freeze, glitch), the vehicle (a leak, a
+loss of buoyancy, a failing battery, an overheating hull, a stalled or reversed thruster) or
+the board itself (its rate, its clock, its ESC timeout, the reports it omits) misbehave;
+``KIND@SIGUSR1`` starts the fault when the process receives SIGUSR1.
 
 Clock modes:
   real time  one sensor sample every 1/(rate·speed) wall seconds;
   lockstep   simulated time advances one sample only when the command for the current sample
              has arrived (time_usec ≥ the sample's stamp, or 0) or after ``--lockstep-timeout``
              of wall time, so a run is deterministic and as fast as the controller allows.
-             Time does not start until a peer has been heard.
+             Time does not start until a peer has been heard. A board faster than the
+             controller's 1/h waits only on the samples docs/board.md says the autopilot
+             controls on (:class:`AnswerSchedule`).
 """
 
 from __future__ import annotations
@@ -38,12 +44,12 @@ from autopilot.config import VehicleConfig, load_config
 from autopilot.config.simulator import BuoyancyStep
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.mavlink.dialect import delphin as mavlink2
-from autopilot.mavlink.dialect.delphin import MAVLink_esc_status_message
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.peers import Message, Peer
 from autopilot.resources import DEFAULT_CONFIG
-from sitl.args import add_buoyancy_step_argument, with_overrides
-from sitl.faults import FaultSet, add_fault_arguments
+from sitl import wire
+from sitl.args import add_buoyancy_step_argument, positive_float, with_overrides
+from sitl.faults import FaultSet, add_fault_arguments, describe
 from sitl.sensors import Sensors
 from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState, command_from_controls
 
@@ -52,6 +58,10 @@ log = logging.getLogger(__name__)
 DEFAULT_LINK = "udpin:127.0.0.1:14560"
 """Paired with the autopilot's default vehicle link, udpout:127.0.0.1:14560."""
 BOARD_COMPONENT_ID = mavlink2.MAV_COMP_ID_PERIPHERAL
+DROP_WEIGHT_CONTROL = 7
+"""SET_ACTUATOR_CONTROL_TARGET.controls entry of the drop-weight (docs/board.md): the last, so
+that entries 2–6 stay free for more thrusters."""
+MAX_RATE_HZ = 1000.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -67,6 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--lockstep-timeout", type=float, default=1.0, help="wall seconds to wait for a command"
     )
     parser.add_argument("--seed", type=int, help="sensor noise seed (default: from the config)")
+    parser.add_argument(
+        "--rate-hz",
+        type=positive_float,
+        metavar="HZ",
+        help="the board's sample rate (default: the config's simulator.sensors.rate_hz); the "
+        "physics keeps its own step",
+    )
     add_buoyancy_step_argument(parser)
     add_fault_arguments(parser)
     parser.add_argument(
@@ -132,6 +149,28 @@ class CommandTiming:
         return text
 
 
+@dataclass
+class AnswerSchedule:
+    """Which samples of a board faster than the controller the autopilot answers, as
+    docs/board.md tells it to choose them: the first at or after each instant of a grid of h on
+    board time (up to ``tolerance`` h early), the grid starting again after a gap of more than h.
+    A board at 1/h or slower has every sample answered."""
+
+    h_ms: float
+    tolerance: float = 0.25
+    next_ms: float | None = None
+
+    def due(self, t_ms: float) -> bool:
+        early_ms = self.tolerance * self.h_ms
+        if self.next_ms is not None and t_ms < self.next_ms - early_ms:
+            return False
+        if self.next_ms is not None and t_ms < self.next_ms + self.h_ms - early_ms:
+            self.next_ms += self.h_ms
+        else:
+            self.next_ms = t_ms + self.h_ms
+        return True
+
+
 class SitlBoard:
     """The simulated board: vehicle state, sensors, and the MAVLink link that carries them."""
 
@@ -145,25 +184,54 @@ class SitlBoard:
         seed: int | None = None,
         system_id: int = 1,
         component_id: int = BOARD_COMPONENT_ID,
+        rate_hz: float | None = None,
     ) -> None:
         self.config = config
-        self.vehicle = Delphin2(config.vehicle, config.thrusters, config.simulator)
+        self._faults = FaultSet()
+        self._signalled: tuple[BuoyancyStep, ...] = ()
+        """Buoyancy changes SIGUSR1 has applied."""
+        self.vehicle = self._build_vehicle()
         self.sensors = Sensors(config.simulator.sensors, config.vehicle.rho_kg_m3, seed)
         self.state: VehicleState = self.vehicle.initial_state()
         self.command: Command = NO_COMMAND
         self.lockstep = lockstep
         self.speed = speed
         self.lockstep_timeout_s = lockstep_timeout_s
-        self.sample_s = 1.0 / config.simulator.sensors.rate_hz
+        self.sample_s = 1.0 / (rate_hz or config.simulator.sensors.rate_hz)
+        self.schedule = AnswerSchedule(1000.0 * config.controller.sample_time_s)
         self.samples = 0
         self.link = Link("board", link_url, system_id, component_id, self._on_message)
         self._commanded = asyncio.Event()
         self._peer_seen = asyncio.Event()
         self.commands_received = 0
-        self.faults = FaultSet()
         self.signal_steps: tuple[float, ...] = ()
         """Buoyancy changes (N) that SIGUSR1 applies."""
         self.timing = CommandTiming()
+        self._answer_from_ms = 0
+        """The lowest stamp of the samples just sent: a command at or after it answers them."""
+        self._held: tuple[tuple[Message, ...], int] | None = None
+        """``reorder``: a sample held back to go out after the next one."""
+        self._announced: set[str] = set()
+
+    @property
+    def faults(self) -> FaultSet:
+        return self._faults
+
+    @faults.setter
+    def faults(self, faults: FaultSet) -> None:
+        self._faults = faults
+        self.vehicle = self._build_vehicle()
+
+    def _build_vehicle(self) -> Delphin2:
+        """The physics with the faults' onsets and the buoyancy steps: the config's, ``heavy``
+        faults' and those SIGUSR1 applied."""
+        cfg, sim = self.config, self.config.simulator
+        steps = sorted(
+            (*sim.buoyancy_steps, *self._faults.buoyancy_steps(sim.faults), *self._signalled),
+            key=lambda step: step.time_s,
+        )
+        sim = replace(sim, buoyancy_steps=tuple(steps))
+        return Delphin2(cfg.vehicle, cfg.thrusters, sim, self._faults.vehicle())
 
     @property
     def stamp_ms(self) -> int:
@@ -175,13 +243,19 @@ class SitlBoard:
             return
         controls = msg.controls
         command = command_from_controls(
-            float(controls[0]), float(controls[1]), self.config.thrusters.max_rpm, self.state.t_s
+            float(controls[0]),
+            float(controls[1]),
+            self.config.thrusters.max_rpm,
+            self.state.t_s,
+            float(controls[DROP_WEIGHT_CONTROL]),
         )
         if command is None:
             return  # a board ignores a malformed set-point and keeps the last good one
-        self.command = command
+        if math.isinf(self.command.release_s) and math.isfinite(command.release_s):
+            log.info("t=%.1f s: drop-weight release commanded", self.state.t_s)
+        self.command = command.after(self.command)
         self.commands_received += 1
-        if msg.time_usec == 0 or msg.time_usec >= self.stamp_ms * 1000:
+        if msg.time_usec == 0 or msg.time_usec >= self._answer_from_ms * 1000:
             self._commanded.set()
             timing = self.timing
             if not timing.answered and timing.published_at is not None:
@@ -191,26 +265,28 @@ class SitlBoard:
     def trigger_faults(self) -> None:
         """SIGUSR1: faults and buoyancy steps waiting for the signal start now."""
         now = self.state.t_s
+        self._signalled += tuple(BuoyancyStep(now, change) for change in self.signal_steps)
+        self.signal_steps = ()
         self.faults = self.faults.on_signal(now)
-        if self.signal_steps:
-            sim = self.config.simulator
-            steps = sorted(
-                (*sim.buoyancy_steps, *(BuoyancyStep(now, change) for change in self.signal_steps)),
-                key=lambda step: step.time_s,
-            )
-            self.vehicle = Delphin2(
-                self.config.vehicle,
-                self.config.thrusters,
-                replace(sim, buoyancy_steps=tuple(steps)),
-            )
-            self.signal_steps = ()
         log.info("SIGUSR1 at %.1f s: faults %s", now, ", ".join(self.faults.kinds()) or "none")
 
     def _faulty(self, kind: str) -> bool:
         return self.faults.active(kind, self.state.t_s)
 
+    def _announce(self) -> None:
+        """Say when each fault comes on; a reboot makes the ESCs forget their command."""
+        for kind in self.faults.kinds():
+            if kind not in self._announced and self._faulty(kind):
+                self._announced.add(kind)
+                sizes = self.config.simulator.faults
+                log.info("t=%.1f s: fault %s: %s", self.state.t_s, kind, describe(kind, sizes))
+                if kind == "reboot":
+                    self.command = NO_COMMAND
+
     def publish(self) -> bool:
-        """Send the sample of the current instant; False when the slow-rate fault skips it."""
+        """Send the sample of the current instant; False when no sample went out that the
+        autopilot could answer now (``slow-rate`` skips it, ``reorder`` holds it back)."""
+        self._announce()
         if self._faulty("slow-rate") and self.samples % 2 == 1:
             return False
         if not self.lockstep:
@@ -220,45 +296,76 @@ class SitlBoard:
             self.timing.answered = False
         if self._faulty("board-silent"):
             return True  # a silent board is waited for like any other
-        reading = self.sensors.read(self.state)
-        now = self.state.t_s
-        t_ms = self.faults.hold("frozen-timestamp", now, reading.time_boot_ms)
+        sample = self._sample()
+        messages = wire.messages(sample, self.state)
         # One sample is one datagram, the pressure last: an autopilot that runs its control
         # sample on the pressure reading then has the attitude and rpm of the same instant.
-        messages = []
+        if self._faulty("reorder"):
+            if self._held is None:
+                self._held = (messages, sample.t_ms)
+                return False
+            held, held_ms = self._held
+            self._held = None
+            self.link.send_together(messages)
+            self.link.send_together(held)
+            self._answer_from_ms = min(held_ms, sample.t_ms)
+            return True
+        self.link.send_together(messages)
+        self._answer_from_ms = sample.t_ms
+        return True
+
+    def _sample(self) -> wire.Sample:
+        """The current instant as the board reports it, with its faults."""
+        reading = self.sensors.read(self.state)
+        health = self.sensors.read_health(self.state, self.vehicle.power)
+        now, sizes = self.state.t_s, self.config.simulator.faults
+        stamp = reading.time_boot_ms + self.faults.stamp_offset_ms(now, self.sample_s, sizes)
+        t_ms = self.faults.hold("frozen-timestamp", now, max(0, stamp))
         pitch, pitch_rate = self.faults.hold(
             "stuck-attitude", now, (reading.pitch_rad, reading.pitch_rate_rad_s)
         )
         if self._faulty("attitude-nan"):
             pitch = math.nan
-        if not self._faulty("attitude-stop"):
-            messages.append(
-                mavlink2.MAVLink_attitude_message(t_ms, 0.0, pitch, 0.0, 0.0, pitch_rate, 0.0)
-            )
-        rpm = [round(reading.rpm[0]), round(reading.rpm[1]), 0, 0]
-        messages.append(MAVLink_esc_status_message(0, t_ms * 1000, rpm, [0.0] * 4, [0.0] * 4))
-        body = self.state.body
-        messages.append(
-            mavlink2.MAVLink_sim_state_message(
-                1.0, 0.0, 0.0, 0.0, 0.0, body.pitch_rad, 0.0,
-                0.0, 0.0, 0.0, 0.0, body.pitch_rate_rad_s, 0.0,
-                0.0, 0.0, -body.depth_m, 0.0, 0.0, 0.0, 0.0, body.heave_m_s,
-            )
-        )  # fmt: skip
-        pressure = self.faults.hold("stuck-pressure", now, reading.press_abs_hpa)
+        glitch_hpa = self.sensors.hpa_per_m * self.faults.glitch_m(now, self.sample_s, sizes)
+        pressure = self.faults.hold("stuck-pressure", now, reading.press_abs_hpa + glitch_hpa)
         if self._faulty("depth-nan"):
             pressure = math.nan
-        if not self._faulty("depth-stop"):
-            messages.append(mavlink2.MAVLink_scaled_pressure2_message(t_ms, pressure, 0.0, 1500))
-        self.link.send_together(tuple(messages))
-        return True
+        return wire.Sample(
+            t_ms=t_ms,
+            pitch_rad=pitch,
+            pitch_rate_rad_s=pitch_rate,
+            rpm=reading.rpm,
+            press_hpa=pressure,
+            water_temp_c=self.config.simulator.hull.water_temperature_c,
+            health=health,
+            leak=self._faulty("leak"),
+            attitude=not self._faulty("attitude-stop"),
+            pressure=not self._faulty("depth-stop"),
+            battery=not self._faulty("no-battery"),
+            leak_detector=not self._faulty("no-leak-report"),
+            hull=not self._faulty("no-hull-report"),
+        )
 
     def advance(self) -> None:
         if self._faulty("no-esc-timeout"):
             # The ESCs treat the last command as fresh, however old it is.
             self.command = replace(self.command, received_s=self.state.t_s)
+        dropped = self.state.weight_dropped
         self.state = self.vehicle.step(self.state, self.command, self.sample_s)
+        if self.state.weight_dropped and not dropped:
+            log.info("t=%.1f s: drop-weight released", self.state.t_s)
         self.samples += 1
+
+    def health_summary(self) -> str:
+        """The vehicle's truth at the end of a run: battery, hull, buoyancy, drop-weight."""
+        s = self.state
+        power = s.power if s.power is not None else self.vehicle.power.initial()
+        return (
+            f"battery {power.voltage_v:.2f} V, {power.charge_used_ah:.3f} Ah used; "
+            f"hull {power.hull_temp_c:.1f} °C; B − W {s.buoyancy_surplus_n:+.2f} N"
+            + (f" ({s.flooded_n:.1f} N of water in)" if s.flooded_n else "")
+            + ("; drop-weight released" if s.weight_dropped else "")
+        )
 
     async def heartbeats(self) -> None:
         while True:
@@ -278,8 +385,10 @@ class SitlBoard:
         await self._peer_seen.wait()
         while True:
             self._commanded.clear()
-            if not self.publish():
-                self.advance()  # a skipped sample: nothing to answer, nothing to wait for
+            sent = self.publish()
+            if not (sent and self.schedule.due(1000.0 * self.state.t_s)):
+                # Skipped, held back, or a sample the autopilot skips: nothing to wait for.
+                self.advance()
                 await asyncio.sleep(0)
                 continue
             # asyncio.timeout, not wait_for: in Python 3.11 wait_for swallows a cancellation that
@@ -308,7 +417,16 @@ class SitlBoard:
         await self.link.open()
         host, port = self.link.local_address or (self.link.url.host, self.link.url.port)
         mode = "lockstep" if self.lockstep else f"realtime x{self.speed:g}"
-        print(f"SITL ready: {self.link.url.kind}:{host}:{port} {mode}", flush=True)
+        rate = f" {1.0 / self.sample_s:g} Hz"
+        print(f"SITL ready: {self.link.url.kind}:{host}:{port} {mode}{rate}", flush=True)
+        if self.faults.faults:
+            log.info(
+                "faults: %s",
+                ", ".join(
+                    f"{f.kind} {'on SIGUSR1' if math.isinf(f.time_s) else f'from {f.time_s:g} s'}"
+                    for f in self.faults.faults
+                ),
+            )
         try:
             await serve_until(
                 stop,
@@ -334,6 +452,9 @@ def run(args: argparse.Namespace) -> int:
     if not (args.speed > 0 and math.isfinite(args.speed)):
         print("autopilot-sitl: --speed must be positive", file=sys.stderr)
         return 2
+    if args.rate_hz is not None and args.rate_hz > MAX_RATE_HZ:
+        print(f"autopilot-sitl: --rate-hz must be at most {MAX_RATE_HZ:g}", file=sys.stderr)
+        return 2
     try:
         board = SitlBoard(
             config,
@@ -344,6 +465,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             system_id=args.system_id,
             component_id=args.component_id,
+            rate_hz=args.rate_hz,
         )
         board.faults = FaultSet(tuple(args.fault))
         board.signal_steps = tuple(args.signal_buoyancy_step)
@@ -362,8 +484,9 @@ async def _main(board: SitlBoard) -> None:
     loop.add_signal_handler(signal.SIGUSR1, board.trigger_faults)
     await board.run(stop)
     log.info(
-        "stopped after %d samples (%.1f s simulated); %s",
+        "stopped after %d samples (%.1f s simulated); %s; %s",
         board.samples,
         board.state.t_s,
         board.timing.summary(),
+        board.health_summary(),
     )

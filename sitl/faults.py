@@ -95,6 +95,23 @@ THRUSTERS = ("front", "rear")
 T = TypeVar("T")
 
 
+def describe(kind: str, sizes: SimFaultParams) -> str:
+    """What ``kind`` does, with the sizes the config gives it: for the SITL's log."""
+    s = sizes
+    detail = {
+        "leak": f"{s.leak_n_per_s:g} N/s up to {s.leak_max_n:g} N",
+        "heavy": f"by {s.heavy_n:g} N",
+        "battery-sag": f"{s.battery_sag_v_per_s:g} V/s, by up to {s.battery_sag_max_v:g} V",
+        "temperature": f"{s.overheat_w:g} W inside the hull",
+        "glitch": f"±{s.glitch_m:g} m of depth, every {s.glitch_period_s:g} s",
+        "clock-jump": f"by {s.clock_jump_s:g} s",
+        "clock-spike": f"by {s.clock_spike_s:g} s",
+        "clock-back": f"by {s.clock_back_s:g} s",
+        "reboot": f"from {s.reboot_boot_s:g} s",
+    }.get(kind)
+    return FAULT_KINDS[kind] + (f" ({detail})" if detail else "")
+
+
 @dataclass(frozen=True)
 class Fault:
     """From ``time_s`` of simulated time on, the board misbehaves in the way ``kind`` says.

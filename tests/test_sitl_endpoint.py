@@ -24,6 +24,13 @@ from tests.conftest import ROOT
 RPM_TOL = 40.0
 """Sensor noise (5 rpm) plus the rounding of ESC_STATUS to whole rpm, with margin."""
 RECV_TIMEOUT_S = 5.0
+SAMPLE_MESSAGES = frozenset(
+    {
+        "ATTITUDE", "ESC_STATUS", "SCALED_PRESSURE", "BATTERY_STATUS", "SYS_STATUS",
+        "SIM_STATE", "SCALED_PRESSURE2",
+    }
+)  # fmt: skip
+"""What the SITL board sends in each sample's datagram (docs/board.md), SCALED_PRESSURE2 last."""
 
 
 class Client:
@@ -45,8 +52,12 @@ class Client:
             data, _ = self.sock.recvfrom(65536)
             yield from self.decoder.parse_buffer(data) or []
 
-    def command(self, t_ms: int, front_rpm: float, rear_rpm: float, max_rpm: float) -> None:
-        controls = [front_rpm / max_rpm, rear_rpm / max_rpm, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    def command(
+        self, t_ms: int, front_rpm: float, rear_rpm: float, max_rpm: float, release: float = 0.0
+    ) -> None:
+        """SET_ACTUATOR_CONTROL_TARGET answering the sample at ``t_ms``; ``release``: the
+        drop-weight's control (docs/board.md)."""
+        controls = [front_rpm / max_rpm, rear_rpm / max_rpm, 0.0, 0.0, 0.0, 0.0, 0.0, release]
         self.send(
             mavlink2.MAVLink_set_actuator_control_target_message(t_ms * 1000, 0, 1, 158, controls)
         )
@@ -60,7 +71,7 @@ def samples(client: Client):  # type: ignore[no-untyped-def]
     group: dict[str, mavlink2.MAVLink_message] = {}
     for msg in client.messages():
         kind = msg.get_type()
-        if kind in ("ATTITUDE", "SCALED_PRESSURE2", "ESC_STATUS", "SIM_STATE"):
+        if kind in SAMPLE_MESSAGES:
             group[kind] = msg
         if kind == "SCALED_PRESSURE2":
             yield msg.time_boot_ms, group
