@@ -4,10 +4,11 @@
     autopilot-board-check serial:/dev/ttyUSB0:115200      # a real board
 
 For ``--idle-s`` it answers every sample with 0 rpm, for ``--commanded-s`` with ``--rpm`` on both
-thrusters (the propellers turn: bench, tank, or propellers off), then sends no commands for
-``--silent-s`` and watches the ESC timeout stop them; ``--rpm 0`` never spins them and skips the
-command rules. One line per rule; exit status 0 when every rule holds, 1 when any is broken,
-2 for a bad option, config or URL.
+thrusters and for ``--reverse-s`` with minus that (the propellers turn, both ways: bench, tank,
+or propellers off), then sends no commands for ``--silent-s`` and watches the ESC timeout stop
+them; ``--rpm 0`` never spins them and skips the command rules. It never releases the
+drop-weight. One line per rule; exit status 0 when every rule holds, 1 when any is broken, 2 for
+a bad option, config or URL.
 """
 
 from __future__ import annotations
@@ -45,10 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("url", help="the board's link: udpout:HOST:PORT, serial:/dev/DEVICE:BAUD …")
     parser.add_argument("--config", default=str(DEFAULT_CONFIG), help="vehicle config (YAML)")
     parser.add_argument(
-        "--rpm", type=float, default=800.0, help="test speed (default 800; 0: none)"
+        "--rpm", type=float, default=800.0, help="test speed, both ways (default 800; 0: none)"
     )
     parser.add_argument("--idle-s", type=_seconds, default=1.0)
     parser.add_argument("--commanded-s", type=_seconds, default=3.0)
+    parser.add_argument("--reverse-s", type=_seconds, default=2.0)
     parser.add_argument("--silent-s", type=_seconds, default=2.0)
     parser.add_argument(
         "--esc-timeout-s", type=_seconds,
@@ -86,12 +88,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"autopilot-board-check: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     max_rpm = config.thrusters.max_rpm
-    if not (math.isfinite(args.rpm) and abs(args.rpm) <= max_rpm):
-        print(f"autopilot-board-check: --rpm must be within ±{max_rpm:g}", file=sys.stderr)
+    if not (math.isfinite(args.rpm) and 0.0 <= args.rpm <= max_rpm):
+        print(f"autopilot-board-check: --rpm must be within 0..{max_rpm:g}", file=sys.stderr)
         return EXIT_BAD_INPUT
     svc = config.service
     plan = Plan(
-        args.idle_s, args.commanded_s, args.silent_s, args.rpm, max_rpm,
+        args.idle_s, args.commanded_s, args.reverse_s, args.silent_s, args.rpm, max_rpm,
         svc.system_id, svc.component_id,
     )  # fmt: skip
     expectations = Expectations(

@@ -2,7 +2,7 @@
 
 Times: ``*_s`` of the checker's monotonic clock at arrival or sending; ``time_boot_ms`` and
 ``time_usec`` are the board's. Frame: pitch positive nose-up (rad), rpm positive pushing the
-vehicle down, pressure absolute (hPa).
+vehicle down, pressure absolute (hPa), battery current positive discharging (A).
 """
 
 from __future__ import annotations
@@ -18,6 +18,22 @@ PASS, FAIL, SKIP = "pass", "FAIL", "skip"
 
 MIN_RATE_FRACTION = 0.95
 """A stream at less than this fraction of 1/h misses control samples."""
+MAX_RATE_FRACTION = 1.05
+"""A stream faster than this fraction of 1/h is not at the rate the model was built for: the
+autopilot has to decimate it (docs/board.md, "Time base")."""
+HEALTH_MIN_HZ = 1.0
+"""BATTERY_STATUS, SYS_STATUS and SCALED_PRESSURE: at least once a second."""
+HEALTH_MAX_GAP_S = 1.5
+"""The longest silence of a health report, from the first sample to the end of the check: one
+second and the arrival jitter of a report sent exactly once a second."""
+BATTERY_RANGE_V = (5.0, 100.0)
+"""A 2-cell pack to a 96 V one: millivolts (×1000) or a pack not measured (0) fall outside."""
+BATTERY_MAX_A = 200.0
+"""More than any thruster pack of a vehicle this size delivers: not amperes (or not measured,
+-1 cA, falls below 0)."""
+HULL_PRESSURE_RANGE_HPA = (300.0, 1500.0)
+"""A sealed hull's air, from one pumped down for a vacuum test to one warmed in the sun."""
+HULL_TEMPERATURE_RANGE_CDEGC = (-500, 6000)
 JITTER_FRACTION = 0.3
 """p99 of |interval − median interval| / h: the autopilot takes a sample within h/2 of its
 instant, so an interval this far off is still the right sample."""
@@ -51,6 +67,12 @@ SPIN_DOWN_S = 0.8
 """Allowed for the rotor to run down once the ESC has timed out."""
 KEEP_RUNNING_SAMPLES = 2.0
 """A board must ride out this many missed commands without stopping the thrusters."""
+DROP_WEIGHT_CONTROL = 7
+"""SET_ACTUATOR_CONTROL_TARGET.controls entry of the drop-weight (docs/board.md)."""
+LEAK = 0x02
+"""MAV_SYS_STATUS_SENSOR_LEAK, in SYS_STATUS's extended sensor bits."""
+EXTENSION_USED = 0x80000000
+"""MAV_SYS_STATUS_EXTENSION_USED, in SYS_STATUS's sensors present: the extended bits are."""
 
 
 @dataclass(frozen=True)
@@ -72,6 +94,12 @@ class Recording:
     """(arrival_s, time_boot_ms, pitch_rad, pitch_rate_rad_s)"""
     esc: list[tuple[float, int, float, float]] = field(default_factory=list)
     """(arrival_s, time_usec, front_rpm, rear_rpm)"""
+    hull: list[tuple[float, int, float, int]] = field(default_factory=list)
+    """SCALED_PRESSURE: (arrival_s, time_boot_ms, press_abs_hpa, temperature_cdegc)"""
+    battery: list[tuple[float, float, float]] = field(default_factory=list)
+    """BATTERY_STATUS: (arrival_s, voltage_v (the measured cells' sum), current_a)"""
+    sys_status: list[tuple[float, int, int, int, int]] = field(default_factory=list)
+    """SYS_STATUS: (arrival_s, present, present_extended, enabled_extended, health_extended)"""
     heartbeats: list[float] = field(default_factory=list)
     commands: list[tuple[float, float, float]] = field(default_factory=list)
     """(sent_s, front_rpm, rear_rpm) of every SET_ACTUATOR_CONTROL_TARGET"""
@@ -80,6 +108,8 @@ class Recording:
     started_s: float = 0.0
     step_s: float | None = None
     """When the first command at the test speed was sent."""
+    reverse_s: float | None = None
+    """When the first command at minus the test speed was sent."""
     test_rpm: float = 0.0
     stopped_commanding_s: float | None = None
     ended_s: float = 0.0
@@ -111,13 +141,27 @@ def check(rec: Recording, exp: Expectations) -> list[Verdict]:
         _units(rec, exp),
         _alive(rec),
         _keeps_sending(rec, h),
+        _battery(rec),
+        _leak(rec),
+        _hull(rec),
     ]
     if rec.test_rpm == 0.0 or rec.step_s is None:
         why = "not commanded (--rpm 0)"
-        out += [Verdict(r, SKIP, why, "") for r in ("command-followed", "answer-latency")]
-        out.append(Verdict("esc-timeout", SKIP, why, ""))
+        skipped = ("command-followed", "reverse-followed", "answer-latency", "esc-timeout")
+        out += [Verdict(r, SKIP, why, "") for r in skipped]
     else:
-        out += [_followed(rec), _latency(rec, h), _esc_timeout(rec, exp)]
+        out += [
+            _followed(rec, reverse=False),
+            _followed(rec, reverse=True),
+            _latency(rec, h),
+            _esc_timeout(rec, exp),
+        ]
+    out.append(
+        Verdict(
+            "drop-weight", SKIP, "never commanded: its release is one-way",
+            f"controls[{DROP_WEIGHT_CONTROL}] above 0.5 releases it: check it by hand at the bench",
+        )
+    )  # fmt: skip
     return out
 
 
@@ -133,22 +177,26 @@ def _heartbeat(rec: Recording) -> Verdict:
 
 
 def _rate(rec: Recording, h: float) -> Verdict:
-    worst, text = math.inf, []
+    slowest, fastest, text = math.inf, 0.0, []
     for name, times in (
         ("pressure", [p[0] for p in rec.pressure]),
         ("attitude", [a[0] for a in rec.attitude]),
         ("esc", [e[0] for e in rec.esc]),
     ):
         if len(times) < 2:
-            worst = 0.0
+            slowest = 0.0
             text.append(f"{name} {len(times)} messages")
             continue
         rate = (len(times) - 1) / (times[-1] - times[0])
-        worst = min(worst, rate * h)
+        slowest, fastest = min(slowest, rate * h), max(fastest, rate * h)
         text.append(f"{name} {rate:.2f} Hz")
+    ok = slowest >= MIN_RATE_FRACTION and fastest <= MAX_RATE_FRACTION
+    if fastest > MAX_RATE_FRACTION:
+        text.append("faster than 1/h: the autopilot decimates it")
     return Verdict(
-        "sample-rate", PASS if worst >= MIN_RATE_FRACTION else FAIL, ", ".join(text),
-        f"SCALED_PRESSURE2, ATTITUDE, ESC_STATUS each ≥ {MIN_RATE_FRACTION / h:.2f} Hz (1/h)",
+        "sample-rate", PASS if ok else FAIL, ", ".join(text),
+        f"SCALED_PRESSURE2, ATTITUDE, ESC_STATUS each at 1/h = {1 / h:g} Hz "
+        f"({MIN_RATE_FRACTION / h:.2f}–{MAX_RATE_FRACTION / h:.2f} Hz)",
     )  # fmt: skip
 
 
@@ -277,22 +325,30 @@ def _keeps_sending(rec: Recording, h: float) -> Verdict:
     )  # fmt: skip
 
 
-def _command_window(rec: Recording) -> list[tuple[float, int, float, float]]:
+def _command_window(rec: Recording, reverse: bool) -> list[tuple[float, int, float, float]]:
     assert rec.step_s is not None  # checked by the caller
-    end = rec.stopped_commanding_s if rec.stopped_commanding_s is not None else rec.ended_s
-    return [e for e in rec.esc if rec.step_s + SETTLE_S <= e[0] <= end]
+    stopped = rec.stopped_commanding_s if rec.stopped_commanding_s is not None else rec.ended_s
+    if reverse:
+        if rec.reverse_s is None:
+            return []
+        start, end = rec.reverse_s, stopped
+    else:
+        start, end = rec.step_s, rec.reverse_s if rec.reverse_s is not None else stopped
+    return [e for e in rec.esc if start + SETTLE_S <= e[0] <= end]
 
 
-def _followed(rec: Recording) -> Verdict:
-    window = _command_window(rec)
+def _followed(rec: Recording, reverse: bool) -> Verdict:
+    rule = "reverse-followed" if reverse else "command-followed"
+    window = _command_window(rec, reverse)
+    commanded = -rec.test_rpm if reverse else rec.test_rpm
     if not window:
-        return Verdict("command-followed", FAIL, "no ESC_STATUS while commanded", "")
+        return Verdict(rule, FAIL, f"no ESC_STATUS while commanded {commanded:.0f} rpm", "")
     rpm = np.array([e[2:] for e in window])
     mean = rpm.mean(axis=0)
-    error = np.abs(mean - rec.test_rpm) / abs(rec.test_rpm)
+    error = np.abs(mean - commanded) / abs(commanded)
     return Verdict(
-        "command-followed", PASS if np.all(error <= FOLLOW_TOLERANCE) else FAIL,
-        f"front {mean[0]:.0f}, rear {mean[1]:.0f} rpm for {rec.test_rpm:.0f} commanded",
+        rule, PASS if np.all(error <= FOLLOW_TOLERANCE) else FAIL,
+        f"front {mean[0]:.0f}, rear {mean[1]:.0f} rpm for {commanded:.0f} commanded",
         f"ESC_STATUS rpm within {100 * FOLLOW_TOLERANCE:g} % of the command, same sign",
     )  # fmt: skip
 
@@ -339,3 +395,95 @@ def _esc_timeout(rec: Recording, exp: Expectations) -> Verdict:
         "esc-timeout", PASS if ok else FAIL,
         f"stopped {1000 * stopped_at:.0f} ms after the last command", requirement,
     )  # fmt: skip
+
+
+def _longest_gap(times: Sequence[float], rec: Recording) -> float:
+    """The longest silence of a report, from the first sample to the end of the check."""
+    edges = [rec.pressure[0][0], *times, rec.ended_s]
+    return max(b - a for a, b in itertools.pairwise(edges))
+
+
+def _battery(rec: Recording) -> Verdict:
+    requirement = (
+        f"BATTERY_STATUS at least every {1 / HEALTH_MIN_HZ:g} s: voltage (cells, mV) "
+        f"{BATTERY_RANGE_V[0]:g}–{BATTERY_RANGE_V[1]:g} V, current (cA) measured, "
+        f"0–{BATTERY_MAX_A:g} A"
+    )
+    if not rec.battery:
+        return Verdict("battery", FAIL, "no BATTERY_STATUS", requirement)
+    gap = _longest_gap([b[0] for b in rec.battery], rec)
+    volts = np.array([b[1] for b in rec.battery])
+    amps = np.array([b[2] for b in rec.battery])
+    problems = []
+    if gap > HEALTH_MAX_GAP_S:
+        problems.append(f"silent for {gap:.1f} s")
+    lo, hi = BATTERY_RANGE_V
+    if np.any((volts < lo) | (volts > hi)):
+        problems.append(f"voltage {volts.min():.5g}..{volts.max():.5g} V")
+    if np.any((amps < 0.0) | (amps > BATTERY_MAX_A)):
+        problems.append(f"current {amps.min():.5g}..{amps.max():.5g} A (-0.01: not measured)")
+    measured = (
+        f"{len(volts)} reports, longest gap {gap:.2f} s, {volts.min():.2f}..{volts.max():.2f} V, "
+        f"{amps.min():.2f}..{amps.max():.2f} A"
+    )
+    return Verdict(
+        "battery", FAIL if problems else PASS, "; ".join(problems) or measured, requirement
+    )
+
+
+def _leak(rec: Recording) -> Verdict:
+    requirement = (
+        f"SYS_STATUS at least every {1 / HEALTH_MIN_HZ:g} s, MAV_SYS_STATUS_SENSOR_LEAK present "
+        "and enabled in its extended bits, and healthy (dry) throughout the check"
+    )
+    if not rec.sys_status:
+        return Verdict("leak", FAIL, "no SYS_STATUS", requirement)
+    gap = _longest_gap([s[0] for s in rec.sys_status], rec)
+    fitted = [
+        bool(present & EXTENSION_USED) and bool(ext & LEAK) and bool(enabled & LEAK)
+        for _, present, ext, enabled, _ in rec.sys_status
+    ]
+    wet = sum(1 for *_, health in rec.sys_status if not health & LEAK)
+    if not all(fitted):
+        measured = f"{fitted.count(False)} of {len(fitted)} SYS_STATUS report no leak detector"
+    elif wet:
+        measured = (
+            f"a leak reported in {wet} of {len(fitted)} SYS_STATUS (a wet or miswired probe?)"
+        )
+    elif gap > HEALTH_MAX_GAP_S:
+        measured = f"silent for {gap:.1f} s"
+    else:
+        return Verdict(
+            "leak",
+            PASS,
+            f"{len(fitted)} reports, longest gap {gap:.2f} s, detector present, dry",
+            requirement,
+        )
+    return Verdict("leak", FAIL, measured, requirement)
+
+
+def _hull(rec: Recording) -> Verdict:
+    requirement = (
+        f"SCALED_PRESSURE (the hull's air) at least every {1 / HEALTH_MIN_HZ:g} s: press_abs "
+        f"hPa in [{HULL_PRESSURE_RANGE_HPA[0]:g}, {HULL_PRESSURE_RANGE_HPA[1]:g}], "
+        "temperature cdegC"
+    )
+    if not rec.hull:
+        return Verdict("hull", FAIL, "no SCALED_PRESSURE", requirement)
+    gap = _longest_gap([x[0] for x in rec.hull], rec)
+    press = np.array([x[2] for x in rec.hull])
+    temp = np.array([x[3] for x in rec.hull])
+    problems = []
+    if gap > HEALTH_MAX_GAP_S:
+        problems.append(f"silent for {gap:.1f} s")
+    lo, hi = HULL_PRESSURE_RANGE_HPA
+    if not np.all(np.isfinite(press)) or np.any((press < lo) | (press > hi)):
+        problems.append(f"press_abs {np.nanmin(press):.5g}..{np.nanmax(press):.5g} hPa")
+    tlo, thi = HULL_TEMPERATURE_RANGE_CDEGC
+    if np.any((temp < tlo) | (temp > thi)):
+        problems.append(f"temperature {temp.min()}..{temp.max()} cdegC")
+    measured = (
+        f"{len(press)} reports, longest gap {gap:.2f} s, {press.min():.1f}..{press.max():.1f} hPa, "
+        f"{temp.min() / 100:.1f}..{temp.max() / 100:.1f} °C"
+    )
+    return Verdict("hull", FAIL if problems else PASS, "; ".join(problems) or measured, requirement)

@@ -1,8 +1,9 @@
 """Listen to a board and command it as the autopilot would, then fall silent: the recording.
 
 Phases, after the first sample arrives: *idle* (each sample answered with 0 rpm), *commanded*
-(each sample answered with the test speed on both thrusters), *silent* (no commands; the
-ESC timeout must stop the thrusters). HEARTBEAT goes out every second throughout, so a board
+(each sample answered with the test speed on both thrusters), *reverse* (the same speed the
+other way), *silent* (no commands; the ESC timeout must stop the thrusters). The drop-weight's
+control is never raised. HEARTBEAT goes out every second throughout, so a board
 that listens on UDP knows where the autopilot is, and so that only commands stop.
 """
 
@@ -18,7 +19,11 @@ from autopilot.mavlink.links import Link
 from autopilot.mavlink.peers import Message, Peer
 from autopilot_tools.boardcheck.rules import Recording
 
-BOARD_DATA = ("SCALED_PRESSURE2", "ATTITUDE", "ESC_STATUS")
+BOARD_DATA = (
+    "SCALED_PRESSURE2", "ATTITUDE", "ESC_STATUS", "SCALED_PRESSURE", "BATTERY_STATUS", "SYS_STATUS"
+)  # fmt: skip
+UINT16_MAX = 65535
+"""BATTERY_STATUS.voltages: a cell not measured."""
 FIRST_SAMPLE_TIMEOUT_S = 5.0
 HEARTBEAT_S = 1.0
 
@@ -27,6 +32,7 @@ HEARTBEAT_S = 1.0
 class Plan:
     idle_s: float
     commanded_s: float
+    reverse_s: float
     silent_s: float
     test_rpm: float
     max_rpm: float
@@ -65,6 +71,23 @@ class Session:
             )
         elif kind == "ESC_STATUS":
             rec.esc.append((now, int(msg.time_usec), float(msg.rpm[0]), float(msg.rpm[1])))
+        elif kind == "SCALED_PRESSURE":
+            rec.hull.append(
+                (now, int(msg.time_boot_ms), float(msg.press_abs), int(msg.temperature))
+            )
+        elif kind == "BATTERY_STATUS":
+            cells = [v for v in msg.voltages if v != UINT16_MAX]
+            rec.battery.append((now, sum(cells) / 1000.0, int(msg.current_battery) / 100.0))
+        elif kind == "SYS_STATUS":
+            rec.sys_status.append(
+                (
+                    now,
+                    int(msg.onboard_control_sensors_present),
+                    int(msg.onboard_control_sensors_present_extended),
+                    int(msg.onboard_control_sensors_enabled_extended),
+                    int(msg.onboard_control_sensors_health_extended),
+                )
+            )
         elif kind == "SCALED_PRESSURE2":
             t_ms = int(msg.time_boot_ms)
             rec.pressure.append((now, t_ms, float(msg.press_abs), int(msg.temperature)))
@@ -81,8 +104,10 @@ class Session:
         )
         self.link.send(msg, self.board_peer)
         sent = time.monotonic()
-        if rpm and self.rec.step_s is None:
+        if rpm > 0.0 and self.rec.step_s is None:
             self.rec.step_s = sent
+        if rpm < 0.0 and self.rec.reverse_s is None:
+            self.rec.reverse_s = sent
         self.rec.commands.append((sent, rpm, rpm))
         self.rec.answer_delays_s.append(sent - received_s)
 
@@ -108,6 +133,9 @@ class Session:
         await asyncio.sleep(plan.idle_s)
         self.answer_rpm = plan.test_rpm
         await asyncio.sleep(plan.commanded_s)
+        if plan.test_rpm:
+            self.answer_rpm = -plan.test_rpm
+            await asyncio.sleep(plan.reverse_s)
         self.answer_rpm = None
         rec.stopped_commanding_s = rec.commands[-1][0] if rec.commands else time.monotonic()
         await asyncio.sleep(plan.silent_s)
