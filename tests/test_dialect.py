@@ -65,6 +65,40 @@ STANDARD = {
 }  # fmt: skip
 """What the project adds to pymavlink's common set, as the MAVLink standard defines it."""
 
+BOARD_HEALTH = {
+    "SYS_STATUS": Standard(1, 124, 43, (
+        Field("onboard_control_sensors_present", "I", 1, 0),
+        Field("onboard_control_sensors_enabled", "I", 1, 4),
+        Field("onboard_control_sensors_health", "I", 1, 8), Field("load", "H", 1, 12),
+        Field("voltage_battery", "H", 1, 14), Field("current_battery", "h", 1, 16),
+        Field("drop_rate_comm", "H", 1, 18), Field("errors_comm", "H", 1, 20),
+        Field("errors_count1", "H", 1, 22), Field("errors_count2", "H", 1, 24),
+        Field("errors_count3", "H", 1, 26), Field("errors_count4", "H", 1, 28),
+        Field("battery_remaining", "b", 1, 30),
+        Field("onboard_control_sensors_present_extended", "I", 1, 31),
+        Field("onboard_control_sensors_enabled_extended", "I", 1, 35),
+        Field("onboard_control_sensors_health_extended", "I", 1, 39),
+    )),
+    "BATTERY_STATUS": Standard(147, 154, 54, (
+        Field("current_consumed", "i", 1, 0), Field("energy_consumed", "i", 1, 4),
+        Field("temperature", "h", 1, 8), Field("voltages", "H", 10, 10),
+        Field("current_battery", "h", 1, 30), Field("id", "B", 1, 32),
+        Field("battery_function", "B", 1, 33), Field("type", "B", 1, 34),
+        Field("battery_remaining", "b", 1, 35), Field("time_remaining", "i", 1, 36),
+        Field("charge_state", "B", 1, 40), Field("voltages_ext", "H", 4, 41),
+        Field("mode", "B", 1, 49), Field("fault_bitmask", "I", 1, 50),
+    )),
+    "SCALED_PRESSURE": Standard(29, 115, 16, (
+        Field("time_boot_ms", "I", 1, 0), Field("press_abs", "f", 1, 4),
+        Field("press_diff", "f", 1, 8), Field("temperature", "h", 1, 12),
+        Field("temperature_press_diff", "h", 1, 14),
+    )),
+}  # fmt: skip
+"""The common messages a board reports its health in (docs/board.md): SYS_STATUS with the
+extended sensor bits the leak detector is reported in, BATTERY_STATUS, SCALED_PRESSURE."""
+LEAK_BITS = {"MAV_SYS_STATUS_SENSOR_LEAK": 0x02, "MAV_SYS_STATUS_EXTENSION_USED": 0x80000000}
+"""The standard's values of the bits docs/board.md's leak detector is reported with."""
+
 EXTENDED = {"MISSION_ACK", "MISSION_COUNT", "MISSION_CURRENT"}
 ADDED = {"ESC_STATUS", "AVAILABLE_MODES", "CURRENT_MODE"}
 ADDED_ENUMS = {"MAV_MODE_PROPERTY"}
@@ -88,9 +122,9 @@ def payload_of(frame: bytes) -> bytes:
     return frame[HEADER_LEN : HEADER_LEN + frame[1]]
 
 
-@pytest.mark.parametrize("name", sorted(STANDARD))
+@pytest.mark.parametrize("name", sorted({*STANDARD, *BOARD_HEALTH}))
 def test_crc_extra_length_and_every_offset_are_the_standards(name: str) -> None:
-    spec = STANDARD[name]
+    spec = STANDARD.get(name) or BOARD_HEALTH[name]
     cls = mavlink2.mavlink_map[spec.msg_id]
     assert (cls.msgname, cls.crc_extra, cls.unpacker.size) == (name, spec.crc_extra, spec.length)
     assert sorted(cls.fieldnames) == sorted(f.name for f in spec.fields)
@@ -103,6 +137,10 @@ def test_crc_extra_length_and_every_offset_are_the_standards(name: str) -> None:
         assert list(got) == (values[f.name] if f.count > 1 else [values[f.name]]), f.name
     (decoded,) = mavlink2.MAVLink(None).parse_buffer(frame)
     assert {k: getattr(decoded, k) for k in values} == values
+
+
+def test_the_leak_detectors_bits_are_the_standards() -> None:
+    assert {name: getattr(mavlink2, name) for name in LEAK_BITS} == LEAK_BITS
 
 
 def test_every_message_pymavlink_ships_comes_out_unchanged() -> None:
