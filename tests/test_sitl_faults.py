@@ -14,6 +14,7 @@ from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.processes import running_sitl
 from sitl.board import AnswerSchedule
 from sitl.faults import FAULT_KINDS, Fault, FaultSet, parse_fault, parse_sensor_fault
+from tests.conftest import ROOT
 from tests.test_sitl_endpoint import Client, samples
 
 FAULT_AT_S = 2.0
@@ -44,6 +45,12 @@ def test_every_kind_parses_and_the_physical_ones_reach_the_vehicle() -> None:
     assert physics.stall_s == physics.reversed_s == (3.0, 3.0)
     front_only = FaultSet((Fault("thruster-stall-front", 1.0),)).vehicle()
     assert front_only.stall_s == (1.0, math.inf) and front_only.reversed_s == (math.inf, math.inf)
+
+
+def test_every_kind_is_in_the_board_spec() -> None:
+    spec = (ROOT / "docs" / "board.md").read_text(encoding="utf-8")
+    missing = [kind for kind in FAULT_KINDS if f"`{kind}" not in spec]
+    assert not missing, f"docs/board.md does not list {missing}"
 
 
 @pytest.mark.parametrize(
