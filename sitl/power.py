@@ -1,6 +1,7 @@
 """The vehicle's electrics: the thrusters' load, the battery that feeds it and the hull it heats.
 
-Pure, like :mod:`sitl.vehicle`, which steps it once per substep of each sample:
+Pure, like :mod:`sitl.vehicle`, which steps it once a sample with the rotor speeds of its
+substeps:
 
     shaft power of a thruster   P_s = 2π n Q,  Q = ρ K_Q n² D⁵   (n = rpm / 60, rev/s)
     its electrical power        P_e = P_s / η                    (motor and ESC)
@@ -37,9 +38,9 @@ class PowerState:
     """Drawn from the pack since the start."""
     energy_used_j: float
     voltage_v: float
-    """Terminal voltage under the load of the sample's last substep."""
+    """Terminal voltage under the sample's mean load."""
     current_a: float
-    """Total current drawn, then."""
+    """Total current drawn over the sample."""
     thruster_current_a: tuple[float, float]
     """Front and rear thrusters' share of it."""
     hull_temp_c: float
@@ -58,11 +59,9 @@ class PowerModel:
     ) -> None:
         self.battery = battery
         self.hull = hull
-        self._efficiency = sim_thruster.motor_efficiency
-        self._torque_per_rps2 = (
-            rho_kg_m3 * sim_thruster.torque_coefficient * thrusters.diameter_m**5
-        )
-        """ρ K_Q D⁵: the shaft torque is this times n²."""
+        torque_per_rps2 = rho_kg_m3 * sim_thruster.torque_coefficient * thrusters.diameter_m**5
+        self._w_per_rpm3 = 2.0 * math.pi * torque_per_rps2 / sim_thruster.motor_efficiency / 60.0**3
+        """2π ρ K_Q D⁵ / η over (rev/min per rev/s)³: the electrical power is this times rpm³."""
 
     def initial(self) -> PowerState:
         b = self.battery
@@ -72,8 +71,7 @@ class PowerModel:
 
     def thruster_w(self, rpm: float) -> float:
         """Electrical power of one thruster at ``rpm`` (either sign)."""
-        rps = abs(rpm) / 60.0
-        return 2.0 * math.pi * rps * self._torque_per_rps2 * rps * rps / self._efficiency
+        return self._w_per_rpm3 * abs(rpm) ** 3
 
     def open_circuit_v(self, charge_used_ah: float, sag_v: float) -> float:
         b = self.battery
@@ -92,35 +90,42 @@ class PowerModel:
         self,
         state: PowerState,
         speeds: list[tuple[float, float]],
-        dt_s: float,
+        sample_s: float,
         sag_v: float = 0.0,
         extra_heat_w: float = 0.0,
     ) -> PowerState:
-        """The pack and the hull after one sample whose substeps of ``dt_s`` ran at ``speeds``.
+        """The pack and the hull after a sample of ``sample_s`` whose substeps ran at ``speeds``.
 
-        ``sag_v`` lowers the open-circuit voltage (a failing cell); ``extra_heat_w`` heats the
-        hull (a fault).
+        The pack delivers the sample's mean load at the voltage of its charge at the sample's
+        start (a 0.1 s sample draws a few microvolts' worth). ``sag_v`` lowers the open-circuit
+        voltage (a failing cell); ``extra_heat_w`` heats the hull (a fault).
         """
         b, hull = self.battery, self.hull
-        used_ah, used_j, heat_j = state.charge_used_ah, state.energy_used_j, 0.0
-        voltage, current, split = state.voltage_v, state.current_a, state.thruster_current_a
-        for front_rpm, rear_rpm in speeds:
-            front_w, rear_w = self.thruster_w(front_rpm), self.thruster_w(rear_rpm)
-            load_w = b.hotel_load_w + front_w + rear_w
-            voltage, current = self.terminal(self.open_circuit_v(used_ah, sag_v), load_w)
-            split = (front_w / voltage, rear_w / voltage) if voltage > 0.0 else (0.0, 0.0)
-            used_ah += current * dt_s / SECONDS_PER_HOUR
-            used_j += load_w * dt_s
-            loss_w = b.internal_resistance_ohm * current * current
-            heat_j += (b.hotel_load_w + hull.esc_heat_fraction * (front_w + rear_w) + loss_w) * dt_s
-        sample_s = dt_s * len(speeds)
-        heat_w = heat_j / sample_s + extra_heat_w
-        # Exact over the sample for its mean heat: T relaxes toward its steady value with
-        # the time constant R_th C.
-        steady_c = hull.water_temperature_c + hull.thermal_resistance_k_per_w * heat_w
+        front_cubed = rear_cubed = 0.0
+        for front, rear in speeds:  # the hot path of every simulated sample: no calls
+            front_cubed += abs(front * front * front)
+            rear_cubed += abs(rear * rear * rear)
+        per_substep = self._w_per_rpm3 / len(speeds)
+        front_w, rear_w = per_substep * front_cubed, per_substep * rear_cubed
+        load_w = b.hotel_load_w + front_w + rear_w
+        voltage, current = self.terminal(self.open_circuit_v(state.charge_used_ah, sag_v), load_w)
+        split = (front_w / voltage, rear_w / voltage) if voltage > 0.0 else (0.0, 0.0)
+        loss_w = b.internal_resistance_ohm * current * current
+        heat_w = b.hotel_load_w + hull.esc_heat_fraction * (front_w + rear_w) + loss_w
+        # Exact over the sample for its heat: T relaxes toward its steady value with the time
+        # constant R_th C.
+        steady_c = hull.water_temperature_c + hull.thermal_resistance_k_per_w * (
+            heat_w + extra_heat_w
+        )
         decay = math.exp(-sample_s / (hull.thermal_resistance_k_per_w * hull.heat_capacity_j_per_k))
-        temp_c = steady_c + (state.hull_temp_c - steady_c) * decay
-        return PowerState(used_ah, used_j, voltage, current, split, temp_c)
+        return PowerState(
+            state.charge_used_ah + current * sample_s / SECONDS_PER_HOUR,
+            state.energy_used_j + load_w * sample_s,
+            voltage,
+            current,
+            split,
+            steady_c + (state.hull_temp_c - steady_c) * decay,
+        )
 
     def hull_pressure_hpa(self, temp_c: float, sealed_hpa: float) -> float:
         """The hull's air, sealed at ``sealed_hpa`` and the initial temperature, at ``temp_c``."""

@@ -343,7 +343,7 @@ class Delphin2:
             sag_v = min(sizes.battery_sag_v_per_s * elapsed_s, sizes.battery_sag_max_v)
         heat_w = sizes.overheat_w if on >= faults.overheat_s else 0.0
         power = state.power if state.power is not None else self.power.initial()
-        power = self.power.step(power, speeds, dt, sag_v, heat_w)
+        power = self.power.step(power, speeds, dt_s, sag_v, heat_w)
         return VehicleState(
             t_s + dt_s, RigidBody(*y), speeds[-1], surplus, applied, power, flooded, dropped
         )

@@ -105,9 +105,9 @@ def test_at_rest_the_pack_carries_the_hotel_load_through_its_resistance(
     b = config.simulator.battery
     v, i = end.power.voltage_v, end.power.current_a
     assert v * i == pytest.approx(b.hotel_load_w, rel=REL_TOL)
-    # The voltage is the last substep's, before that substep's charge was drawn: 1e-7 V.
-    open_v = _open_v(config, end.power.charge_used_ah)
-    assert v == pytest.approx(open_v - b.internal_resistance_ohm * i, abs=1e-5)
+    # The pack delivers a sample's load at the charge it had at the sample's start.
+    open_v = _open_v(config, end.power.charge_used_ah - i * H_S / SECONDS_PER_HOUR)
+    assert v == pytest.approx(open_v - b.internal_resistance_ohm * i, rel=REL_TOL)
     assert end.power.thruster_current_a == (0.0, 0.0)
 
 
@@ -153,10 +153,10 @@ def test_a_failing_cell_lowers_the_voltage_at_its_rate_to_its_limit(config: Vehi
     for s in states[1:]:
         assert s.power is not None
         sag = min(sizes.battery_sag_v_per_s * max(0.0, s.t_s - FAULT_AT_S), sizes.battery_sag_max_v)
-        # With no resistance the voltage is the open-circuit one, from the charge before the
-        # last substep's draw (microvolts off).
-        expected_v = _open_v(config, s.power.charge_used_ah) - sag
-        assert s.power.voltage_v == pytest.approx(expected_v, abs=1e-5)
+        # With no resistance the voltage is the open-circuit one, at the charge the pack had
+        # at the sample's start.
+        start_ah = s.power.charge_used_ah - s.power.current_a * H_S / SECONDS_PER_HOUR
+        assert s.power.voltage_v == pytest.approx(_open_v(config, start_ah) - sag, rel=REL_TOL)
     assert states[-1].power is not None
     assert states[-1].power.voltage_v < b.full_v - sizes.battery_sag_max_v
 
