@@ -12,7 +12,7 @@ import pytest
 from autopilot.config import VehicleConfig
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.processes import running_sitl
-from sitl.board import AnswerSchedule
+from sitl.board import AnswerSchedule, SitlBoard
 from sitl.faults import FAULT_KINDS, Fault, FaultSet, parse_fault, parse_sensor_fault
 from tests.conftest import ROOT
 from tests.test_sitl_endpoint import Client, samples
@@ -166,3 +166,25 @@ def test_no_esc_timeout_keeps_the_thrusters_running(tmp_path: Path, config: Vehi
                 break
         client.close()
     assert last == pytest.approx(1500.0, abs=40.0), "commands stopped, the ESC kept going"
+
+
+def test_sigusr1_starts_the_vehicles_faults_and_buoyancy_steps_in_the_physics(
+    config: VehicleConfig,
+) -> None:
+    board = SitlBoard(config, "udpin:127.0.0.1:0", lockstep=True)
+    board.faults = FaultSet((Fault("heavy", math.inf), Fault("leak", math.inf)))
+    board.signal_steps = (-3.0,)
+    for _ in range(20):
+        board.advance()
+    assert board.vehicle.faults.leak_s == math.inf and not board.vehicle.sim.buoyancy_steps
+    board.trigger_faults()
+    now = board.state.t_s
+    sizes = config.simulator.faults
+    assert board.vehicle.faults.leak_s == now
+    steps = sorted((s.time_s, s.change_n) for s in board.vehicle.sim.buoyancy_steps)
+    assert steps == sorted([(now, -sizes.heavy_n), (now, -3.0)])
+    surplus = board.state.buoyancy_surplus_n
+    board.advance()
+    inflow = sizes.leak_n_per_s * board.sample_s
+    expected = surplus - sizes.heavy_n - 3.0 - inflow
+    assert board.state.buoyancy_surplus_n == pytest.approx(expected)
