@@ -22,9 +22,11 @@ Clock modes:
   lockstep   simulated time advances one sample only when the command for the current sample
              has arrived (time_usec ≥ the sample's stamp, or 0) or after ``--lockstep-timeout``
              of wall time, so a run is deterministic and as fast as the controller allows.
-             Time does not start until a peer has been heard. A board faster than the
-             controller's 1/h waits only on the samples docs/board.md says the autopilot
-             controls on (:class:`AnswerSchedule`).
+             Time does not start until a peer has been heard. The board waits only on the
+             samples the autopilot controls on, as the autopilot's own
+             :class:`~autopilot.core.vehicle.board.BoardReadings` picks them from the stamps
+             sent: not on those a faster board's decimation skips, nor on a reordered or
+             clock-jumped sample the autopilot drops or waits to judge.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from dataclasses import dataclass, field, replace
 from autopilot.aio import serve_until
 from autopilot.config import VehicleConfig, load_config
 from autopilot.config.simulator import BuoyancyStep
+from autopilot.core.vehicle.board import BoardReadings
 from autopilot.errors import AutopilotError, ConfigError
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
@@ -149,28 +152,6 @@ class CommandTiming:
         return text
 
 
-@dataclass
-class AnswerSchedule:
-    """Which samples of a board faster than the controller the autopilot answers, as
-    docs/board.md tells it to choose them: the first at or after each instant of a grid of h on
-    board time (up to ``tolerance`` h early), the grid starting again after a gap of more than h.
-    A board at 1/h or slower has every sample answered."""
-
-    h_ms: float
-    tolerance: float = 0.25
-    next_ms: float | None = None
-
-    def due(self, t_ms: float) -> bool:
-        early_ms = self.tolerance * self.h_ms
-        if self.next_ms is not None and t_ms < self.next_ms - early_ms:
-            return False
-        if self.next_ms is not None and t_ms < self.next_ms + self.h_ms - early_ms:
-            self.next_ms += self.h_ms
-        else:
-            self.next_ms = t_ms + self.h_ms
-        return True
-
-
 class SitlBoard:
     """The simulated board: vehicle state, sensors, and the MAVLink link that carries them."""
 
@@ -198,7 +179,8 @@ class SitlBoard:
         self.speed = speed
         self.lockstep_timeout_s = lockstep_timeout_s
         self.sample_s = 1.0 / (rate_hz or config.simulator.sensors.rate_hz)
-        self.schedule = AnswerSchedule(1000.0 * config.controller.sample_time_s)
+        self.instants = BoardReadings(config.controller.sample_time_s)
+        """The autopilot's choice of the samples it controls on, fed the stamps sent."""
         self.samples = 0
         self.link = Link("board", link_url, system_id, component_id, self._on_message)
         self._commanded = asyncio.Event()
@@ -209,7 +191,7 @@ class SitlBoard:
         self.timing = CommandTiming()
         self._answer_from_ms = 0
         """The lowest stamp of the samples just sent: a command at or after it answers them."""
-        self._held: tuple[tuple[Message, ...], int] | None = None
+        self._held: tuple[tuple[Message, ...], wire.Sample] | None = None
         """``reorder``: a sample held back to go out after the next one."""
         self._announced: set[str] = set()
 
@@ -284,8 +266,9 @@ class SitlBoard:
                     self.command = NO_COMMAND
 
     def publish(self) -> bool:
-        """Send the sample of the current instant; False when no sample went out that the
-        autopilot could answer now (``slow-rate`` skips it, ``reorder`` holds it back)."""
+        """Send the sample of the current instant; True when the autopilot is to answer what went
+        out (lockstep waits for that), False when it will not: ``slow-rate`` skipped the sample,
+        ``reorder`` held it back, or the autopilot skips or drops it (:attr:`instants`)."""
         self._announce()
         if self._faulty("slow-rate") and self.samples % 2 == 1:
             return False
@@ -297,22 +280,24 @@ class SitlBoard:
         if self._faulty("board-silent"):
             return True  # a silent board is waited for like any other
         sample = self._sample()
-        messages = wire.messages(sample, self.state)
         # One sample is one datagram, the pressure last: an autopilot that runs its control
         # sample on the pressure reading then has the attitude and rpm of the same instant.
+        out = [(wire.messages(sample, self.state), sample)]
         if self._faulty("reorder"):
             if self._held is None:
-                self._held = (messages, sample.t_ms)
+                self._held = out[0]
                 return False
-            held, held_ms = self._held
+            out.append(self._held)
             self._held = None
+        for messages, _ in out:
             self.link.send_together(messages)
-            self.link.send_together(held)
-            self._answer_from_ms = min(held_ms, sample.t_ms)
-            return True
-        self.link.send_together(messages)
-        self._answer_from_ms = sample.t_ms
-        return True
+        self._answer_from_ms = min(s.t_ms for _, s in out)
+        stamped = [s for _, s in out if s.pressure]
+        if not stamped:
+            return True  # no pressure, no control sample: waited for like a silent board
+        controlled = [self.instants.pressure(s.t_ms, s.press_hpa) is not None for s in stamped]
+        self.instants.notes.clear()
+        return any(controlled)
 
     def _sample(self) -> wire.Sample:
         """The current instant as the board reports it, with its faults."""
@@ -385,8 +370,7 @@ class SitlBoard:
         await self._peer_seen.wait()
         while True:
             self._commanded.clear()
-            sent = self.publish()
-            if not (sent and self.schedule.due(1000.0 * self.state.t_s)):
+            if not self.publish():
                 # Skipped, held back, or a sample the autopilot skips: nothing to wait for.
                 self.advance()
                 await asyncio.sleep(0)

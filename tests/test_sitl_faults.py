@@ -12,7 +12,7 @@ import pytest
 from autopilot.config import VehicleConfig
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.processes import running_sitl
-from sitl.board import AnswerSchedule, SitlBoard
+from sitl.board import SitlBoard
 from sitl.faults import FAULT_KINDS, Fault, FaultSet, parse_fault, parse_sensor_fault
 from tests.conftest import ROOT
 from tests.test_sitl_endpoint import Client, samples
@@ -51,28 +51,6 @@ def test_every_kind_is_in_the_board_spec() -> None:
     spec = (ROOT / "docs" / "board.md").read_text(encoding="utf-8")
     missing = [kind for kind in FAULT_KINDS if f"`{kind}" not in spec]
     assert not missing, f"docs/board.md does not list {missing}"
-
-
-@pytest.mark.parametrize(
-    ("period_ms", "answered_ms"),
-    [
-        (100.0, [0, 100, 200, 300, 400, 500, 600]),  # at 1/h: every sample
-        (50.0, [0, 100, 200, 300, 400, 500, 600]),  # twice as fast: every other one
-        (100.0 * 2 / 3, [0, 133, 200, 333, 400, 533, 600]),  # 15 Hz: the first at each instant
-        (200.0, [0, 200, 400, 600]),  # slower: every sample, the grid restarting
-    ],
-)
-def test_the_lockstep_board_waits_on_the_samples_the_autopilot_controls_on(
-    period_ms: float, answered_ms: list[int]
-) -> None:
-    schedule = AnswerSchedule(100.0)
-    stamps = [k * period_ms for k in range(round(600 / period_ms) + 1)]
-    assert [round(t) for t in stamps if schedule.due(t)] == answered_ms
-
-
-def test_a_jittery_board_at_1_over_h_has_every_sample_answered() -> None:
-    schedule = AnswerSchedule(100.0)
-    assert all(schedule.due(t) for t in (0, 98, 205, 299, 401, 497, 603))
 
 
 def test_a_stuck_value_is_held_from_its_time_and_a_signal_starts_a_fault() -> None:

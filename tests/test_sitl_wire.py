@@ -7,6 +7,7 @@ forms in tests/test_sitl_power.py. Here: that it reaches the wire, stamped and i
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,8 +18,9 @@ import pytest
 from autopilot.config import VehicleConfig
 from autopilot.core.vehicle.sensing import depth_from_pressure
 from autopilot.mavlink.dialect import delphin as mavlink2
-from autopilot_tools.processes import running_sitl
+from autopilot_tools.processes import running_sitl, stop_cleanly
 from sitl.power import KELVIN_OFFSET
+from tests.flight import flight
 from tests.test_sitl_endpoint import Client, samples
 
 FAULT_AT_S = 2.0
@@ -301,3 +303,29 @@ def test_heavy_sinks_a_vehicle_that_floated(tmp_path: Path, config: VehicleConfi
     assert np.all(depth[t_ms <= 1000] == 0.0), "4 N positive: at the surface"
     assert depth[-1] > 0.1, "10 N heavier: 6 N negative, it sinks"
     assert "fault heavy" in run.log
+
+
+@pytest.mark.parametrize(
+    ("sitl", "text"),
+    [
+        (("--rate-hz", "20"), "board at 20.0 Hz"),
+        (("--rate-hz", "15"), "no whole multiple of the 10 Hz control rate"),
+        (("--fault", "clock-jump@3"), "board clock jumped"),
+        (("--fault", "clock-spike@3"), "stamped +3600.0 s off"),
+        (("--fault", "clock-back@3"), "board clock went back"),
+        (("--fault", "reboot@3"), "board restarted"),
+        (("--fault", "reorder@3"), "older than the last: dropped"),
+    ],
+)
+def test_the_lockstep_board_waits_only_for_what_the_autopilot_answers(
+    tmp_path: Path, sitl: tuple[str, ...], text: str
+) -> None:
+    """Against the real daemon: every sample the board waited on was answered, none timed out,
+    whether the daemon decimates a faster board or drops and judges samples of a faulty clock."""
+    with flight(tmp_path, sitl_extra=sitl, ready=False) as f:
+        f.wait_text(text)
+        # The SITL first: stopped while it waits, it counts no timeout of the daemon's going.
+        stop_cleanly(f.sitl)
+        stop_cleanly(f.daemon)
+    log = f.sitl.log()
+    assert re.search(r"stopped after \d+ samples .*; 0 lockstep timeouts", log), log
