@@ -28,6 +28,11 @@ from tests.test_serial import BAUD, SITL_READY, Cable
 
 PHASES = ("--idle-s", "0.5", "--commanded-s", "2.0", "--reverse-s", "1.5", "--silent-s", "2.0")
 RULES = 17
+MACHINE_TIMED = {"jitter"}
+"""Arrival jitter on the checker's clock is the test machine's scheduling as much as the board's:
+with a real-time SITL on a loaded shared machine its p99 passes 0.3 h. The rule is judged on
+recordings here (:func:`test_the_rules_on_recordings`); against a process it is reported, and
+only a fault that breaks it is asserted on."""
 CHECK_TIMEOUT_S = 60.0
 H = 0.1
 EXPECT = Expectations(sample_period_s=H, command_timeout_s=0.5, max_rpm=2500.0)
@@ -52,9 +57,10 @@ def run_check(url: str, *extra: str) -> tuple[int, dict[str, dict[str, str]], st
 def test_the_sitl_board_conforms(tmp_path: Path) -> None:
     with running_sitl(tmp_path, lockstep=False) as (_, port):
         code, verdicts, stderr = run_check(f"udpout:127.0.0.1:{port}")
-    failed = {k: v for k, v in verdicts.items() if v["status"] == FAIL}
-    assert code == 0 and not failed, (failed, stderr)
-    judged = {k for k, v in verdicts.items() if v["status"] == PASS}
+    failed = {k: v for k, v in verdicts.items() if v["status"] == FAIL and k not in MACHINE_TIMED}
+    assert not failed, (failed, stderr)
+    assert code == (1 if verdicts["jitter"]["status"] == FAIL else 0), "exit status 0: conforms"
+    judged = {k for k, v in verdicts.items() if v["status"] != SKIP}
     assert judged == set(verdicts) - {"drop-weight"}, "every rule judged"
     assert verdicts["drop-weight"]["status"] == SKIP, "one-way: checked by hand, never faked"
     assert len(verdicts) == RULES
@@ -86,9 +92,13 @@ def test_a_faulty_board_breaks_the_rule(tmp_path: Path, sitl: tuple[str, ...], r
 
 def test_without_spinning_the_command_rules_are_skipped(tmp_path: Path) -> None:
     with running_sitl(tmp_path, lockstep=False) as (_, port):
-        code, verdicts, _ = run_check(f"udpout:127.0.0.1:{port}", "--rpm", "0")
-    assert code == 0
-    assert verdicts["esc-timeout"]["status"] == "skip"
+        _, verdicts, stderr = run_check(f"udpout:127.0.0.1:{port}", "--rpm", "0")
+    failed = {k: v for k, v in verdicts.items() if v["status"] == FAIL and k not in MACHINE_TIMED}
+    assert not failed, (failed, stderr)
+    skipped = {k for k, v in verdicts.items() if v["status"] == SKIP}
+    assert skipped == {
+        "command-followed", "reverse-followed", "answer-latency", "esc-timeout", "drop-weight"
+    }  # fmt: skip
     assert verdicts["sample-rate"]["status"] == PASS
 
 
@@ -105,9 +115,9 @@ def test_a_board_on_a_serial_line_conforms(tmp_path: Path) -> None:
     finally:
         sitl.stop()
         cable.pull()
-    # Arrival jitter here is the rig's: the null modem is a Python process relaying between two
-    # pseudo-terminals on a shared machine (tens of ms under load). Every other rule must hold.
-    failed = {k: v for k, v in verdicts.items() if v["status"] == FAIL and k != "jitter"}
+    # Arrival jitter here is the rig's too: the null modem is a Python process relaying between
+    # two pseudo-terminals on a shared machine (tens of ms under load).
+    failed = {k: v for k, v in verdicts.items() if v["status"] == FAIL and k not in MACHINE_TIMED}
     assert not failed, (failed, stderr)
     assert len(verdicts) == RULES and code in (0, 1)
 
@@ -168,6 +178,12 @@ def test_the_rules_on_recordings() -> None:
     pascals = recording()
     pascals.pressure = [(t, ms, 100.0 * p, c) for t, ms, p, c in pascals.pressure]
     assert {v.rule: v for v in check(pascals, EXPECT)}["units"].status == FAIL
+    jittery = recording()
+    jittery.pressure = [
+        (t + (0.04 if k % 3 == 0 else 0.0), ms, p, c)
+        for k, (t, ms, p, c) in enumerate(jittery.pressure)
+    ]
+    assert {v.rule: v for v in check(jittery, EXPECT)}["jitter"].status == FAIL, "40 ms late"
     early = recording()
     last = early.commands[-1][0]
     early.esc = [(t, us, *((0.0, 0.0) if t > last else (a, b))) for t, us, a, b in early.esc]
