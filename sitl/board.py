@@ -52,7 +52,7 @@ from autopilot.mavlink.peers import Message, Peer
 from autopilot.resources import DEFAULT_CONFIG
 from sitl import wire
 from sitl.args import add_buoyancy_step_argument, positive_float, with_overrides
-from sitl.faults import FaultSet, add_fault_arguments, describe
+from sitl.faults import FaultSet, add_fault_arguments, describe, physics
 from sitl.sensors import Sensors
 from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState, command_from_controls
 
@@ -205,15 +205,7 @@ class SitlBoard:
         self.vehicle = self._build_vehicle()
 
     def _build_vehicle(self) -> Delphin2:
-        """The physics with the faults' onsets and the buoyancy steps: the config's, ``heavy``
-        faults' and those SIGUSR1 applied."""
-        cfg, sim = self.config, self.config.simulator
-        steps = sorted(
-            (*sim.buoyancy_steps, *self._faults.buoyancy_steps(sim.faults), *self._signalled),
-            key=lambda step: step.time_s,
-        )
-        sim = replace(sim, buoyancy_steps=tuple(steps))
-        return Delphin2(cfg.vehicle, cfg.thrusters, sim, self._faults.vehicle())
+        return physics(self.config, self._faults, self._signalled)
 
     @property
     def stamp_ms(self) -> int:
@@ -301,34 +293,16 @@ class SitlBoard:
 
     def _sample(self) -> wire.Sample:
         """The current instant as the board reports it, with its faults."""
-        reading = self.sensors.read(self.state)
-        health = self.sensors.read_health(self.state, self.vehicle.power)
-        now, sizes = self.state.t_s, self.config.simulator.faults
-        stamp = reading.time_boot_ms + self.faults.stamp_offset_ms(now, self.sample_s, sizes)
-        t_ms = self.faults.hold("frozen-timestamp", now, max(0, stamp))
-        pitch, pitch_rate = self.faults.hold(
-            "stuck-attitude", now, (reading.pitch_rad, reading.pitch_rate_rad_s)
-        )
-        if self._faulty("attitude-nan"):
-            pitch = math.nan
-        glitch_hpa = self.sensors.hpa_per_m * self.faults.glitch_m(now, self.sample_s, sizes)
-        pressure = self.faults.hold("stuck-pressure", now, reading.press_abs_hpa + glitch_hpa)
-        if self._faulty("depth-nan"):
-            pressure = math.nan
-        return wire.Sample(
-            t_ms=t_ms,
-            pitch_rad=pitch,
-            pitch_rate_rad_s=pitch_rate,
-            rpm=reading.rpm,
-            press_hpa=pressure,
-            water_temp_c=self.config.simulator.hull.water_temperature_c,
-            health=health,
-            leak=self._faulty("leak"),
-            attitude=not self._faulty("attitude-stop"),
-            pressure=not self._faulty("depth-stop"),
-            battery=not self._faulty("no-battery"),
-            leak_detector=not self._faulty("no-leak-report"),
-            hull=not self._faulty("no-hull-report"),
+        sim = self.config.simulator
+        return wire.reported(
+            self.sensors.read(self.state),
+            self.sensors.read_health(self.state, self.vehicle.power),
+            self.faults,
+            self.state.t_s,
+            self.sample_s,
+            sim.faults,
+            self.sensors.hpa_per_m,
+            sim.hull.water_temperature_c,
         )
 
     def advance(self) -> None:

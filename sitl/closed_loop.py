@@ -7,10 +7,15 @@ No network, no threads: per control sample k (t = k·h) the pipeline is
 
 with exactly the function the service runs for each board sample, so a tuning found here, and
 the failsafes it trips, carry over to the vehicle. Deterministic for a given config and seed.
+A reading that makes no control instant (one the autopilot drops, or waits on the next to
+judge, under a fault of the board's clock) runs no control sample: the ESCs hold the last
+command, as on the vehicle.
 
-What crosses the link crosses it as MAVLink carries it: the readings are gathered into board
-samples by the service's own :class:`~autopilot.core.vehicle.board.BoardReadings`, rounded to
-float32 as SCALED_PRESSURE2, ATTITUDE and ESC_STATUS carry them, and the ESCs get the sample's
+What crosses the link crosses it as MAVLink carries it: the readings, the board's health
+reports among them, are gathered into board samples by the service's own
+:class:`~autopilot.core.vehicle.board.BoardReadings`, rounded as SCALED_PRESSURE2, ATTITUDE,
+ESC_STATUS, BATTERY_STATUS and SCALED_PRESSURE carry them (:mod:`sitl.wire` builds both the
+board's messages and these values, faults applied), and the ESCs get the sample's
 :class:`~autopilot.core.control.thrusters.ActuatorCommand` as SET_ACTUATOR_CONTROL_TARGET carries
 it, so a run here equals, row for row, the service flying the same samples
 (tests/test_one_sample.py). The context is the service's assembly
@@ -47,8 +52,10 @@ from autopilot.core.vehicle.board import BoardReadings, BoardSample
 from autopilot.core.vehicle.events import Say
 from autopilot.mavlink.mission_items import MissionItem, setpoints
 from autopilot.runlog import Sample
-from sitl.sensors import Reading, Sensors
-from sitl.vehicle import NO_COMMAND, Command, Delphin2, VehicleState, command_from_controls
+from sitl import wire as board_wire
+from sitl.faults import LINK_KINDS, FaultSet, physics
+from sitl.sensors import Sensors
+from sitl.vehicle import NO_COMMAND, Command, VehicleState, command_from_controls
 
 DEFAULT_MAX_DURATION_S = 1800.0
 FAILSAFE_TAIL_S = 20.0
@@ -77,16 +84,26 @@ def wire(value: float) -> float:
     return float(np.float32(value))
 
 
-def board_sample(readings: BoardReadings, reading: Reading, truth: VehicleState) -> BoardSample:
-    """The board sample the service gathers from the SITL board's messages for this reading:
-    each value as its field carries it (float32 floats, ESC_STATUS's int32 rpm)."""
-    t_ms = reading.time_boot_ms
-    readings.attitude(t_ms, wire(reading.pitch_rad), wire(reading.pitch_rate_rad_s))
-    readings.esc(float(round(reading.rpm[0])), float(round(reading.rpm[1])))
+def board_sample(
+    readings: BoardReadings, reported: board_wire.Sample, truth: VehicleState
+) -> BoardSample | None:
+    """The board sample the service gathers from the SITL board's messages for this instant,
+    each value as its field carries it (float32 floats, ESC_STATUS's int32 rpm, BATTERY_STATUS's
+    mV and cA, SCALED_PRESSURE's cdegC), in the order the board sends them; None when the
+    readings make no control instant (a reading the autopilot drops or waits to judge)."""
+    s = reported
+    if s.attitude:
+        readings.attitude(s.t_ms, wire(s.pitch_rad), wire(s.pitch_rate_rad_s))
+    readings.esc(float(round(s.rpm[0])), float(round(s.rpm[1])))
+    if s.hull:
+        readings.hull(board_wire.cdeg(s.health.hull_temp_c) / 100.0)
+    if s.battery:
+        battery = board_wire.battery_status(s.health)
+        readings.battery(battery.voltages[0] / 1000.0, battery.current_battery / 100.0)
+    readings.leak_detector(s.leak if s.leak_detector else None)
     readings.truth(wire(truth.body.depth_m), wire(truth.body.pitch_rad), truth.buoyancy_surplus_n)
-    sample = readings.pressure(t_ms, wire(reading.press_abs_hpa))
-    if sample is None:
-        raise ValueError(f"the reading at {t_ms} ms is not a control instant")
+    sample = readings.pressure(s.t_ms, wire(s.press_hpa)) if s.pressure else None
+    readings.notes.clear()
     return sample
 
 
@@ -122,14 +139,21 @@ def closed_loop(
     controller: cs.SampleController | None = None,
     label: str | None = None,
     design: VehicleConfig | None = None,
+    faults: FaultSet | None = None,
 ) -> Iterator[Sample]:
     """Yield one run-log sample per control sample until the run ends (module docstring).
 
     ``clock`` (for example ``time.perf_counter``) times each control sample into ``step_us``;
     without it the run is fully deterministic. ``outcome``, if given, receives a RunOutcome.
     ``controller``, if given, flies instead of the MPC built from ``tuning``, ``limits`` and
-    ``solver``; ``label`` names it in the run log's ``tuning`` column.
+    ``solver``; ``label`` names it in the run log's ``tuning`` column. ``faults`` are the SITL's
+    ``--fault`` kinds (:mod:`sitl.faults`) but those of the link (:data:`LINK_KINDS`), which
+    the SITL process has; a fault waiting for SIGUSR1 never starts here.
     """
+    faults = faults if faults is not None else FaultSet()
+    link = sorted(set(faults.kinds()) & LINK_KINDS)
+    if link:
+        raise ValueError(f"{', '.join(link)}: a fault of the link, flown by the SITL process")
     design = design if design is not None else config
     plan = setpoints(mission)
     if not plan:
@@ -139,8 +163,9 @@ def closed_loop(
         design, sim.surface_pressure_hpa, tuning, limits, solver, controller, label
     )
     h = design.controller.sample_time_s
-    vehicle = Delphin2(config.vehicle, config.thrusters, config.simulator)
+    vehicle = physics(config, faults)
     sensors = Sensors(sim, config.vehicle.rho_kg_m3)
+    sizes, water_c = config.simulator.faults, config.simulator.hull.water_temperature_c
     readings = BoardReadings(h)
     body, command = vehicle.initial_state(), NO_COMMAND
     loop = cs.start(fl.Flight(plan=plan), ctx.surface, None)
@@ -150,16 +175,20 @@ def closed_loop(
     while k < round(max_duration_s / h) and not loop.flight.progress.complete:
         t_s = k * h
         started = clock() if clock is not None else 0.0
-        loop, effects = cs.control_sample(
-            ctx, loop, board_sample(readings, sensors.read(body), body)
+        health = sensors.read_health(body, vehicle.power)
+        reported = board_wire.reported(
+            sensors.read(body), health, faults, body.t_s, h, sizes, sensors.hpa_per_m, water_c
         )
-        if effects.row is not None and clock is not None:
-            yield replace(effects.row, step_us=(clock() - started) * 1e6)
-        elif effects.row is not None:
-            yield effects.row
-        said += [e.text for e in effects.events if isinstance(e, Say)]
-        loop = _operator(loop, said)
-        command = _esc(effects.command, command, ctx.controller.thrust_map.max_rpm, t_s)
+        sample = board_sample(readings, reported, body)
+        if sample is not None:
+            loop, effects = cs.control_sample(ctx, loop, sample)
+            if effects.row is not None and clock is not None:
+                yield replace(effects.row, step_us=(clock() - started) * 1e6)
+            elif effects.row is not None:
+                yield effects.row
+            said += [e.text for e in effects.events if isinstance(e, Say)]
+            loop = _operator(loop, said)
+            command = _esc(effects.command, command, ctx.controller.thrust_map.max_rpm, t_s)
         body = vehicle.step(body, command, h)
         k += 1
         if loop.flight.failsafes.latched:
@@ -179,7 +208,8 @@ def _esc(sent: ActuatorCommand | None, last: Command, max_rpm: float, t_s: float
     if sent is None:
         return last
     front, rear = wire(sent.controls[0]), wire(sent.controls[1])
-    received = command_from_controls(front, rear, max_rpm, t_s)
+    release = 1.0 if sent.drop_weight else 0.0
+    received = command_from_controls(front, rear, max_rpm, t_s, release)
     return received.after(last) if received is not None else last
 
 

@@ -51,11 +51,12 @@ from __future__ import annotations
 import argparse
 import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, TypeVar
 
+from autopilot.config import VehicleConfig
 from autopilot.config.simulator import BuoyancyStep, SimFaultParams
-from sitl.vehicle import VehicleFaults
+from sitl.vehicle import Delphin2, VehicleFaults
 
 FAULT_KINDS: dict[str, str] = {
     "depth-stop": "no SCALED_PRESSURE2",
@@ -250,3 +251,24 @@ class FaultSet:
         if abs(since_s - k * sizes.glitch_period_s) >= 0.5 * sample_s:
             return 0.0
         return sizes.glitch_m if k % 2 == 0 else -sizes.glitch_m
+
+
+LINK_KINDS = frozenset(
+    {"slow-rate", "reorder", "board-silent", "depth-stop", "attitude-stop", "no-esc-timeout"}
+)
+"""Faults of what the link carries and when: the SITL process has them, the offline loop (one
+reading per control sample, no link) has not."""
+
+
+def physics(
+    config: VehicleConfig, faults: FaultSet, extra_steps: Iterable[BuoyancyStep] = ()
+) -> Delphin2:
+    """The vehicle with the faults' onsets and the buoyancy steps: the config's, ``heavy``
+    faults' and ``extra_steps`` (those SIGUSR1 applied)."""
+    sim = config.simulator
+    steps = sorted(
+        (*sim.buoyancy_steps, *faults.buoyancy_steps(sim.faults), *extra_steps),
+        key=lambda step: step.time_s,
+    )
+    sim = replace(sim, buoyancy_steps=tuple(steps))
+    return Delphin2(config.vehicle, config.thrusters, sim, faults.vehicle())

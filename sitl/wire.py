@@ -10,11 +10,14 @@ stamped (faults included); this module only encodes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+from autopilot.config.simulator import SimFaultParams
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.peers import Message
-from sitl.sensors import HealthReading
+from sitl.faults import FaultSet
+from sitl.sensors import HealthReading, Reading
 from sitl.vehicle import VehicleState
 
 UINT16_MAX = 65535
@@ -47,8 +50,48 @@ class Sample:
     hull: bool = True
 
 
-def _cdeg(temp_c: float) -> int:
+def cdeg(temp_c: float) -> int:
+    """A temperature as SCALED_PRESSURE carries it: int16 hundredths of a degree."""
     return max(-INT16_MAX, min(INT16_MAX, round(100.0 * temp_c)))
+
+
+def reported(
+    reading: Reading,
+    health: HealthReading,
+    faults: FaultSet,
+    t_s: float,
+    sample_s: float,
+    sizes: SimFaultParams,
+    hpa_per_m: float,
+    water_temp_c: float,
+) -> Sample:
+    """The instant ``t_s`` as the board reports it, with the faults on then."""
+    stamp = reading.time_boot_ms + faults.stamp_offset_ms(t_s, sample_s, sizes)
+    t_ms = faults.hold("frozen-timestamp", t_s, max(0, stamp))
+    pitch, pitch_rate = faults.hold(
+        "stuck-attitude", t_s, (reading.pitch_rad, reading.pitch_rate_rad_s)
+    )
+    if faults.active("attitude-nan", t_s):
+        pitch = math.nan
+    glitch_hpa = hpa_per_m * faults.glitch_m(t_s, sample_s, sizes)
+    pressure = faults.hold("stuck-pressure", t_s, reading.press_abs_hpa + glitch_hpa)
+    if faults.active("depth-nan", t_s):
+        pressure = math.nan
+    return Sample(
+        t_ms=t_ms,
+        pitch_rad=pitch,
+        pitch_rate_rad_s=pitch_rate,
+        rpm=reading.rpm,
+        press_hpa=pressure,
+        water_temp_c=water_temp_c,
+        health=health,
+        leak=faults.active("leak", t_s),
+        attitude=not faults.active("attitude-stop", t_s),
+        pressure=not faults.active("depth-stop", t_s),
+        battery=not faults.active("no-battery", t_s),
+        leak_detector=not faults.active("no-leak-report", t_s),
+        hull=not faults.active("no-hull-report", t_s),
+    )
 
 
 def battery_status(health: HealthReading) -> Message:
@@ -102,7 +145,7 @@ def messages(s: Sample, truth: VehicleState) -> tuple[Message, ...]:
     if s.hull:
         out.append(
             mavlink2.MAVLink_scaled_pressure_message(
-                s.t_ms, h.hull_press_hpa, 0.0, _cdeg(h.hull_temp_c)
+                s.t_ms, h.hull_press_hpa, 0.0, cdeg(h.hull_temp_c)
             )
         )
     if s.battery:
@@ -119,7 +162,7 @@ def messages(s: Sample, truth: VehicleState) -> tuple[Message, ...]:
     if s.pressure:
         out.append(
             mavlink2.MAVLink_scaled_pressure2_message(
-                s.t_ms, s.press_hpa, 0.0, _cdeg(s.water_temp_c)
+                s.t_ms, s.press_hpa, 0.0, cdeg(s.water_temp_c)
             )
         )
     return tuple(out)

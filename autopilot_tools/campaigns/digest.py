@@ -25,8 +25,10 @@ RUN_MODULES = (
     "autopilot_tools.pid",
     "sitl.sensors",
     "sitl.closed_loop",
+    "sitl.faults",
     "sitl.power",
     "sitl.vehicle",
+    "sitl.wire",
 )
 """The source that decides what a run does and what its row says (a package: the modules in its
 folder, not its subpackages, which are listed on their own)."""

@@ -1,0 +1,87 @@
+"""The offline closed loop with the SITL's faults: what the board would report reaches the one
+control sample as the service gathers it, and the vehicle's faults fly offline too."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from autopilot.config import VehicleConfig
+from autopilot.core.vehicle.board import BoardReadings
+from autopilot.mavlink.mission_items import MissionItem
+from autopilot_tools.ground.missionfile import load_mission
+from sitl import wire
+from sitl.closed_loop import RunOutcome, board_sample, closed_loop
+from sitl.faults import Fault, FaultSet
+from sitl.sensors import Sensors
+from sitl.vehicle import Delphin2, VehicleState
+from tests.conftest import ROOT
+
+FAULT_AT_S = 30.0
+RUN_S = 80.0
+
+
+@pytest.fixture
+def mission() -> tuple[MissionItem, ...]:
+    return load_mission(ROOT / "configs" / "missions" / "tank_test.yaml")
+
+
+def _reported(
+    config: VehicleConfig, faults: FaultSet, t_s: float
+) -> tuple[wire.Sample, VehicleState]:
+    vehicle = Delphin2(config.vehicle, config.thrusters, config.simulator)
+    state = vehicle.initial_state()
+    sensors = Sensors(config.simulator.sensors, config.vehicle.rho_kg_m3)
+    sim = config.simulator
+    reported = wire.reported(
+        sensors.read(state), sensors.read_health(state, vehicle.power), faults, t_s, 0.1,
+        sim.faults, sensors.hpa_per_m, sim.hull.water_temperature_c,
+    )  # fmt: skip
+    return reported, state
+
+
+def test_the_health_reaches_the_board_sample_as_the_link_carries_it(
+    config: VehicleConfig,
+) -> None:
+    reported, state = _reported(config, FaultSet((Fault("leak", 0.0),)), 0.0)
+    sample = board_sample(BoardReadings(0.1), reported, state)
+    assert sample is not None
+    battery = wire.battery_status(reported.health)
+    assert sample.battery_v == battery.voltages[0] / 1000.0, "BATTERY_STATUS mV"
+    assert sample.battery_a == battery.current_battery / 100.0, "and cA"
+    assert sample.hull_temp_c == round(100 * reported.health.hull_temp_c) / 100.0, "cdegC"
+    assert sample.leak is True and sample.health_ms == sample.t_ms
+    silent, state = _reported(config, FaultSet((Fault("no-battery", 0.0),)), 0.0)
+    sample = board_sample(BoardReadings(0.1), silent, state)
+    assert sample is not None and math.isnan(sample.battery_v) and sample.leak is False
+    undetected, state = _reported(config, FaultSet((Fault("no-leak-report", 0.0),)), 0.0)
+    sample = board_sample(BoardReadings(0.1), undetected, state)
+    assert sample is not None and sample.leak is None, "no detector: neither wet nor dry"
+
+
+@pytest.mark.parametrize(
+    ("fault", "failsafe"),
+    [
+        ("leak", "leak"),
+        ("thruster-stall-rear", "thruster"),
+        ("thruster-reversed-front", "thruster"),
+    ],
+)
+def test_a_vehicle_fault_flies_offline_through_the_one_control_sample(
+    config: VehicleConfig, mission: tuple[MissionItem, ...], fault: str, failsafe: str
+) -> None:
+    outcome: list[RunOutcome] = []
+    faults = FaultSet((Fault(fault, FAULT_AT_S),))
+    rows = list(closed_loop(config, mission, faults=faults, outcome=outcome, max_duration_s=RUN_S))
+    (run,) = outcome
+    assert run.failsafe is not None and failsafe in run.failsafe, run
+    assert run.failsafe_t_s >= FAULT_AT_S, "not before the fault"
+    assert rows[-1].true_depth_m < 0.5, "and the vehicle is at the surface"
+
+
+def test_faults_of_the_link_are_the_sitl_processes(
+    config: VehicleConfig, mission: tuple[MissionItem, ...]
+) -> None:
+    with pytest.raises(ValueError, match="reorder: a fault of the link"):
+        next(closed_loop(config, mission, faults=FaultSet((Fault("reorder", 1.0),))))
