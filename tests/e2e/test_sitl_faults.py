@@ -12,7 +12,9 @@ import pytest
 from autopilot.config import VehicleConfig
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.processes import running_sitl
-from sitl.faults import Fault, FaultSet, parse_fault, parse_sensor_fault
+from sitl.board import SitlBoard
+from sitl.faults import FAULT_KINDS, Fault, FaultSet, parse_fault, parse_sensor_fault
+from tests.support import ROOT
 from tests.support.board import Client, samples
 
 FAULT_AT_S = 2.0
@@ -33,6 +35,22 @@ def test_fault_syntax() -> None:
             parse_fault(bad)
     with pytest.raises(argparse.ArgumentTypeError):
         parse_sensor_fault("depth-stop")  # the older spelling always gave the time
+
+
+def test_every_kind_parses_and_the_physical_ones_reach_the_vehicle() -> None:
+    faults = FaultSet(tuple(parse_fault(f"{kind}@3") for kind in FAULT_KINDS))
+    assert {f.kind for f in faults.faults} == set(FAULT_KINDS)
+    physics = faults.vehicle()
+    assert physics.leak_s == physics.battery_sag_s == physics.overheat_s == 3.0
+    assert physics.stall_s == physics.reversed_s == (3.0, 3.0)
+    front_only = FaultSet((Fault("thruster-stall-front", 1.0),)).vehicle()
+    assert front_only.stall_s == (1.0, math.inf) and front_only.reversed_s == (math.inf, math.inf)
+
+
+def test_every_kind_is_in_the_board_spec() -> None:
+    spec = (ROOT / "docs" / "board.md").read_text(encoding="utf-8")
+    missing = [kind for kind in FAULT_KINDS if f"`{kind}" not in spec]
+    assert not missing, f"docs/board.md does not list {missing}"
 
 
 def test_a_stuck_value_is_held_from_its_time_and_a_signal_starts_a_fault() -> None:
@@ -126,3 +144,25 @@ def test_no_esc_timeout_keeps_the_thrusters_running(tmp_path: Path, config: Vehi
                 break
         client.close()
     assert last == pytest.approx(1500.0, abs=40.0), "commands stopped, the ESC kept going"
+
+
+def test_sigusr1_starts_the_vehicles_faults_and_buoyancy_steps_in_the_physics(
+    config: VehicleConfig,
+) -> None:
+    board = SitlBoard(config, "udpin:127.0.0.1:0", lockstep=True)
+    board.faults = FaultSet((Fault("heavy", math.inf), Fault("leak", math.inf)))
+    board.signal_steps = (-3.0,)
+    for _ in range(20):
+        board.advance()
+    assert board.vehicle.faults.leak_s == math.inf and not board.vehicle.sim.buoyancy_steps
+    board.trigger_faults()
+    now = board.state.t_s
+    sizes = config.simulator.faults
+    assert board.vehicle.faults.leak_s == now
+    steps = sorted((s.time_s, s.change_n) for s in board.vehicle.sim.buoyancy_steps)
+    assert steps == sorted([(now, -sizes.heavy_n), (now, -3.0)])
+    surplus = board.state.buoyancy_surplus_n
+    board.advance()
+    inflow = sizes.leak_n_per_s * board.sample_s
+    expected = surplus - sizes.heavy_n - 3.0 - inflow
+    assert board.state.buoyancy_surplus_n == pytest.approx(expected)

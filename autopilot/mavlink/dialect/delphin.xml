@@ -3,7 +3,7 @@
   The delphin-autopilot MAVLink dialect: MAVLink's common set plus the messages this project
   uses that the common.xml shipped with pymavlink 2.4.50 lacks. The MAVLink standard defines
   ESC_STATUS in its own common.xml; the definition below is that one, field for field (same
-  id, names, types and order, hence the same CRC extra and wire layout: tests/test_dialect.py
+  id, names, types and order, hence the same CRC extra and wire layout: tests/unit/test_dialect.py
   checks them against the standard's figures).
 
   AVAILABLE_MODES, CURRENT_MODE and MAV_MODE_PROPERTY are the standard's (its development set,

@@ -6,7 +6,7 @@
  * and these functions only read and write float64 buffers. Each product is written in the order
  * Python evaluated it (left to right), and setup.py compiles with -ffp-contract=off so that no
  * product and sum are fused: the rollout and the correction give the floats the Python code gave,
- * bit for bit, and the prediction its estimate (tests/test_kernels.py keeps that code as the
+ * bit for bit, and the prediction its estimate (tests/unit/test_kernels.py keeps that code as the
  * oracle; its covariance went through BLAS there and agrees to rounding).
  *
  * No state, no allocation, no Python objects kept: a pure function of its arguments, so the core
