@@ -117,6 +117,11 @@ service:                     # the onboard daemon, `autopilot`
   gcs_max_datagrams_per_s: 500.0   # per ground-station peer; a flood beyond is dropped
   gcs_max_bytes_per_s: 100000.0
   gcs_signing: unsigned      # or required: sign ground-station links with STATE_DIR/signing.key
+  log_retention:             # run logs and tlogs in the log directory (15-24 MB per hour running)
+    max_total_mb: 2000.0     # oldest starts removed first; > 80 h of logs; null: no limit
+    max_age_days: 90.0       # a season of trials to copy them off; null: kept whatever their age
+    min_free_mb: 500.0       # warn ground stations below this free on the log filesystem; 0: never
+    check_interval_s: 60.0   # checked at start and this often; files grow <= 0.4 MB in between
 
 failsafe:                    # each is also a MAVLink parameter (FS_*); see docs/safety.md
   sensor_timeout_s: 0.5      # depth or attitude older than this: safe command and surface

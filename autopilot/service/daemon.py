@@ -18,6 +18,7 @@ with what to send, and may run tasks.
 :mod:`.streams`        periodic telemetry
 :mod:`.logs`           run log and tlog
 :mod:`.log_transfer`   the logs listed, downloaded and erased over MAVLink
+:mod:`.retention`      the log directory kept within its size and age limits
 :mod:`.ftp`            MAVLink FTP: the packed parameter file
 :mod:`.stores`         the state directory: each file read within its bound, written off the loop
 =====================  ===========================================================
@@ -53,6 +54,7 @@ from autopilot.service.missions import Missions
 from autopilot.service.operator import Operator
 from autopilot.service.params import LiveParams, initial
 from autopilot.service.parts import Part
+from autopilot.service.retention import Retention
 from autopilot.service.sdnotify import Notifier, WatchdogPolicy
 from autopilot.service.stores import (
     DiskWriter,
@@ -140,6 +142,7 @@ class Autopilot:
         )
         self.ftp = FileTransfer(self.params.server)
         self.log_transfer = LogTransfer(self.logs, self.ground.broadcast)
+        self.retention = Retention(svc.log_retention, self.logs, self.ground.say)
         self.parts: tuple[Part, ...] = (
             self.operator,
             self.missions,
@@ -149,6 +152,7 @@ class Autopilot:
             self.streams,
             self.supervision,
             self.announcer,
+            self.retention,
         )
         self.ground.route(self.parts)
 

@@ -16,7 +16,6 @@ import asyncio
 import contextlib
 import logging
 import os
-import re
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
@@ -35,14 +34,11 @@ from autopilot.mavlink.log_server import (
 )
 from autopilot.mavlink.messages import BROADCAST, Outgoing
 from autopilot.mavlink.peers import Message, Peer
-from autopilot.service.logs import FlightLogs
+from autopilot.service.logs import EXTENSIONS, LOG_NAME, FlightLogs
 from autopilot.service.parts import Part, Reply, Task
 
 log = logging.getLogger(__name__)
 
-LOG_NAME = re.compile(r"(?P<kind>run|flight)-(?P<stamp>\d{8}-\d{6})(?:-(?P<n>\d+))?\.(csv|tlog)")
-"""What :class:`FlightLogs` names its files: ``run-STAMP[-N].csv`` and ``flight-STAMP[-N].tlog``."""
-EXTENSIONS = {"run": "csv", "flight": "tlog"}
 LISTING_FRESH_S = 1.0
 TICK_S = 0.01
 """How often transfers are continued: :data:`~autopilot.mavlink.log_server.BURST` per tick."""

@@ -11,6 +11,7 @@ says what went wrong, for STATUSTEXT and SYS_STATUS.
 from __future__ import annotations
 
 import logging
+import re
 import time
 from pathlib import Path
 from typing import IO
@@ -19,6 +20,19 @@ from autopilot.mavlink.tlog import TlogWriter, file_unlinked
 from autopilot.runlog import RunLogWriter, Sample
 
 log = logging.getLogger(__name__)
+
+LOG_NAME = re.compile(r"(?P<kind>run|flight)-(?P<stamp>\d{8}-\d{6})(?:-(?P<n>\d+))?\.(csv|tlog)")
+"""What :class:`FlightLogs` names its files: ``run-STAMP[-N].csv`` and ``flight-STAMP[-N].tlog``."""
+EXTENSIONS = {"run": "csv", "flight": "tlog"}
+
+
+def start_of(name: str) -> str | None:
+    """``STAMP[-N]``, the start of the service whose log ``name`` is; None for a file that is
+    not one of :class:`FlightLogs`'."""
+    match = LOG_NAME.fullmatch(name)
+    if match is None or EXTENSIONS[match["kind"]] != name.rsplit(".", 1)[1]:
+        return None
+    return match["stamp"] + (f"-{match['n']}" if match["n"] else "")
 
 
 class FlightLogs:

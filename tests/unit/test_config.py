@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from autopilot.config import VehicleConfig, load_config
+from autopilot.config.service import LogRetention
 from autopilot.errors import ConfigError
 from autopilot.typedyaml.building import Invalid
 from tests.support import CONFIG_PATH
@@ -181,6 +182,34 @@ BAD_CASES = [
         "  rho_kg_m3: 1.0e+300 ",
         "vehicle.rho_kg_m3",
         "at most",
+    ),
+    (
+        "no log size",
+        "    max_total_mb: 2000.0 ",
+        "    max_total_mb: 0.0 ",
+        "service.log_retention.max_total_mb",
+        "greater than 0",
+    ),
+    (
+        "log age as words",
+        "    max_age_days: 90.0 ",
+        "    max_age_days: ninety ",
+        "service.log_retention.max_age_days",
+        "number",
+    ),
+    (
+        "log checks back to back",
+        "    check_interval_s: 60.0 ",
+        "    check_interval_s: 0.0 ",
+        "service.log_retention.check_interval_s",
+        "at least 0.1",
+    ),
+    (
+        "log free space misspelt",
+        "    min_free_mb: 500.0 ",
+        "    min_free: 500.0 ",
+        "service.log_retention.min_free",
+        "unknown key",
     ),
     (
         "no depth rating",
@@ -372,3 +401,35 @@ def test_a_drag_aware_tuning_needs_its_settings(config: VehicleConfig, tmp_path:
         dataclasses.replace(aggressive, formulation="drag_aware").validate()
     settings = config.controller.tunings["drag_aware"].drag_aware
     dataclasses.replace(aggressive, drag_aware=settings).validate()  # ignored by the paper's
+
+
+def test_log_retention_ships_its_defaults_and_an_older_file_gets_them(
+    config: VehicleConfig, tmp_path: Path
+) -> None:
+    assert config.service.log_retention == LogRetention()
+    start = GOOD.index("  log_retention:")
+    end = GOOD.index("\n\n", start)
+    without = load_config(_write(tmp_path, GOOD[:start] + GOOD[end + 1 :]))
+    assert without.service.log_retention == LogRetention()
+    off = GOOD.replace("    max_total_mb: 2000.0 ", "    max_total_mb: null ", 1).replace(
+        "    max_age_days: 90.0 ", "    max_age_days: null ", 1
+    )
+    retention = load_config(_write(tmp_path, off)).service.log_retention
+    assert retention.max_total_mb is None and retention.max_age_days is None
+
+
+def test_the_autopilot_exits_2_on_a_bad_log_limit_naming_file_line_and_key(
+    tmp_path: Path,
+) -> None:
+    text = GOOD.replace("    max_total_mb: 2000.0 ", "    max_total_mb: -5.0 ", 1)
+    path = _write(tmp_path, text)
+    line = next(i for i, row in enumerate(text.splitlines(), 1) if "max_total_mb" in row)
+    proc = subprocess.run(
+        [sys.executable, "-m", "autopilot", "--config", str(path)],
+        capture_output=True, text=True, timeout=60, check=False,
+        cwd=tmp_path,
+    )  # fmt: skip
+    assert proc.returncode == 2
+    expected = f"{path}:{line}: service.log_retention.max_total_mb: must be greater than 0"
+    assert expected in proc.stderr
+    assert "Traceback" not in proc.stderr
