@@ -1,13 +1,17 @@
-"""Log retention's decision, pure, and its removals on a real directory
-(:mod:`autopilot.service.retention`)."""
+"""Log retention (:mod:`autopilot.service.retention`): its decision, pure; its removals on a
+real directory; what the service's part says of them."""
 
 from __future__ import annotations
 
+import asyncio
 import os
+import shutil
 from pathlib import Path
 
 from autopilot.config.service import MB, LogRetention
-from autopilot.service.retention import DAY_S, LogFile, Start, enforce, plan
+from autopilot.core.vehicle.events import Severity
+from autopilot.service.logs import FlightLogs
+from autopilot.service.retention import DAY_S, LogFile, Retention, Start, enforce, plan
 
 NOW_S = 1_800_000_000.0
 HOUR_S = 3600.0
@@ -127,3 +131,31 @@ def test_removals_on_a_directory_leave_everything_else(tmp_path: Path) -> None:
     assert outcome.failures == ()
     missing = enforce(tmp_path / "gone", set(), _limits(total_mb=1.0), NOW_S)
     assert missing.removed == () and missing.free_bytes is None
+
+
+def test_the_service_says_each_removal_and_each_new_shortage_once(tmp_path: Path) -> None:
+    """Removals at every check that makes any; this start's files over the limit on their own,
+    and free space short, when they begin (not at every check)."""
+    for name in _names("old"):
+        (tmp_path / name).write_bytes(b"x" * 1000)
+    logs = FlightLogs(tmp_path)
+    logs.open()
+    try:
+        for path in logs.writing():
+            path.write_bytes(b"y" * 3000)  # this start's files: over the limit by themselves
+        said: list[tuple[Severity, str]] = []
+        free_mb = shutil.disk_usage(tmp_path).free / MB
+        limits = LogRetention(max_total_mb=2000 / MB, max_age_days=None, min_free_mb=2 * free_mb)
+        retention = Retention(limits, logs, lambda severity, text: said.append((severity, text)))
+        first = asyncio.run(retention.check())
+        second = asyncio.run(retention.check())
+    finally:
+        logs.close()
+    assert first is not None and _tags(first.removed) == ["old"]
+    assert second is not None and second.removed == () and second.over_limit
+    texts = [text for severity, text in said if severity == Severity.WARNING]
+    assert len(texts) == len(said) == 3, said
+    assert texts[0].startswith("log retention: removed 0.002 MB, the logs of 1 run")
+    assert "this run's logs alone are 0.006 MB, over the 0.002 MB limit" in texts[1]
+    assert texts[2].startswith("log disk:") and "below the" in texts[2]
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(p.name for p in logs.writing())
