@@ -28,6 +28,8 @@ from pathlib import Path
 import pytest
 
 from autopilot.config import VehicleConfig
+from autopilot.linkurl import parse_url
+from autopilot.service.main import build_parser
 from autopilot.service.sdnotify import (
     MAX_MESSAGE_BYTES,
     MAX_STATUS_CHARS,
@@ -470,7 +472,8 @@ def test_a_child_ignores_a_watchdog_meant_for_its_parent(receiver: NotifyReceive
 # --- the unit files ----------------------------------------------------------------------
 
 UNIT_DIR = ROOT / "systemd"
-INSTALL_BIN = "/opt/delphin-autopilot/.venv/bin"
+INSTALL_BIN = "/opt/delphin-autopilot/current/.venv/bin"
+"""Through the ``current`` symlink to the release in force (docs/deploy.md, "Rollback")."""
 UNITS = {
     "autopilot.service": f"{INSTALL_BIN}/autopilot",
     "autopilot-sitl.service": f"{INSTALL_BIN}/autopilot-sitl",
@@ -606,11 +609,12 @@ def test_the_autopilot_unit_runs_the_daemon_as_the_issue_says(config: VehicleCon
     assert shlex.split(exec_start) == [
         UNITS["autopilot.service"],
         "--config",
-        "/etc/delphin-autopilot/delphin2.yaml",
+        "${AUTOPILOT_CONFIG}",
         "--state-dir",
         "${STATE_DIRECTORY}",
         "--log-dir",
         "${LOGS_DIRECTORY}",
+        "$AUTOPILOT_ARGS",
     ]
     (watchdog,) = d[("Service", "WatchdogSec")]
     ping_interval_s = _seconds(watchdog) / 2
@@ -621,3 +625,95 @@ def test_the_autopilot_unit_runs_the_daemon_as_the_issue_says(config: VehicleCon
     limit = int(size.group(1)) << {"K": 10, "M": 20, "G": 30}[size.group(2)]
     assert limit >= MEMORY_MARGIN * PEAK_RESIDENT_BYTES, "room for the service's own peak"
     assert d[("Service", "MemorySwapMax")] == ["0"]
+
+
+# --- the vehicle's settings: an environment file, not a second ExecStart -----------------
+
+ENV_FILE = "/etc/delphin-autopilot/autopilot.env"
+SYSTEMD_DIRECTORIES = {
+    "STATE_DIRECTORY": "/var/lib/delphin-autopilot",
+    "LOGS_DIRECTORY": "/var/log/delphin-autopilot",
+}
+DOCS_ENV_FILE = re.compile(r"cat > " + re.escape(ENV_FILE) + r" <<'EOF'\n(.*?)\nEOF\n", re.S)
+
+
+def _environment_file(text: str) -> dict[str, str]:
+    """NAME=value lines as systemd reads an EnvironmentFile=: comments and blank lines
+    skipped, one pair of enclosing quotes removed."""
+    values = {}
+    for raw in text.splitlines():
+        line = raw.strip()
+        if not line or line.startswith(("#", ";")):
+            continue
+        name, _, value = line.partition("=")
+        value = value.strip()
+        if len(value) >= 2 and value[0] == value[-1] and value[0] in "'\"":
+            value = value[1:-1]
+        values[name.strip()] = value
+    return values
+
+
+def _expand(exec_start: str, env: dict[str, str]) -> list[str]:
+    """systemd.service(5), "Command lines": ``${NAME}`` is always one argument, its value
+    whole; ``$NAME`` as a word of its own is the value split at whitespace, zero or more."""
+    argv: list[str] = []
+    for word in shlex.split(exec_start):
+        alone = re.fullmatch(r"\$(\w+)", word)
+        if alone is not None:
+            argv.extend(env.get(alone.group(1), "").split())
+        else:
+            argv.append(re.sub(r"\$\{(\w+)\}", lambda m: env.get(m.group(1), ""), word))
+    return argv
+
+
+def _unit_environment(unit: str, env_file: str | None) -> dict[str, str]:
+    """Environment= defaults, then the file's values over them (as systemd orders the two)."""
+    d = _directives(unit)
+    env = dict(SYSTEMD_DIRECTORIES)
+    for assignment in d[("Service", "Environment")]:
+        name, _, value = assignment.partition("=")
+        env[name] = value
+    if env_file is not None:
+        env.update(_environment_file(env_file))
+    return env
+
+
+def test_the_vehicles_settings_come_from_an_environment_file_that_may_be_missing() -> None:
+    d = _directives("autopilot.service")
+    assert d[("Service", "EnvironmentFile")] == [f"-{ENV_FILE}"], "optional: '-' before the path"
+    (exec_start,) = d[("Service", "ExecStart")]
+    argv = _expand(exec_start, _unit_environment("autopilot.service", None))
+    assert argv == [
+        UNITS["autopilot.service"],
+        "--config",
+        "/etc/delphin-autopilot/delphin2.yaml",
+        "--state-dir",
+        "/var/lib/delphin-autopilot",
+        "--log-dir",
+        "/var/log/delphin-autopilot",
+    ], "without the file: the shipped config and its links, as before"
+
+
+def test_the_environment_file_deploy_md_shows_gives_the_daemon_arguments_it_accepts() -> None:
+    found = DOCS_ENV_FILE.search((ROOT / "docs" / "deploy.md").read_text())
+    assert found is not None, f"docs/deploy.md shows no {ENV_FILE}"
+    example = found.group(1)
+    assert "ExecStart" not in example
+    (exec_start,) = _directives("autopilot.service")[("Service", "ExecStart")]
+    argv = _expand(exec_start, _unit_environment("autopilot.service", example))
+    assert argv[0] == UNITS["autopilot.service"]
+    args = build_parser().parse_args(argv[1:])
+    assert args.vehicle.startswith("serial:") and args.gcs, args
+    for url in [args.vehicle, *args.gcs]:
+        parse_url(url)
+    assert args.state_dir == SYSTEMD_DIRECTORIES["STATE_DIRECTORY"]
+    assert args.log_dir == SYSTEMD_DIRECTORIES["LOGS_DIRECTORY"]
+
+
+def test_the_expansion_these_tests_use_is_systemds() -> None:
+    # The oracle for the two tests above, from systemd.service(5)'s own example: "$ONE" is one
+    # word here, "${TWO}" keeps its spaces, "$TWO" alone splits.
+    env = {"ONE": "one", "TWO": "two two", "NONE": ""}
+    assert _expand("/bin/echo $ONE $TWO ${TWO} x${ONE}y $NONE", env) == [
+        "/bin/echo", "one", "two", "two", "two two", "xoney",
+    ]  # fmt: skip
