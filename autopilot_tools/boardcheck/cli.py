@@ -48,9 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=str(DEFAULT_CONFIG),
         help="vehicle config (YAML)",
     )
-    parser.add_argument(
-        "--rpm", type=float, default=800.0, help="test speed, both ways (0: none)"
-    )
+    parser.add_argument("--rpm", type=float, default=800.0, help="test speed, both ways (0: none)")
     parser.add_argument(
         "--idle-s", type=_seconds, default=1.0, help="seconds answering every sample with 0 rpm"
     )

@@ -41,8 +41,7 @@ from autopilot.mavlink.udp import MAX_DATAGRAM_BYTES
 from autopilot_tools.ground.gcs import GroundStation
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.processes import Process, running_daemon, running_sitl
-from tests import mavfuzz
-from tests.support import ROOT
+from tests.support import ROOT, mavfuzz
 from tests.support.flight import READY_TIMEOUT_S, Flight
 
 SCALE = float(os.environ.get("FUZZ_SCALE", "1"))

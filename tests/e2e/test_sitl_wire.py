@@ -20,8 +20,8 @@ from autopilot.core.vehicle.sensing import depth_from_pressure
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot_tools.processes import running_sitl, stop_cleanly
 from sitl.power import KELVIN_OFFSET
-from tests.support.flight import flight
 from tests.support.board import Client, samples
+from tests.support.flight import flight
 
 FAULT_AT_S = 2.0
 DRIVE_RPM = (1500.0, 900.0)

@@ -7,9 +7,9 @@ from typing import Any
 
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.signing import clock_timestamp
-from tests.support.signing import GCS_LINK_ID
 
 KEY = bytes(range(32))
+GCS_LINK_ID = 7
 
 
 GCS_ID = (255, mavlink2.MAV_COMP_ID_MISSIONPLANNER)
