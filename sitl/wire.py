@@ -154,11 +154,29 @@ def messages(s: Sample, truth: VehicleState) -> tuple[Message, ...]:
     body = truth.body
     out.append(
         mavlink2.MAVLink_sim_state_message(
-            1.0, 0.0, 0.0, 0.0, 0.0, body.pitch_rad, 0.0,
-            0.0, 0.0, 0.0, 0.0, body.pitch_rate_rad_s, 0.0,
-            0.0, 0.0, -body.depth_m, 0.0, 0.0, 0.0, 0.0, body.heave_m_s,
+            1.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            body.pitch_rad,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            body.pitch_rate_rad_s,
+            0.0,
+            0.0,
+            0.0,
+            -body.depth_m,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            body.heave_m_s,
         )
-    )  # fmt: skip
+    )
     if s.pressure:
         out.append(
             mavlink2.MAVLink_scaled_pressure2_message(

@@ -117,9 +117,15 @@ class Link:
             log.info(
                 "%s link closed: in %d messages (%d bytes), %d dropped, %d bad, %d refused, "
                 "%d own echoes; out %d messages",
-                self.name, st.rx_messages, st.rx_bytes, st.rx_dropped, st.rx_errors,
-                st.rx_rejected, st.rx_echoes, st.tx_messages,
-            )  # fmt: skip
+                self.name,
+                st.rx_messages,
+                st.rx_bytes,
+                st.rx_dropped,
+                st.rx_errors,
+                st.rx_rejected,
+                st.rx_echoes,
+                st.tx_messages,
+            )
         self._endpoint.close()
         for peer in self.peers.values():
             if peer.stream is not None:
@@ -319,8 +325,13 @@ class Link:
             self._rejections_noted.add((peer.address, verdict))
         log.warning(
             "%s link: refusing %s frames from %s (first: %s from %d/%d); counting the rest",
-            self.name, verdict.value, peer.address, kind, system_id, component_id,
-        )  # fmt: skip
+            self.name,
+            verdict.value,
+            peer.address,
+            kind,
+            system_id,
+            component_id,
+        )
 
     # ---- send ---------------------------------------------------------------------------
     def encode(self, msg: Message) -> bytes:

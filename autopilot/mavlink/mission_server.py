@@ -386,9 +386,11 @@ class MissionServer:
         if upload.retries >= MAX_RETRIES or now_s - upload.progress_s >= DEFAULT_TIMEOUT_S:
             self._upload = None
             log.warning(
-                "upload by %s cancelled: no item %d for %.2f s", upload.key, seq,
+                "upload by %s cancelled: no item %d for %.2f s",
+                upload.key,
+                seq,
                 now_s - upload.progress_s,
-            )  # fmt: skip
+            )
             return [
                 ack_to(upload.key, MAV_MISSION_OPERATION_CANCELLED, MAV_MISSION_TYPE_MISSION),
                 *self._say.tell(f"Mission upload timed out at item {seq}", upload.key[0]),
@@ -467,8 +469,12 @@ class MissionServer:
         upload = self._upload
         if upload is None or upload.key == key:
             return []
-        log.warning("upload by %s stalled for %.2f s: cancelled for %s", upload.key,
-                    now_s - upload.progress_s, key)  # fmt: skip
+        log.warning(
+            "upload by %s stalled for %.2f s: cancelled for %s",
+            upload.key,
+            now_s - upload.progress_s,
+            key,
+        )
         self._upload = None
         return [
             ack_to(upload.key, MAV_MISSION_OPERATION_CANCELLED, MAV_MISSION_TYPE_MISSION),

@@ -183,11 +183,25 @@ def under_load(seconds: float = 300.0, rate: float = 10_000.0) -> dict[str, obje
             gcs.command(mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE, -1.0)
             address = next(iter(gcs.conn.clients))  # the daemon's ground-station socket
             flooder = subprocess.Popen(
-                [sys.executable, "-m", "autopilot_tools.bench.flood", "flood", "--target",
-                 f"{address[0]}:{address[1]}", "--rate", str(rate), "--seconds", str(seconds),
-                 "--sources", "64", "--kind", "param-list"],
-                stdout=subprocess.PIPE, text=True,
-            )  # fmt: skip
+                [
+                    sys.executable,
+                    "-m",
+                    "autopilot_tools.bench.flood",
+                    "flood",
+                    "--target",
+                    f"{address[0]}:{address[1]}",
+                    "--rate",
+                    str(rate),
+                    "--seconds",
+                    str(seconds),
+                    "--sources",
+                    "64",
+                    "--kind",
+                    "param-list",
+                ],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
             pinned = _pin(flooder.pid, 1) and pinned
             report = flooder.communicate()[0].strip()
             kernel = bench_flood._kernel_drops(int(address[1]))

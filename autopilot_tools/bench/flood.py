@@ -168,11 +168,26 @@ def run_scenario(name: str, rate: float, seconds: float, workdir: Path) -> Figur
         report = "no flood"
         if share > 0:
             flooder = subprocess.run(
-                [python, "-m", "autopilot_tools.bench.flood", "flood", "--target",
-                 f"{target[0]}:{target[1]}", "--rate", str(rate * share),
-                 "--seconds", str(seconds), "--sources", str(sources), "--kind", kind],
-                capture_output=True, text=True, check=True,
-            )  # fmt: skip
+                [
+                    python,
+                    "-m",
+                    "autopilot_tools.bench.flood",
+                    "flood",
+                    "--target",
+                    f"{target[0]}:{target[1]}",
+                    "--rate",
+                    str(rate * share),
+                    "--seconds",
+                    str(seconds),
+                    "--sources",
+                    str(sources),
+                    "--kind",
+                    kind,
+                ],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             report = flooder.stdout.strip()
         else:
             time.sleep(seconds)  # the baseline: fly undisturbed for as long
@@ -243,11 +258,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         host, _, port = flood_args.target.rpartition(":")
         print(
             flood(
-                (host, int(port)), flood_args.rate, flood_args.seconds, flood_args.sources,
-                flood_args.kind, flood_args.per_datagram,
+                (host, int(port)),
+                flood_args.rate,
+                flood_args.seconds,
+                flood_args.sources,
+                flood_args.kind,
+                flood_args.per_datagram,
             ),
             flush=True,
-        )  # fmt: skip
+        )
         return 0
     parser = argparse.ArgumentParser(prog="bench_flood", description=__doc__.split("\n")[0])
     parser.add_argument("--seconds", type=float, default=10.0)

@@ -65,9 +65,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds sending no command, to watch the ESC timeout stop the thrusters",
     )
     parser.add_argument(
-        "--esc-timeout-s", type=_seconds,
+        "--esc-timeout-s",
+        type=_seconds,
         help="the board's ESC timeout (default: the config's simulator.thruster.command_timeout_s)",
-    )  # fmt: skip
+    )
     parser.add_argument("--json", action="store_true", help="the verdicts as JSON lines")
     return parser
 
@@ -105,9 +106,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     svc = config.service
     plan = Plan(
-        args.idle_s, args.commanded_s, args.reverse_s, args.silent_s, args.rpm, max_rpm,
-        svc.system_id, svc.component_id,
-    )  # fmt: skip
+        args.idle_s,
+        args.commanded_s,
+        args.reverse_s,
+        args.silent_s,
+        args.rpm,
+        max_rpm,
+        svc.system_id,
+        svc.component_id,
+    )
     expectations = Expectations(
         sample_period_s=config.controller.sample_time_s,
         command_timeout_s=args.esc_timeout_s or config.simulator.thruster.command_timeout_s,

@@ -158,10 +158,12 @@ def check(rec: Recording, exp: Expectations) -> list[Verdict]:
         ]
     out.append(
         Verdict(
-            "drop-weight", SKIP, "never commanded: its release is one-way",
+            "drop-weight",
+            SKIP,
+            "never commanded: its release is one-way",
             f"controls[{DROP_WEIGHT_CONTROL}] above 0.5 releases it: check it by hand at the bench",
         )
-    )  # fmt: skip
+    )
     return out
 
 
@@ -170,10 +172,11 @@ def _heartbeat(rec: Recording) -> Verdict:
     gap = max(b - a for a, b in itertools.pairwise(times))
     ok = bool(rec.heartbeats) and gap <= HEARTBEAT_PERIOD_S + 0.5
     return Verdict(
-        "heartbeat", PASS if ok else FAIL,
+        "heartbeat",
+        PASS if ok else FAIL,
         f"{len(rec.heartbeats)} heartbeats, longest gap {gap:.2f} s",
         f"HEARTBEAT at least every {HEARTBEAT_PERIOD_S:g} s",
-    )  # fmt: skip
+    )
 
 
 def _rate(rec: Recording, h: float) -> Verdict:
@@ -194,10 +197,12 @@ def _rate(rec: Recording, h: float) -> Verdict:
     if fastest > MAX_RATE_FRACTION:
         text.append("faster than 1/h: the autopilot decimates it")
     return Verdict(
-        "sample-rate", PASS if ok else FAIL, ", ".join(text),
+        "sample-rate",
+        PASS if ok else FAIL,
+        ", ".join(text),
         f"SCALED_PRESSURE2, ATTITUDE, ESC_STATUS each at 1/h = {1 / h:g} Hz "
         f"({MIN_RATE_FRACTION / h:.2f}–{MAX_RATE_FRACTION / h:.2f} Hz)",
-    )  # fmt: skip
+    )
 
 
 def _jitter(rec: Recording, h: float) -> Verdict:
@@ -207,11 +212,12 @@ def _jitter(rec: Recording, h: float) -> Verdict:
     gap = float(intervals.max())
     ok = p99 <= JITTER_FRACTION * h and gap <= MAX_GAP_SAMPLES * h
     return Verdict(
-        "jitter", PASS if ok else FAIL,
+        "jitter",
+        PASS if ok else FAIL,
         f"arrival interval p99 deviation {1000 * p99:.1f} ms, longest {1000 * gap:.0f} ms",
         f"p99 deviation ≤ {1000 * JITTER_FRACTION * h:.0f} ms, "
         f"no gap over {1000 * MAX_GAP_SAMPLES * h:.0f} ms",
-    )  # fmt: skip
+    )
 
 
 def _monotonic(rec: Recording) -> Verdict:
@@ -225,9 +231,11 @@ def _monotonic(rec: Recording) -> Verdict:
         if np.any(steps <= 0):
             bad.append(f"{name} repeats or goes back {int(np.sum(steps <= 0))} times")
     return Verdict(
-        "timestamps", FAIL if bad else PASS, "; ".join(bad) or "every stamp advances",
+        "timestamps",
+        FAIL if bad else PASS,
+        "; ".join(bad) or "every stamp advances",
         "each stream's stamp strictly increasing",
-    )  # fmt: skip
+    )
 
 
 def _clock(rec: Recording) -> Verdict:
@@ -237,10 +245,11 @@ def _clock(rec: Recording) -> Verdict:
     ratio = board / wall if wall > 0 else math.nan
     ok = abs(ratio - 1.0) <= CLOCK_TOLERANCE
     return Verdict(
-        "board-clock", PASS if ok else FAIL,
+        "board-clock",
+        PASS if ok else FAIL,
         f"{board:.3f} s of time_boot_ms in {wall:.3f} s (×{ratio:.3f})",
         f"time_boot_ms runs at wall-clock rate ±{100 * CLOCK_TOLERANCE:g} %",
-    )  # fmt: skip
+    )
 
 
 def _same_instant(rec: Recording) -> Verdict:
@@ -253,10 +262,11 @@ def _same_instant(rec: Recording) -> Verdict:
     )
     fraction = matched / len(rec.pressure)
     return Verdict(
-        "same-instant", PASS if fraction >= SAME_INSTANT_FRACTION else FAIL,
+        "same-instant",
+        PASS if fraction >= SAME_INSTANT_FRACTION else FAIL,
         f"{100 * fraction:.1f} % of pressure samples",
         "ATTITUDE (before it) and ESC_STATUS stamped with each pressure sample's instant",
-    )  # fmt: skip
+    )
 
 
 def _units(rec: Recording, exp: Expectations) -> Verdict:
@@ -286,11 +296,13 @@ def _units(rec: Recording, exp: Expectations) -> Verdict:
         f"pitch {np.degrees(pitch.min()):.2f}..{np.degrees(pitch.max()):.2f}°"
     )
     return Verdict(
-        "units", FAIL if problems else PASS, "; ".join(problems) or measured,
+        "units",
+        FAIL if problems else PASS,
+        "; ".join(problems) or measured,
         f"press_abs hPa in [{lo:g}, {hi:g}], pitch rad |θ| ≤ {PITCH_LIMIT_RAD}, "
         f"pitch rate rad/s ≤ {PITCH_RATE_LIMIT_RAD_S:g}, temperature cdegC, "
         f"|rpm| ≤ {RPM_LIMIT_FRACTION * exp.max_rpm:g}",
-    )  # fmt: skip
+    )
 
 
 def _longest_constant(times: Sequence[float], values: Sequence[float]) -> float:
@@ -307,10 +319,11 @@ def _alive(rec: Recording) -> Verdict:
     pitch = _longest_constant([a[0] for a in rec.attitude], [a[2] for a in rec.attitude])
     ok = pressure < ALIVE_S and pitch < ALIVE_S
     return Verdict(
-        "alive", PASS if ok else FAIL,
+        "alive",
+        PASS if ok else FAIL,
         f"press_abs unchanged for up to {pressure:.1f} s, pitch for {pitch:.1f} s",
         f"no value frozen for {ALIVE_S:g} s while its stamps advance (a stuck sensor)",
-    )  # fmt: skip
+    )
 
 
 def _keeps_sending(rec: Recording, h: float) -> Verdict:
@@ -319,10 +332,11 @@ def _keeps_sending(rec: Recording, h: float) -> Verdict:
     after = [p[0] for p in rec.pressure if p[0] > rec.stopped_commanding_s]
     rate = (len(after) - 1) / (after[-1] - after[0]) if len(after) > 2 else 0.0
     return Verdict(
-        "keeps-sending", PASS if rate * h >= MIN_RATE_FRACTION else FAIL,
+        "keeps-sending",
+        PASS if rate * h >= MIN_RATE_FRACTION else FAIL,
         f"{rate:.2f} Hz of pressure samples with no commands",
         "the board keeps sampling when the autopilot falls silent",
-    )  # fmt: skip
+    )
 
 
 def _command_window(rec: Recording, reverse: bool) -> list[tuple[float, int, float, float]]:
@@ -347,10 +361,11 @@ def _followed(rec: Recording, reverse: bool) -> Verdict:
     mean = rpm.mean(axis=0)
     error = np.abs(mean - commanded) / abs(commanded)
     return Verdict(
-        rule, PASS if np.all(error <= FOLLOW_TOLERANCE) else FAIL,
+        rule,
+        PASS if np.all(error <= FOLLOW_TOLERANCE) else FAIL,
         f"front {mean[0]:.0f}, rear {mean[1]:.0f} rpm for {commanded:.0f} commanded",
         f"ESC_STATUS rpm within {100 * FOLLOW_TOLERANCE:g} % of the command, same sign",
-    )  # fmt: skip
+    )
 
 
 def _latency(rec: Recording, h: float) -> Verdict:
@@ -365,11 +380,12 @@ def _latency(rec: Recording, h: float) -> Verdict:
         if np.all(moved >= MOVED_FRACTION):
             delay = arrival - rec.step_s
             return Verdict(
-                "answer-latency", PASS if delay <= limit else FAIL,
+                "answer-latency",
+                PASS if delay <= limit else FAIL,
                 f"rpm moved {100 * MOVED_FRACTION:g} % toward a step {1000 * delay:.0f} ms "
                 "after the command",
                 f"≤ {1000 * limit:.0f} ms (the next sample or the one after)",
-            )  # fmt: skip
+            )
     return Verdict("answer-latency", FAIL, "the rpm never moved toward the command", "")
 
 
@@ -392,9 +408,11 @@ def _esc_timeout(rec: Recording, exp: Expectations) -> Verdict:
         )
     ok = early <= stopped_at <= late
     return Verdict(
-        "esc-timeout", PASS if ok else FAIL,
-        f"stopped {1000 * stopped_at:.0f} ms after the last command", requirement,
-    )  # fmt: skip
+        "esc-timeout",
+        PASS if ok else FAIL,
+        f"stopped {1000 * stopped_at:.0f} ms after the last command",
+        requirement,
+    )
 
 
 def _longest_gap(times: Sequence[float], rec: Recording) -> float:

@@ -20,8 +20,13 @@ from autopilot.mavlink.peers import Message, Peer
 from autopilot_tools.boardcheck.rules import Recording
 
 BOARD_DATA = (
-    "SCALED_PRESSURE2", "ATTITUDE", "ESC_STATUS", "SCALED_PRESSURE", "BATTERY_STATUS", "SYS_STATUS"
-)  # fmt: skip
+    "SCALED_PRESSURE2",
+    "ATTITUDE",
+    "ESC_STATUS",
+    "SCALED_PRESSURE",
+    "BATTERY_STATUS",
+    "SYS_STATUS",
+)
 UINT16_MAX = 65535
 """BATTERY_STATUS.voltages: a cell not measured."""
 FIRST_SAMPLE_TIMEOUT_S = 5.0
@@ -115,11 +120,15 @@ class Session:
         while True:
             self.link.send(
                 mavlink2.MAVLink_heartbeat_message(
-                    mavlink2.MAV_TYPE_SUBMARINE, mavlink2.MAV_AUTOPILOT_GENERIC, 0, 0,
-                    mavlink2.MAV_STATE_STANDBY, 3,
+                    mavlink2.MAV_TYPE_SUBMARINE,
+                    mavlink2.MAV_AUTOPILOT_GENERIC,
+                    0,
+                    0,
+                    mavlink2.MAV_STATE_STANDBY,
+                    3,
                 ),
                 self.board_peer,
-            )  # fmt: skip
+            )
             await asyncio.sleep(HEARTBEAT_S)
 
     async def _phases(self, done: asyncio.Event) -> None:

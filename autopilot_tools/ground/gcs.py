@@ -352,9 +352,12 @@ class GroundStation:
         """PARAM_SET; returns the value the vehicle reports back (the old one if it refused)."""
         for _ in range(RETRIES):
             self.mav.param_set_send(
-                self.target_system, self.target_component, name.encode("ascii"), value,
+                self.target_system,
+                self.target_component,
+                name.encode("ascii"),
+                value,
                 mavlink2.MAV_PARAM_TYPE_REAL32,
-            )  # fmt: skip
+            )
             reply = self.wait("PARAM_VALUE", timeout_s / RETRIES * 2, lambda m: m.param_id == name)
             if reply is not None:
                 return float(reply.param_value)
@@ -424,9 +427,11 @@ class GroundStation:
             else:
                 raise GcsError(f"no MISSION_ITEM_INT for item {seq}")
         self.mav.mission_ack_send(
-            self.target_system, self.target_component, mavlink2.MAV_MISSION_ACCEPTED,
+            self.target_system,
+            self.target_component,
+            mavlink2.MAV_MISSION_ACCEPTED,
             mavlink2.MAV_MISSION_TYPE_MISSION,
-        )  # fmt: skip
+        )
         return tuple(items)
 
     def clear(self, timeout_s: float = 5.0) -> int:

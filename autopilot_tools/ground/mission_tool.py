@@ -319,9 +319,10 @@ def param(gcs: GroundStation, args: argparse.Namespace, hb: Any) -> int:
     if now != float32(args.value):
         gcs.wait_text(len(gcs.statustexts))
         reasons = "; ".join(gcs.statustexts[mark:])
-        print(f"param set refused: {args.name} stays {float_text(now)}" + (
-            f": {reasons}" if reasons else ""
-        ))  # fmt: skip
+        print(
+            f"param set refused: {args.name} stays {float_text(now)}"
+            + (f": {reasons}" if reasons else "")
+        )
         return EXIT_REFUSED
     print(f"{args.name} = {float_text(now)} (was {float_text(before)})")
     return EXIT_DONE
@@ -364,9 +365,11 @@ def status(gcs: GroundStation, args: argparse.Namespace, hb: Any) -> int:
     if not checks.accepted:
         print(f"pre-arm checks: not run by the vehicle ({checks.result_name})")
     elif prearm == ["PreArm: checks passed"]:
-        print("arming: ready (PreArm: checks passed)" if armed == "disarmed" else (
-            "pre-arm checks: passed"
-        ))  # fmt: skip
+        print(
+            "arming: ready (PreArm: checks passed)"
+            if armed == "disarmed"
+            else ("pre-arm checks: passed")
+        )
     else:
         print("arming would be refused:" if armed == "disarmed" else "pre-arm checks:")
         latched = [t for t in prearm if t.startswith("PreArm: failsafe")]

@@ -69,13 +69,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     defaults = FitOptions()
     parser.add_argument(
-        "--segment-s", type=positive_float, default=defaults.segment_s,
+        "--segment-s",
+        type=positive_float,
+        default=defaults.segment_s,
         help=f"longest stretch simulated from one initial state (default {defaults.segment_s:g})",
-    )  # fmt: skip
+    )
     parser.add_argument(
-        "--surface-margin-m", type=positive_float, default=defaults.surface_margin_m,
+        "--surface-margin-m",
+        type=positive_float,
+        default=defaults.surface_margin_m,
         help=f"leave out samples shallower (default {defaults.surface_margin_m:g} m)",
-    )  # fmt: skip
+    )
     parser.add_argument(
         "--no-pitch-offset", action="store_true", help="hold the pitch sensor's offset at 0"
     )

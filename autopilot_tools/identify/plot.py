@@ -58,13 +58,20 @@ def figure(result: FitResult, title: str | None = None) -> Figure:
                 t[:-1], thrust[:, 0], color=FRONT, lw=0.8, label="front" if first else None
             )
             residual_ax.plot(
-                t, 100.0 * (s.measured[k, :n, 0] - z), color=MEASURED, lw=0.5,
+                t,
+                100.0 * (s.measured[k, :n, 0] - z),
+                color=MEASURED,
+                lw=0.5,
                 label="depth (cm)" if first else None,
-            )  # fmt: skip
+            )
             pitch_residual_ax.plot(
-                t, np.degrees(s.measured[k, :n, 1] - theta), color=MODEL, lw=0.5, alpha=0.7,
+                t,
+                np.degrees(s.measured[k, :n, 1] - theta),
+                color=MODEL,
+                lw=0.5,
+                alpha=0.7,
                 label="pitch (°)" if first else None,
-            )  # fmt: skip
+            )
             first = False
         depth_ax.invert_yaxis()
         depth_ax.set_title(Path(run.name).name, fontsize="medium")

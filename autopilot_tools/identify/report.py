@@ -89,16 +89,24 @@ def config_values(
     put("vehicle.buoyancy_surplus_n", "N", "buoyancy_surplus_n", 1.0, v.buoyancy_surplus_n)
     put("vehicle.c_dw", "", "heave_drag_n_s2_m2", 1.0 / area, v.c_dw)
     put(
-        "vehicle.k_z", "", "heave_drag_n_s2_m2", heave_ratio / area, v.k_z,
+        "vehicle.k_z",
+        "",
+        "heave_drag_n_s2_m2",
+        heave_ratio / area,
+        v.k_z,
         f"C_Dw x {heave_ratio:.3g} m/s, C_Dw|w|w linearised over the heave rates flown",
-    )  # fmt: skip
+    )
     put("vehicle.inertia_pitch_kg_m2", "kg m²", "inertia_pitch_kg_m2", 1.0, v.inertia_pitch_kg_m2)
     put("vehicle.z_g_m", "m", "restoring_n_m", 1.0 / v.weight_n, v.z_g_m, "z_g W / the config's W")
     put("vehicle.c_dq", "", "pitch_drag_n_m_s2", 1.0 / area, v.c_dq)
     put(
-        "vehicle.k_q", "", "pitch_drag_n_m_s2", pitch_ratio / area, v.k_q,
+        "vehicle.k_q",
+        "",
+        "pitch_drag_n_m_s2",
+        pitch_ratio / area,
+        v.k_q,
         f"C_Dq x {pitch_ratio:.3g} rad/s, C_Dq|q|q linearised over the pitch rates flown",
-    )  # fmt: skip
+    )
     if keep_design_damping:
         for key, was in (("vehicle.k_z", v.k_z), ("vehicle.k_q", v.k_q)):
             fitted = out[key]
@@ -108,9 +116,14 @@ def config_values(
         put("thrusters.k_t", "", "thrust_factor", base.thrusters.k_t, base.thrusters.k_t)
     else:
         out["thrusters.k_t"] = Derived(
-            "thrusters.k_t", "", base.thrusters.k_t, math.nan, False, base.thrusters.k_t,
+            "thrusters.k_t",
+            "",
+            base.thrusters.k_t,
+            math.nan,
+            False,
+            base.thrusters.k_t,
             "not fitted: the logs hold no known force (docs/identification.md)",
-        )  # fmt: skip
+        )
     vehicle = replace(vehicle, k_z=out["vehicle.k_z"].value, k_q=out["vehicle.k_q"].value)
     thrusters = replace(base.thrusters, k_t=out["thrusters.k_t"].value)
     return vehicle, thrusters, out

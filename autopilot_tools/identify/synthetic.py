@@ -243,21 +243,39 @@ def tank_metrics(true: VehicleConfig, design: VehicleConfig, seed: int) -> dict[
 VEHICLES = {
     # name: (factors on the shipped config, noise seed)
     "heavier-stiffer-less-drag": (
-        {"mass_heave_kg": 1.3, "inertia_pitch_kg_m2": 0.7, "buoyancy_surplus_n": 1.3,
-         "c_dw": 0.7, "z_g_m": 1.35, "c_dq": 1.4},
+        {
+            "mass_heave_kg": 1.3,
+            "inertia_pitch_kg_m2": 0.7,
+            "buoyancy_surplus_n": 1.3,
+            "c_dw": 0.7,
+            "z_g_m": 1.35,
+            "c_dq": 1.4,
+        },
         3,
     ),
     "lighter-softer-more-drag": (
-        {"mass_heave_kg": 0.7, "inertia_pitch_kg_m2": 1.35, "buoyancy_surplus_n": 0.7,
-         "c_dw": 1.4, "z_g_m": 0.7, "c_dq": 0.6},
+        {
+            "mass_heave_kg": 0.7,
+            "inertia_pitch_kg_m2": 1.35,
+            "buoyancy_surplus_n": 0.7,
+            "c_dw": 1.4,
+            "z_g_m": 0.7,
+            "c_dq": 0.6,
+        },
         7,
     ),
     "heavier-inertia-lower-cg": (
-        {"mass_heave_kg": 1.2, "inertia_pitch_kg_m2": 1.25, "buoyancy_surplus_n": 0.75,
-         "c_dw": 1.25, "z_g_m": 0.8, "c_dq": 0.75},
+        {
+            "mass_heave_kg": 1.2,
+            "inertia_pitch_kg_m2": 1.25,
+            "buoyancy_surplus_n": 0.75,
+            "c_dw": 1.25,
+            "z_g_m": 0.8,
+            "c_dq": 0.75,
+        },
         5,
     ),
-}  # fmt: skip
+}
 
 
 def truth(true: VehicleConfig) -> dict[str, float]:

@@ -45,8 +45,12 @@ LEAK_PRESENT = 0x80000000
 def run_check(url: str, *extra: str) -> tuple[int, dict[str, dict[str, str]], str]:
     proc = subprocess.run(
         [sys.executable, "-m", "autopilot_tools.boardcheck", url, *PHASES, "--json", *extra],
-        capture_output=True, text=True, timeout=CHECK_TIMEOUT_S, cwd=ROOT, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=CHECK_TIMEOUT_S,
+        cwd=ROOT,
+        check=False,
+    )
     verdicts = {}
     for line in proc.stdout.splitlines():
         v = json.loads(line)
@@ -97,8 +101,12 @@ def test_without_spinning_the_command_rules_are_skipped(tmp_path: Path) -> None:
     assert not failed, (failed, stderr)
     skipped = {k for k, v in verdicts.items() if v["status"] == SKIP}
     assert skipped == {
-        "command-followed", "reverse-followed", "answer-latency", "esc-timeout", "drop-weight"
-    }  # fmt: skip
+        "command-followed",
+        "reverse-followed",
+        "answer-latency",
+        "esc-timeout",
+        "drop-weight",
+    }
     assert verdicts["sample-rate"]["status"] == PASS
 
 
@@ -128,8 +136,12 @@ def test_silence_and_bad_input() -> None:
     assert code == 1 and verdicts["sample-rate"]["status"] == FAIL
     bad = subprocess.run(
         [sys.executable, "-m", "autopilot_tools.boardcheck", "udp:nowhere"],
-        capture_output=True, text=True, timeout=CHECK_TIMEOUT_S, cwd=ROOT, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=CHECK_TIMEOUT_S,
+        cwd=ROOT,
+        check=False,
+    )
     assert bad.returncode == 2 and "bad link URL" in bad.stderr
 
 

@@ -38,8 +38,13 @@ def run(
 ) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-S", "-m", module, *args],
-        env=env, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT_S, check=False,
-    )  # fmt: skip
+        env=env,
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        check=False,
+    )
 
 
 def test_the_environment_really_lacks_the_package(tmp_path: Path) -> None:
@@ -48,8 +53,12 @@ def test_the_environment_really_lacks_the_package(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     probe = subprocess.run(
         [sys.executable, "-S", "-c", "import matplotlib"],
-        env=env, capture_output=True, text=True, timeout=TIMEOUT_S, check=False,
-    )  # fmt: skip
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=TIMEOUT_S,
+        check=False,
+    )
     assert "ModuleNotFoundError" in probe.stderr
 
 

@@ -42,11 +42,28 @@ def test_a_many_source_flood_misses_no_sample(tmp_path: Path, kind: str) -> None
     with flight(tmp_path) as f:
         (address,) = f.gcs.conn.clients
         flooder = subprocess.run(
-            [sys.executable, "-m", "autopilot_tools.bench.flood", "flood", "--target",
-             f"{address[0]}:{address[1]}", "--rate", str(FLOOD_RATE), "--seconds", str(FLOOD_S),
-             "--sources", "64", "--kind", kind],
-            capture_output=True, text=True, timeout=60, cwd=ROOT, check=True,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "autopilot_tools.bench.flood",
+                "flood",
+                "--target",
+                f"{address[0]}:{address[1]}",
+                "--rate",
+                str(FLOOD_RATE),
+                "--seconds",
+                str(FLOOD_S),
+                "--sources",
+                "64",
+                "--kind",
+                kind,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            cwd=ROOT,
+            check=True,
+        )
         print(flooder.stdout.strip())
         assert f.daemon.proc.poll() is None, f.daemon.log()
         assert f.gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED, f"served after: {f.gcs.statustexts}"
@@ -92,11 +109,28 @@ def test_the_operators_heartbeats_are_not_lost_to_a_flood(tmp_path: Path) -> Non
         assert gcs.set_mode(2) == mavlink2.MAV_RESULT_ACCEPTED
         (address,) = gcs.conn.clients
         flooder = subprocess.Popen(
-            [sys.executable, "-m", "autopilot_tools.bench.flood", "flood", "--target",
-             f"{address[0]}:{address[1]}", "--rate", str(FLOOD_RATE), "--seconds",
-             str(OPERATOR_FLOOD_S), "--sources", "64", "--kind", "packed", "--per-datagram", "20"],
-            stdout=subprocess.PIPE, text=True, cwd=ROOT,
-        )  # fmt: skip
+            [
+                sys.executable,
+                "-m",
+                "autopilot_tools.bench.flood",
+                "flood",
+                "--target",
+                f"{address[0]}:{address[1]}",
+                "--rate",
+                str(FLOOD_RATE),
+                "--seconds",
+                str(OPERATOR_FLOOD_S),
+                "--sources",
+                "64",
+                "--kind",
+                "packed",
+                "--per-datagram",
+                "20",
+            ],
+            stdout=subprocess.PIPE,
+            text=True,
+            cwd=ROOT,
+        )
         sent = 0
         try:
             due = time.monotonic()

@@ -249,12 +249,21 @@ def test_fuzz_both_links_while_flying(tmp_path: Path) -> None:
             fuzz(
                 "board structured",
                 mavfuzz.frames(mavfuzz.BOARD_TYPES, header=not_the_board),
-                250, to_board_link, board_data, alive,
+                250,
+                to_board_link,
+                board_data,
+                alive,
             ),
-            fuzz("board mutated", mavfuzz.mutated(board_frames), 250, to_board_link, board_data,
-                 alive),
+            fuzz(
+                "board mutated",
+                mavfuzz.mutated(board_frames),
+                250,
+                to_board_link,
+                board_data,
+                alive,
+            ),
             fuzz("board noise", mavfuzz.noise(), 120, to_board_link, board_data, alive),
-        ]  # fmt: skip
+        ]
         stranger.close()
         # The ground station did not read during the fuzz: its socket buffer is full of
         # telemetry and replies, and would drop the answers to the checks below.

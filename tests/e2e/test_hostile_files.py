@@ -73,8 +73,18 @@ def _hostile(tmp_path: Path, kind: str) -> Path:
 
 
 def autopilot(path: Path, tmp_path: Path) -> list[str]:
-    return ["-m", "autopilot", "--config", str(path), "--state-dir", str(tmp_path / "state"),
-            "--log-dir", str(tmp_path / "logs"), "--vehicle", "udpout:127.0.0.1:9"]  # fmt: skip
+    return [
+        "-m",
+        "autopilot",
+        "--config",
+        str(path),
+        "--state-dir",
+        str(tmp_path / "state"),
+        "--log-dir",
+        str(tmp_path / "logs"),
+        "--vehicle",
+        "udpout:127.0.0.1:9",
+    ]
 
 
 def sitl(path: Path, tmp_path: Path) -> list[str]:
@@ -82,18 +92,42 @@ def sitl(path: Path, tmp_path: Path) -> list[str]:
 
 
 def simulate_config(path: Path, tmp_path: Path) -> list[str]:
-    return ["-m", "autopilot_tools.sitl_cli", "simulate", "--config", str(path),
-            "--mission", str(TANK_TEST_YAML), "--out", str(tmp_path / "run.csv")]  # fmt: skip
+    return [
+        "-m",
+        "autopilot_tools.sitl_cli",
+        "simulate",
+        "--config",
+        str(path),
+        "--mission",
+        str(TANK_TEST_YAML),
+        "--out",
+        str(tmp_path / "run.csv"),
+    ]
 
 
 def simulate_mission(path: Path, tmp_path: Path) -> list[str]:
-    return ["-m", "autopilot_tools.sitl_cli", "simulate", "--mission", str(path),
-            "--out", str(tmp_path / "run.csv")]  # fmt: skip
+    return [
+        "-m",
+        "autopilot_tools.sitl_cli",
+        "simulate",
+        "--mission",
+        str(path),
+        "--out",
+        str(tmp_path / "run.csv"),
+    ]
 
 
 def mission_upload(path: Path, tmp_path: Path) -> list[str]:
-    return ["-m", "autopilot_tools.ground.mission_tool", "--link", "udpin:127.0.0.1:0",
-            "--timeout", "1", "upload", str(path)]  # fmt: skip
+    return [
+        "-m",
+        "autopilot_tools.ground.mission_tool",
+        "--link",
+        "udpin:127.0.0.1:0",
+        "--timeout",
+        "1",
+        "upload",
+        str(path),
+    ]
 
 
 def sweep(path: Path, tmp_path: Path) -> list[str]:
@@ -118,8 +152,14 @@ def plot_log(path: Path, tmp_path: Path) -> list[str]:
 
 
 def identify_log(path: Path, tmp_path: Path) -> list[str]:
-    return ["-m", "autopilot_tools.sitl_cli", "identify", str(path),
-            "--out", str(tmp_path / "fitted.yaml")]  # fmt: skip
+    return [
+        "-m",
+        "autopilot_tools.sitl_cli",
+        "identify",
+        str(path),
+        "--out",
+        str(tmp_path / "fitted.yaml"),
+    ]
 
 
 def _campaign(config: Path, mission: Path) -> str:
@@ -156,8 +196,18 @@ CASES: list[tuple[Command, str]] = [
 ]
 """Every command with the issue's two files; each loader with every kind is tested in-process
 below (the exit status is decided per command, the refusal per loader)."""
-EVERY_KIND = ("nested", "alias_bomb", "device", "fifo", "nul", "python_tag", "huge_int",
-              "unreadable", "symlink_loop", "binary")  # fmt: skip
+EVERY_KIND = (
+    "nested",
+    "alias_bomb",
+    "device",
+    "fifo",
+    "nul",
+    "python_tag",
+    "huge_int",
+    "unreadable",
+    "symlink_loop",
+    "binary",
+)
 
 
 @pytest.mark.parametrize(("command", "kind"), CASES, ids=[f"{c.__name__}-{k}" for c, k in CASES])

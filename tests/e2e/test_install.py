@@ -130,11 +130,21 @@ def test_a_wheel_built_without_a_compiler_installs_and_flies_the_same(tmp_path: 
     env = {**os.environ, "CC": "false", "LDSHARED": "false"}
     dist = tmp_path / "dist"
     built = _run(
-        [sys.executable, "-m", "pip", "wheel", "-v", "--no-deps", "--no-build-isolation",
-         "--wheel-dir", str(dist), str(ROOT)],
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-v",
+            "--no-deps",
+            "--no-build-isolation",
+            "--wheel-dir",
+            str(dist),
+            str(ROOT),
+        ],
         tmp_path,
         env,
-    )  # fmt: skip
+    )
     assert "compiled kernels not built" in built
     (wheel,) = dist.glob("*.whl")
     with zipfile.ZipFile(wheel) as archive:
@@ -148,15 +158,23 @@ def test_a_wheel_built_without_a_compiler_installs_and_flies_the_same(tmp_path: 
     _run([*pip, "--no-deps", str(wheel)], tmp_path)
     away = tmp_path / "elsewhere"
     away.mkdir()
-    which = _run([str(python), "-c", "from autopilot.core.control.drag_aware import kernels as k; "
-                  "print(k.IMPLEMENTATION)"], away)  # fmt: skip
+    which = _run(
+        [
+            str(python),
+            "-c",
+            "from autopilot.core.control.drag_aware import kernels as k; print(k.IMPLEMENTATION)",
+        ],
+        away,
+    )
     assert which.strip() == "Python"
     _run([str(venv / "bin" / "autopilot"), "--help"], away)
     here = Path(sys.executable).parent
     for tuning in ("aggressive", "drag_aware"):
         runs = {}
-        for name, sitl in (("python", venv / "bin" / "autopilot-sitl"),
-                           ("compiled", here / "autopilot-sitl")):  # fmt: skip
+        for name, sitl in (
+            ("python", venv / "bin" / "autopilot-sitl"),
+            ("compiled", here / "autopilot-sitl"),
+        ):
             out = away / f"{tuning}-{name}.csv"
             argv = [str(sitl), "simulate", "--mission", "tank_test", "--tuning", tuning]
             _run([*argv, "--out", str(out)], away)

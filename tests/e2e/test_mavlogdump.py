@@ -46,9 +46,13 @@ def demo_tlog(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("demo")
     proc = subprocess.run(
         [sys.executable, "-m", "autopilot_tools.demo", "--out-dir", str(out)],
-        capture_output=True, text=True, timeout=DEMO_TIMEOUT_S, cwd=ROOT, check=False,
+        capture_output=True,
+        text=True,
+        timeout=DEMO_TIMEOUT_S,
+        cwd=ROOT,
+        check=False,
         env=dict(os.environ, PYTHONPATH=str(ROOT)),
-    )  # fmt: skip
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     (tlog,) = sorted((out / "logs").glob("flight-*.tlog"))
     return tlog
@@ -70,8 +74,12 @@ def dump(tlog: Path, site: Path, *args: str) -> str:
     env = dict(os.environ, PYTHONPATH=str(site), MDEF=str(definitions_dir()))
     proc = subprocess.run(
         [sys.executable, str(mavlogdump()), *args, str(tlog)],
-        capture_output=True, text=True, timeout=DUMP_TIMEOUT_S, env=env, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=DUMP_TIMEOUT_S,
+        env=env,
+        check=False,
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     return proc.stdout
 

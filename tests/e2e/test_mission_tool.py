@@ -269,12 +269,15 @@ def test_commands_answer_with_the_vehicles_reasons(
         assert code == 0 and "vehicle 1: STANDBY (STABILIZE), disarmed" in out
         assert "arming would be refused:\n  PreArm: surface pressure not calibrated yet" in out
         assert run(capsys, port, "arm")[:2] == (
-            1, "arm refused: TEMPORARILY_REJECTED: arming refused: surface pressure not "
+            1,
+            "arm refused: TEMPORARILY_REJECTED: arming refused: surface pressure not "
             "calibrated yet\n",
-        )  # fmt: skip
+        )
         code, out, _ = run(capsys, port, "mode", "AUTO")
-        assert (code, out) == (1, "mode AUTO refused: TEMPORARILY_REJECTED: AUTO refused: no "
-                                  "mission stored\n")  # fmt: skip
+        assert (code, out) == (
+            1,
+            "mode AUTO refused: TEMPORARILY_REJECTED: AUTO refused: no mission stored\n",
+        )
         assert run(capsys, port, "mode", "alt_hold")[:2] == (0, "mode DEPTH_HOLD (ALT_HOLD)\n")
         assert run(capsys, port, "mode", "0")[:2] == (0, "mode STANDBY (STABILIZE)\n")
         code, _, err = run(capsys, port, "mode", "5")
@@ -282,14 +285,16 @@ def test_commands_answer_with_the_vehicles_reasons(
         assert run(capsys, port, "disarm", "--force")[:2] == (0, "disarmed\n")
         assert run(capsys, port, "param", "get", "MPC_RW")[:2] == (0, "MPC_RW = 0.5\n")
         assert run(capsys, port, "param", "set", "MPC_RW", "2")[:2] == (
-            0, "MPC_RW = 2.0 (was 0.5)\n"
-        )  # fmt: skip
+            0,
+            "MPC_RW = 2.0 (was 0.5)\n",
+        )
         code, out, _ = run(capsys, port, "param", "set", "MPC_NC", "500")
         assert code == 1
         assert out.startswith("param set refused: MPC_NC stays 8.0: refused MPC_NC: 500 outside")
         assert run(capsys, port, "param", "get", "NOPE")[:2] == (
-            1, "the vehicle has no parameter NOPE\n"
-        )  # fmt: skip
+            1,
+            "the vehicle has no parameter NOPE\n",
+        )
         assert run(capsys, port, "param", "set", "MPC_RW", "abc")[0] == 2
         code, out, _ = run(capsys, port, "param", "list")
         assert code == 0 and re.search(r"^MPC_RW\s+2\.0$", out, re.M) and "FS_GCS_TOUT" in out

@@ -26,9 +26,12 @@ WAIT_S = 10.0
 
 def _set(f: Flight, name: str, value: float) -> None:
     f.gcs.mav.param_set_send(
-        f.gcs.target_system, f.gcs.target_component, name.encode("ascii"), value,
+        f.gcs.target_system,
+        f.gcs.target_component,
+        name.encode("ascii"),
+        value,
         mavlink2.MAV_PARAM_TYPE_REAL32,
-    )  # fmt: skip
+    )
 
 
 def _request(f: Flight, seq: int) -> None:
@@ -54,9 +57,11 @@ def _restart(f: Flight, tmp_path: Path) -> tuple[tuple[MissionItem, ...], float]
 
 def _upload_all_but_the_last(f: Flight, items: tuple[MissionItem, ...]) -> None:
     f.gcs.mav.mission_count_send(
-        f.gcs.target_system, f.gcs.target_component, len(items),
+        f.gcs.target_system,
+        f.gcs.target_component,
+        len(items),
         mavlink2.MAV_MISSION_TYPE_MISSION,
-    )  # fmt: skip
+    )
     for item in items[:-1]:
         _request(f, item.seq)
         _send_item(f, item)

@@ -122,8 +122,12 @@ def test_bad_config_stops_before_any_link_opens(tmp_path: Path) -> None:
     )
     proc = subprocess.run(
         [sys.executable, "-m", "autopilot", "--config", str(bad)],
-        capture_output=True, text=True, timeout=60, cwd=ROOT, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+        check=False,
+    )
     assert proc.returncode == 2
     assert "service.vehicle_link" in proc.stderr and str(bad) in proc.stderr
     assert "Traceback" not in proc.stderr

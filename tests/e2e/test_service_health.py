@@ -37,9 +37,10 @@ def test_an_unwritable_log_directory_is_reported_and_control_goes_on(tmp_path: P
             daemon.drain_stdout()
             gcs.wait_heartbeat(30.0)
             status = gcs.wait(
-                "SYS_STATUS", 30.0,
+                "SYS_STATUS",
+                30.0,
                 lambda m: not m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_LOGGING,
-            )  # fmt: skip
+            )
             assert status is not None, "SYS_STATUS shows logging unhealthy"
             ready = gcs.wait(
                 "HEARTBEAT", 30.0, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY

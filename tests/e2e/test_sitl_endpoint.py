@@ -133,7 +133,11 @@ def test_bad_config_exits_2(tmp_path: Path) -> None:
     )
     proc = subprocess.run(
         [sys.executable, "-m", "sitl", "--config", str(bad), "--lockstep"],
-        capture_output=True, text=True, timeout=60, cwd=ROOT, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+        check=False,
+    )
     assert proc.returncode == 2
     assert "simulator.substeps" in proc.stderr and str(bad) in proc.stderr

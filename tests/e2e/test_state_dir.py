@@ -24,16 +24,31 @@ WARNING = "cannot be written"
 
 
 def _autopilot(state_dir: Path, tmp_path: Path) -> list[str]:
-    return [sys.executable, "-m", "autopilot", "--state-dir", str(state_dir),
-            "--log-dir", str(tmp_path / "logs"), "--vehicle", "udpout:127.0.0.1:9",
-            "--gcs", "udpout:127.0.0.1:9"]  # fmt: skip
+    return [
+        sys.executable,
+        "-m",
+        "autopilot",
+        "--state-dir",
+        str(state_dir),
+        "--log-dir",
+        str(tmp_path / "logs"),
+        "--vehicle",
+        "udpout:127.0.0.1:9",
+        "--gcs",
+        "udpout:127.0.0.1:9",
+    ]
 
 
 def _run(args: list[str]) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        args, capture_output=True, text=True, timeout=START_TIMEOUT_S, cwd=ROOT, env=child_env(),
+        args,
+        capture_output=True,
+        text=True,
+        timeout=START_TIMEOUT_S,
+        cwd=ROOT,
+        env=child_env(),
         check=False,
-    )  # fmt: skip
+    )
 
 
 def _can_mount_read_only(tmp_path: Path) -> bool:

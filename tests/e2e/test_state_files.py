@@ -197,9 +197,14 @@ def test_a_file_that_is_not_the_stores_is_refused_at_once_and_set_aside(
     make_hostile(path, kind)
     result, notes = within(LOAD_TIMEOUT_S, lambda: case.load(tmp_path, config), release_fifo(path))
     assert result == case.default(config)
-    words = {"fifo": "not a regular file", "directory": "not a regular file",
-             "dev_zero": "not a regular file", "huge": "larger than",
-             "unreadable": "Input/output error", "binary": "not UTF-8"}[kind]  # fmt: skip
+    words = {
+        "fifo": "not a regular file",
+        "directory": "not a regular file",
+        "dev_zero": "not a regular file",
+        "huge": "larger than",
+        "unreadable": "Input/output error",
+        "binary": "not UTF-8",
+    }[kind]
     assert_refused(tmp_path, case.file, notes, words)
     again, quiet = case.load(tmp_path, config)
     assert again == case.default(config) and quiet == [], "the next start finds nothing"
@@ -210,9 +215,21 @@ def test_the_bounds_hold_the_largest_files_the_service_writes(
 ) -> None:
     """Each bound is the store's own oracle: its largest legitimate file fits, with room."""
     wide = -1.2345678901234567e-300
-    widest = MissionItem(seq=65535, frame=255, command=65535, current=255, autocontinue=255,
-                         param1=wide, param2=wide, param3=wide, param4=wide,
-                         x=-(2**31), y=-(2**31), z=wide, mission_type=255)  # fmt: skip
+    widest = MissionItem(
+        seq=65535,
+        frame=255,
+        command=65535,
+        current=255,
+        autocontinue=255,
+        param1=wide,
+        param2=wide,
+        param3=wide,
+        param4=wide,
+        x=-(2**31),
+        y=-(2**31),
+        z=wide,
+        mission_type=255,
+    )
     items = (widest,) * MAX_ITEMS
     assert 2 * len(_encode(items, mission_id(items))) < MISSION_MAX_BYTES
     long = 1 / 3
@@ -436,13 +453,31 @@ def test_a_world_readable_huge_key_stops_the_service_with_exit_2_at_once(tmp_pat
     state.mkdir()
     make_hostile(state / KEY_FILE, "huge")
     (state / KEY_FILE).chmod(0o644)
-    args = [sys.executable, "-m", "autopilot", "--config", str(CONFIG_PATH),
-            "--state-dir", str(state), "--log-dir", str(tmp_path / "logs"),
-            "--vehicle", "udpout:127.0.0.1:9", "--gcs", "udpout:127.0.0.1:9", *SIGNED]  # fmt: skip
+    args = [
+        sys.executable,
+        "-m",
+        "autopilot",
+        "--config",
+        str(CONFIG_PATH),
+        "--state-dir",
+        str(state),
+        "--log-dir",
+        str(tmp_path / "logs"),
+        "--vehicle",
+        "udpout:127.0.0.1:9",
+        "--gcs",
+        "udpout:127.0.0.1:9",
+        *SIGNED,
+    ]
     done = subprocess.run(
-        capped(args), capture_output=True, text=True, timeout=COMMAND_TIMEOUT_S, cwd=ROOT,
-        env=child_env(), check=False,
-    )  # fmt: skip
+        capped(args),
+        capture_output=True,
+        text=True,
+        timeout=COMMAND_TIMEOUT_S,
+        cwd=ROOT,
+        env=child_env(),
+        check=False,
+    )
     assert done.returncode == 2, done.stderr[-2000:]
     assert f"{state / KEY_FILE}: accessible by group or others (mode 0644)" in done.stderr
     assert "Traceback" not in done.stderr

@@ -715,5 +715,10 @@ def test_the_expansion_these_tests_use_is_systemds() -> None:
     # word here, "${TWO}" keeps its spaces, "$TWO" alone splits.
     env = {"ONE": "one", "TWO": "two two", "NONE": ""}
     assert _expand("/bin/echo $ONE $TWO ${TWO} x${ONE}y $NONE", env) == [
-        "/bin/echo", "one", "two", "two", "two two", "xoney",
-    ]  # fmt: skip
+        "/bin/echo",
+        "one",
+        "two",
+        "two",
+        "two two",
+        "xoney",
+    ]

@@ -110,9 +110,14 @@ def run(
             harness.on_message(link, peer, msg)
 
         link = Link(
-            "gcs0", "udpin:127.0.0.1:0", *VEHICLE, on_message,
-            rate_limit=GCS_RATE, clock=clock, signing=signing,
-        )  # fmt: skip
+            "gcs0",
+            "udpin:127.0.0.1:0",
+            *VEHICLE,
+            on_message,
+            rate_limit=GCS_RATE,
+            clock=clock,
+            signing=signing,
+        )
         harness = Harness(link, handled, clock)
         await link.open()
         try:
@@ -253,9 +258,12 @@ def test_the_configured_ground_stations_datagrams_have_a_queue_of_their_own() ->
                 seen.set()
 
         link = Link(
-            "gcs0", f"udpout:127.0.0.1:{operator.getsockname()[1]}", *VEHICLE, on_message,
+            "gcs0",
+            f"udpout:127.0.0.1:{operator.getsockname()[1]}",
+            *VEHICLE,
+            on_message,
             rate_limit=GCS_RATE,
-        )  # fmt: skip
+        )
         await link.open()
         try:
             assert link.local_address is not None

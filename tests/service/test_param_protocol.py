@@ -34,12 +34,27 @@ from tests.support.flight import Flight, Station, flight
 from tests.support.tlogs import tlog_records
 
 BURST = {
-    "MPC_NP": 70.0, "MPC_NC": 10.0, "MPC_RW": 0.75, "MPC_RO": 40.0, "MPC_WDEPTH": 1.5,
-    "MPC_WPITCH": 0.5, "MPC_MAXITER": 3000.0, "LIM_UMIN_F": 0.5, "LIM_UMIN_R": 0.625,
-    "LIM_UMAX_F": 9.0, "LIM_UMAX_R": 9.5, "LIM_DUMIN_F": -1.5, "LIM_DUMIN_R": -1.75,
-    "LIM_DUMAX_F": 1.5, "LIM_DUMAX_R": 1.75, "FS_SENS_TOUT": 0.75, "FS_GCS_ACTION": 1.0,
-    "FS_GCS_TOUT": 7.0, "FS_SOLVER_MAX": 4.0, "FS_SAT_TOUT": 12.0,
-}  # fmt: skip
+    "MPC_NP": 70.0,
+    "MPC_NC": 10.0,
+    "MPC_RW": 0.75,
+    "MPC_RO": 40.0,
+    "MPC_WDEPTH": 1.5,
+    "MPC_WPITCH": 0.5,
+    "MPC_MAXITER": 3000.0,
+    "LIM_UMIN_F": 0.5,
+    "LIM_UMIN_R": 0.625,
+    "LIM_UMAX_F": 9.0,
+    "LIM_UMAX_R": 9.5,
+    "LIM_DUMIN_F": -1.5,
+    "LIM_DUMIN_R": -1.75,
+    "LIM_DUMAX_F": 1.5,
+    "LIM_DUMAX_R": 1.75,
+    "FS_SENS_TOUT": 0.75,
+    "FS_GCS_ACTION": 1.0,
+    "FS_GCS_TOUT": 7.0,
+    "FS_SOLVER_MAX": 4.0,
+    "FS_SAT_TOUT": 12.0,
+}
 """Twenty parameters, each off its default, valid together, exact in float32."""
 ECHO_TIMEOUT_S = 30.0
 PARAM_FILE = "params.json"
@@ -194,9 +209,12 @@ def collect_echoes(f: Flight, wanted: dict[str, float]) -> dict[str, float]:
 def send_sets(f: Flight, values: dict[str, float]) -> None:
     for name, value in values.items():  # back to back: 0 ms apart
         f.gcs.mav.param_set_send(
-            f.gcs.target_system, f.gcs.target_component, name.encode("ascii"), value,
+            f.gcs.target_system,
+            f.gcs.target_component,
+            name.encode("ascii"),
+            value,
             mavlink2.MAV_PARAM_TYPE_REAL32,
-        )  # fmt: skip
+        )
 
 
 def persisted(tmp_path: Path) -> dict[str, float]:
@@ -282,10 +300,12 @@ def test_twenty_list_requests_get_one_list_now_and_one_a_second_later(
         assert sorted(heard) == sorted(2 * list(range(count)))
         f.stop()
     sent = [
-        t for t, frame in tlog_records(f.tlog())
-        if frame[0] == 0xFD and int.from_bytes(frame[7:10], "little") == PARAM_VALUE_ID
+        t
+        for t, frame in tlog_records(f.tlog())
+        if frame[0] == 0xFD
+        and int.from_bytes(frame[7:10], "little") == PARAM_VALUE_ID
         and frame[5:7] == bytes([1, 1])
-    ]  # fmt: skip
+    ]
     assert len(sent) == 2 * count, "two lists in all, not twenty"
     assert sent[count] - sent[count - 1] >= LIST_INTERVAL_S - TLOG_STAMP_TOL_S
 

@@ -195,10 +195,23 @@ def test_key_file_forms_and_permissions(tmp_path: Path) -> None:
 
 def test_required_signing_without_a_key_stops_before_any_link_opens(tmp_path: Path) -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "autopilot", "--config", str(CONFIG_PATH),
-         "--state-dir", str(tmp_path), "--gcs-signing", "required"],
-        capture_output=True, text=True, timeout=60, cwd=ROOT, check=False,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "autopilot",
+            "--config",
+            str(CONFIG_PATH),
+            "--state-dir",
+            str(tmp_path),
+            "--gcs-signing",
+            "required",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+        check=False,
+    )
     assert proc.returncode == 2
     assert str(tmp_path / KEY_FILE) in proc.stderr and "Traceback" not in proc.stderr
 
@@ -305,9 +318,18 @@ def _stream_saved(tmp_path: Path, stamp: int) -> bool:
 def test_a_frame_captured_before_a_restart_is_refused_after_it(tmp_path: Path, stop: str) -> None:
     _keyed(tmp_path)
     request = mavlink2.MAVLink_command_long_message(
-        1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0,
-        float(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION), 0, 0, 0, 0, 0, 0,
-    )  # fmt: skip
+        1,
+        1,
+        mavlink2.MAV_CMD_REQUEST_MESSAGE,
+        0,
+        float(mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION),
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    )
     with flight(tmp_path, daemon_extra=SIGNED) as f:
         _sign_gcs(f)
         captured = bytes(request.pack(f.gcs.mav))  # signed with the ground station's stream
@@ -399,8 +421,11 @@ def test_a_keyed_station_lagging_more_than_a_minute_is_obeyed_while_it_is_heard(
                 break
         else:
             pytest.fail("the vehicle saved no timestamps a minute ahead of the station's")
-        send(mavlink2.MAVLink_command_long_message(
-            1, 1, mavlink2.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0))  # fmt: skip
+        send(
+            mavlink2.MAVLink_command_long_message(
+                1, 1, mavlink2.MAV_CMD_NAV_LAND, 0, 0, 0, 0, 0, 0, 0, 0
+            )
+        )
         ack = station.wait("COMMAND_ACK", ANSWER_TIMEOUT_S)
         assert ack is not None, f"the lagging station was refused; log:\n{f.daemon.log()}"
         assert ack.result == mavlink2.MAV_RESULT_UNSUPPORTED

@@ -28,13 +28,31 @@ from autopilot.mavlink.dialect import delphin as mavlink2
 Message = Any
 
 GCS_TYPES = (
-    "HEARTBEAT", "SET_MODE", "COMMAND_LONG", "COMMAND_INT", "PARAM_REQUEST_LIST",
-    "PARAM_REQUEST_READ", "PARAM_SET", "MISSION_REQUEST_LIST", "MISSION_REQUEST",
-    "MISSION_REQUEST_INT", "MISSION_COUNT", "MISSION_ITEM", "MISSION_ITEM_INT", "MISSION_ACK",
-    "MISSION_CLEAR_ALL", "MISSION_SET_CURRENT", "MISSION_WRITE_PARTIAL_LIST",
-    "MISSION_REQUEST_PARTIAL_LIST", "FILE_TRANSFER_PROTOCOL", "LOG_REQUEST_LIST",
-    "LOG_REQUEST_DATA", "LOG_REQUEST_END", "LOG_ERASE", "SETUP_SIGNING",
-)  # fmt: skip
+    "HEARTBEAT",
+    "SET_MODE",
+    "COMMAND_LONG",
+    "COMMAND_INT",
+    "PARAM_REQUEST_LIST",
+    "PARAM_REQUEST_READ",
+    "PARAM_SET",
+    "MISSION_REQUEST_LIST",
+    "MISSION_REQUEST",
+    "MISSION_REQUEST_INT",
+    "MISSION_COUNT",
+    "MISSION_ITEM",
+    "MISSION_ITEM_INT",
+    "MISSION_ACK",
+    "MISSION_CLEAR_ALL",
+    "MISSION_SET_CURRENT",
+    "MISSION_WRITE_PARTIAL_LIST",
+    "MISSION_REQUEST_PARTIAL_LIST",
+    "FILE_TRANSFER_PROTOCOL",
+    "LOG_REQUEST_LIST",
+    "LOG_REQUEST_DATA",
+    "LOG_REQUEST_END",
+    "LOG_ERASE",
+    "SETUP_SIGNING",
+)
 """What a ground-station link handles (and one it must never act on)."""
 BOARD_TYPES = ("ATTITUDE", "SCALED_PRESSURE2", "ESC_STATUS", "SIM_STATE", "HEARTBEAT")
 """What the vehicle link reads from the board."""
@@ -45,9 +63,19 @@ capabilities, reboot (unsupported), and the ends of the range."""
 _CLASSES = {cls.msgname: cls for cls in mavlink2.mavlink_map.values()}
 FLOAT32_MAX = 3.4028234663852886e38
 _SPECIAL_FLOATS = (
-    math.nan, math.inf, -math.inf, 0.0, -0.0, 1.0, -1.0, FLOAT32_MAX, -FLOAT32_MAX, 1e-45,
-    2.0**31, 21196.0,
-)  # fmt: skip
+    math.nan,
+    math.inf,
+    -math.inf,
+    0.0,
+    -0.0,
+    1.0,
+    -1.0,
+    FLOAT32_MAX,
+    -FLOAT32_MAX,
+    1e-45,
+    2.0**31,
+    21196.0,
+)
 _TOKEN = re.compile(r"(\d*)([a-zA-Z?])")
 
 
@@ -86,9 +114,17 @@ def frame_bytes(
     else:
         payload = payload.rstrip(b"\0") or b"\0"
         header = struct.pack(
-            "<BBBBBBBHB", 0xFD, len(payload), 0, 0, seq, system, component,
-            lay.msg_id & 0xFFFF, lay.msg_id >> 16,
-        )  # fmt: skip
+            "<BBBBBBBHB",
+            0xFD,
+            len(payload),
+            0,
+            0,
+            seq,
+            system,
+            component,
+            lay.msg_id & 0xFFFF,
+            lay.msg_id >> 16,
+        )
     crc = mavlink2.x25crc(header[1:] + payload)
     crc.accumulate(bytes([lay.crc_extra]))
     return header + payload + struct.pack("<H", crc.crc)

@@ -35,13 +35,20 @@ class MAVProxy:
         self.log_path = log_path
         self.proc = subprocess.Popen(
             [
-                mavproxy_executable(), f"--master=udpin:127.0.0.1:{port}", "--no-state",
-                "--mav20", f"--default-modules={MODULES}", "--source-system=255",
+                mavproxy_executable(),
+                f"--master=udpin:127.0.0.1:{port}",
+                "--no-state",
+                "--mav20",
+                f"--default-modules={MODULES}",
+                "--source-system=255",
                 *(f"--out={url}" for url in outputs),
             ],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            text=True, bufsize=1,
-        )  # fmt: skip
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            bufsize=1,
+        )
         self.lines: queue.Queue[str] = queue.Queue()
         self.transcript: list[str] = []
         threading.Thread(target=self._pump, daemon=True).start()

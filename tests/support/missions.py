@@ -153,10 +153,23 @@ class Gcs:
     def float_item(self, item: MissionItem, x: float, y: float) -> list[Any]:
         return self.send(
             common.MAVLink_mission_item_message(
-                SYSID, 0, item.seq, item.frame, item.command, item.current, item.autocontinue,
-                item.param1, item.param2, item.param3, item.param4, x, y, item.z, MISSION,
+                SYSID,
+                0,
+                item.seq,
+                item.frame,
+                item.command,
+                item.current,
+                item.autocontinue,
+                item.param1,
+                item.param2,
+                item.param3,
+                item.param4,
+                x,
+                y,
+                item.z,
+                MISSION,
             )
-        )  # fmt: skip
+        )
 
     def request_list(self, plan: int = MISSION) -> list[Any]:
         return self.send(common.MAVLink_mission_request_list_message(SYSID, 0, plan))

@@ -374,10 +374,22 @@ def test_a_config_whose_model_cannot_be_built_exits_2_not_1(tmp_path: Path) -> N
     exit 1 ("A has non-finite entries"), which systemd retries."""
     path = _write(tmp_path, GOOD.replace("  rho_kg_m3: 1000.0 ", "  rho_kg_m3: 1.0e+300 ", 1))
     done = subprocess.run(
-        [sys.executable, "-m", "autopilot", "--config", str(path), "--state-dir",
-         str(tmp_path / "state"), "--log-dir", str(tmp_path / "logs")],
-        capture_output=True, text=True, timeout=120, check=False,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "autopilot",
+            "--config",
+            str(path),
+            "--state-dir",
+            str(tmp_path / "state"),
+            "--log-dir",
+            str(tmp_path / "logs"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
     assert done.returncode == 2, done.stderr
     assert f"{path}:" in done.stderr and "vehicle.rho_kg_m3" in done.stderr
     assert "Traceback" not in done.stderr
@@ -426,9 +438,12 @@ def test_the_autopilot_exits_2_on_a_bad_log_limit_naming_file_line_and_key(
     line = next(i for i, row in enumerate(text.splitlines(), 1) if "max_total_mb" in row)
     proc = subprocess.run(
         [sys.executable, "-m", "autopilot", "--config", str(path)],
-        capture_output=True, text=True, timeout=60, check=False,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        check=False,
         cwd=tmp_path,
-    )  # fmt: skip
+    )
     assert proc.returncode == 2
     expected = f"{path}:{line}: service.log_retention.max_total_mb: must be greater than 0"
     assert expected in proc.stderr

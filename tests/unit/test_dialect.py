@@ -41,59 +41,127 @@ class Standard:
 
 
 STANDARD = {
-    "ESC_STATUS": Standard(291, 10, 57, (
-        Field("index", "B", 1, 56), Field("time_usec", "Q", 1, 0), Field("rpm", "i", 4, 8),
-        Field("voltage", "f", 4, 24), Field("current", "f", 4, 40),
-    )),
-    "MISSION_ACK": Standard(47, 153, 8, (
-        Field("target_system", "B", 1, 0), Field("target_component", "B", 1, 1),
-        Field("type", "B", 1, 2), Field("mission_type", "B", 1, 3), Field("opaque_id", "I", 1, 4),
-    )),
-    "MISSION_COUNT": Standard(44, 221, 9, (
-        Field("target_system", "B", 1, 2), Field("target_component", "B", 1, 3),
-        Field("count", "H", 1, 0), Field("mission_type", "B", 1, 4), Field("opaque_id", "I", 1, 5),
-    )),
-    "CURRENT_MODE": Standard(436, 193, 9, (
-        Field("custom_mode", "I", 1, 0), Field("intended_custom_mode", "I", 1, 4),
-        Field("standard_mode", "B", 1, 8),
-    )),
-    "MISSION_CURRENT": Standard(42, 28, 18, (
-        Field("seq", "H", 1, 0), Field("total", "H", 1, 2), Field("mission_state", "B", 1, 4),
-        Field("mission_mode", "B", 1, 5), Field("mission_id", "I", 1, 6),
-        Field("fence_id", "I", 1, 10), Field("rally_points_id", "I", 1, 14),
-    )),
-}  # fmt: skip
+    "ESC_STATUS": Standard(
+        291,
+        10,
+        57,
+        (
+            Field("index", "B", 1, 56),
+            Field("time_usec", "Q", 1, 0),
+            Field("rpm", "i", 4, 8),
+            Field("voltage", "f", 4, 24),
+            Field("current", "f", 4, 40),
+        ),
+    ),
+    "MISSION_ACK": Standard(
+        47,
+        153,
+        8,
+        (
+            Field("target_system", "B", 1, 0),
+            Field("target_component", "B", 1, 1),
+            Field("type", "B", 1, 2),
+            Field("mission_type", "B", 1, 3),
+            Field("opaque_id", "I", 1, 4),
+        ),
+    ),
+    "MISSION_COUNT": Standard(
+        44,
+        221,
+        9,
+        (
+            Field("target_system", "B", 1, 2),
+            Field("target_component", "B", 1, 3),
+            Field("count", "H", 1, 0),
+            Field("mission_type", "B", 1, 4),
+            Field("opaque_id", "I", 1, 5),
+        ),
+    ),
+    "CURRENT_MODE": Standard(
+        436,
+        193,
+        9,
+        (
+            Field("custom_mode", "I", 1, 0),
+            Field("intended_custom_mode", "I", 1, 4),
+            Field("standard_mode", "B", 1, 8),
+        ),
+    ),
+    "MISSION_CURRENT": Standard(
+        42,
+        28,
+        18,
+        (
+            Field("seq", "H", 1, 0),
+            Field("total", "H", 1, 2),
+            Field("mission_state", "B", 1, 4),
+            Field("mission_mode", "B", 1, 5),
+            Field("mission_id", "I", 1, 6),
+            Field("fence_id", "I", 1, 10),
+            Field("rally_points_id", "I", 1, 14),
+        ),
+    ),
+}
 """What the project adds to pymavlink's common set, as the MAVLink standard defines it."""
 
 BOARD_HEALTH = {
-    "SYS_STATUS": Standard(1, 124, 43, (
-        Field("onboard_control_sensors_present", "I", 1, 0),
-        Field("onboard_control_sensors_enabled", "I", 1, 4),
-        Field("onboard_control_sensors_health", "I", 1, 8), Field("load", "H", 1, 12),
-        Field("voltage_battery", "H", 1, 14), Field("current_battery", "h", 1, 16),
-        Field("drop_rate_comm", "H", 1, 18), Field("errors_comm", "H", 1, 20),
-        Field("errors_count1", "H", 1, 22), Field("errors_count2", "H", 1, 24),
-        Field("errors_count3", "H", 1, 26), Field("errors_count4", "H", 1, 28),
-        Field("battery_remaining", "b", 1, 30),
-        Field("onboard_control_sensors_present_extended", "I", 1, 31),
-        Field("onboard_control_sensors_enabled_extended", "I", 1, 35),
-        Field("onboard_control_sensors_health_extended", "I", 1, 39),
-    )),
-    "BATTERY_STATUS": Standard(147, 154, 54, (
-        Field("current_consumed", "i", 1, 0), Field("energy_consumed", "i", 1, 4),
-        Field("temperature", "h", 1, 8), Field("voltages", "H", 10, 10),
-        Field("current_battery", "h", 1, 30), Field("id", "B", 1, 32),
-        Field("battery_function", "B", 1, 33), Field("type", "B", 1, 34),
-        Field("battery_remaining", "b", 1, 35), Field("time_remaining", "i", 1, 36),
-        Field("charge_state", "B", 1, 40), Field("voltages_ext", "H", 4, 41),
-        Field("mode", "B", 1, 49), Field("fault_bitmask", "I", 1, 50),
-    )),
-    "SCALED_PRESSURE": Standard(29, 115, 16, (
-        Field("time_boot_ms", "I", 1, 0), Field("press_abs", "f", 1, 4),
-        Field("press_diff", "f", 1, 8), Field("temperature", "h", 1, 12),
-        Field("temperature_press_diff", "h", 1, 14),
-    )),
-}  # fmt: skip
+    "SYS_STATUS": Standard(
+        1,
+        124,
+        43,
+        (
+            Field("onboard_control_sensors_present", "I", 1, 0),
+            Field("onboard_control_sensors_enabled", "I", 1, 4),
+            Field("onboard_control_sensors_health", "I", 1, 8),
+            Field("load", "H", 1, 12),
+            Field("voltage_battery", "H", 1, 14),
+            Field("current_battery", "h", 1, 16),
+            Field("drop_rate_comm", "H", 1, 18),
+            Field("errors_comm", "H", 1, 20),
+            Field("errors_count1", "H", 1, 22),
+            Field("errors_count2", "H", 1, 24),
+            Field("errors_count3", "H", 1, 26),
+            Field("errors_count4", "H", 1, 28),
+            Field("battery_remaining", "b", 1, 30),
+            Field("onboard_control_sensors_present_extended", "I", 1, 31),
+            Field("onboard_control_sensors_enabled_extended", "I", 1, 35),
+            Field("onboard_control_sensors_health_extended", "I", 1, 39),
+        ),
+    ),
+    "BATTERY_STATUS": Standard(
+        147,
+        154,
+        54,
+        (
+            Field("current_consumed", "i", 1, 0),
+            Field("energy_consumed", "i", 1, 4),
+            Field("temperature", "h", 1, 8),
+            Field("voltages", "H", 10, 10),
+            Field("current_battery", "h", 1, 30),
+            Field("id", "B", 1, 32),
+            Field("battery_function", "B", 1, 33),
+            Field("type", "B", 1, 34),
+            Field("battery_remaining", "b", 1, 35),
+            Field("time_remaining", "i", 1, 36),
+            Field("charge_state", "B", 1, 40),
+            Field("voltages_ext", "H", 4, 41),
+            Field("mode", "B", 1, 49),
+            Field("fault_bitmask", "I", 1, 50),
+        ),
+    ),
+    "SCALED_PRESSURE": Standard(
+        29,
+        115,
+        16,
+        (
+            Field("time_boot_ms", "I", 1, 0),
+            Field("press_abs", "f", 1, 4),
+            Field("press_diff", "f", 1, 8),
+            Field("temperature", "h", 1, 12),
+            Field("temperature_press_diff", "h", 1, 14),
+        ),
+    ),
+}
 """The common messages a board reports its health in (docs/board.md): SYS_STATUS with the
 extended sensor bits the leak detector is reported in, BATTERY_STATUS, SCALED_PRESSURE."""
 LEAK_BITS = {"MAV_SYS_STATUS_SENSOR_LEAK": 0x02, "MAV_SYS_STATUS_EXTENSION_USED": 0x80000000}

@@ -85,8 +85,11 @@ def test_mission_start_refuses_an_item_beyond_the_mission() -> None:
 def test_texts_name_a_mode_as_the_vehicle_and_as_ardusub_ground_stations_do() -> None:
     """MAVProxy and QGC show mode 2 as ALT_HOLD (ArduSub's numbers): the texts say both."""
     assert [m.shown for m in Mode] == [
-        "STANDBY (STABILIZE)", "DEPTH_HOLD (ALT_HOLD)", "AUTO", "SURFACE"
-    ]  # fmt: skip
+        "STANDBY (STABILIZE)",
+        "DEPTH_HOLD (ALT_HOLD)",
+        "AUTO",
+        "SURFACE",
+    ]
     held = fl.set_mode(fl.Flight(armed=True), Mode.DEPTH_HOLD, 1.0)
     assert [e.text for e in held.events if isinstance(e, Say)] == ["mode DEPTH_HOLD (ALT_HOLD)"]
     flying = fl.set_mode(fl.Flight(armed=True, plan=(Setpoint(0, 1.0, 1.0, 0.2),)), Mode.AUTO, 1.0)

@@ -48,9 +48,15 @@ ERR = {
     if name.startswith("MAV_FTP_ERR_")
 }
 WRITES = (
-    "CREATEFILE", "WRITEFILE", "REMOVEFILE", "CREATEDIRECTORY", "REMOVEDIRECTORY", "OPENFILEWO",
-    "TRUNCATEFILE", "RENAME",
-)  # fmt: skip
+    "CREATEFILE",
+    "WRITEFILE",
+    "REMOVEFILE",
+    "CREATEDIRECTORY",
+    "REMOVEDIRECTORY",
+    "OPENFILEWO",
+    "TRUNCATEFILE",
+    "RENAME",
+)
 EINVAL = 22
 PARAMS = "@PARAM/param.pck"
 FLOAT32_PARAM = "MPC_RW"
@@ -102,9 +108,16 @@ class Station:
     ) -> list[Reply]:
         self.seq = self.seq + 1 if seq is None else seq
         head = struct.pack(
-            "<HBBBBBBI", self.seq, session, opcode, len(data) if size is None else size, 0, 0, 0,
+            "<HBBBBBBI",
+            self.seq,
+            session,
+            opcode,
+            len(data) if size is None else size,
+            0,
+            0,
+            0,
             offset,
-        )  # fmt: skip
+        )
         payload = list((head + data).ljust(251, b"\0"))
         frame = mavlink2.MAVLink_file_transfer_protocol_message(0, *VEHICLE, payload)
         (msg,) = self.vehicle_rx.parse_buffer(bytes(frame.pack(self.tx)))

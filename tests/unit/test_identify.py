@@ -225,11 +225,27 @@ def test_identify_command_on_a_flight_tlog(tmp_path: Path, config: VehicleConfig
     out, full, png = tmp_path / "fitted.yaml", tmp_path / "vehicle.yaml", tmp_path / "fit.png"
     started = time.perf_counter()
     proc = subprocess.run(
-        [sys.executable, "-m", "autopilot_tools.sitl_cli", "identify", str(tlog),
-         "--config", str(CONFIG_PATH), "--out", str(out), "--config-out", str(full),
-         "--plot", str(png)],
-        capture_output=True, text=True, timeout=300, cwd=ROOT, check=False,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "autopilot_tools.sitl_cli",
+            "identify",
+            str(tlog),
+            "--config",
+            str(CONFIG_PATH),
+            "--out",
+            str(out),
+            "--config-out",
+            str(full),
+            "--plot",
+            str(png),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+        check=False,
+    )
     print(f"identify from the tlog: {time.perf_counter() - started:.1f} s\n{proc.stdout}")
     assert proc.returncode == 0, proc.stderr
     assert "pitch_rate_rad_s" in proc.stdout, "the tlog's pitch rate is fitted too"
@@ -251,8 +267,12 @@ def test_identify_command_on_a_flight_tlog(tmp_path: Path, config: VehicleConfig
 def run_identify(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "autopilot_tools.sitl_cli", "identify", *args],
-        capture_output=True, text=True, timeout=120, cwd=ROOT, check=False,
-    )  # fmt: skip
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        check=False,
+    )
 
 
 def test_bad_input_exits_2_naming_file_and_reason(tmp_path: Path, config: VehicleConfig) -> None:
@@ -291,13 +311,18 @@ def test_fragment_merges_into_the_base_config_keeping_its_other_sections(
 ) -> None:
     base_text = CONFIG_PATH.read_text(encoding="utf-8")
     vehicle = dataclasses.replace(config.vehicle, mass_heave_kg=200.0)
-    fragment = "vehicle:\n" + "".join(
-        f"  {f.name}: {yaml_number(getattr(vehicle, f.name))}\n"
-        for f in dataclasses.fields(vehicle)
-    ) + "thrusters:\n" + "".join(
-        f"  {f.name}: {yaml_number(getattr(config.thrusters, f.name))}\n"
-        for f in dataclasses.fields(config.thrusters)
-    )  # fmt: skip
+    fragment = (
+        "vehicle:\n"
+        + "".join(
+            f"  {f.name}: {yaml_number(getattr(vehicle, f.name))}\n"
+            for f in dataclasses.fields(vehicle)
+        )
+        + "thrusters:\n"
+        + "".join(
+            f"  {f.name}: {yaml_number(getattr(config.thrusters, f.name))}\n"
+            for f in dataclasses.fields(config.thrusters)
+        )
+    )
     assert check_fragment(fragment, "f.yaml").vehicle == vehicle
     text, merged = merged_config(base_text, fragment, "merged.yaml")
     assert merged.vehicle == vehicle and merged.limits == config.limits

@@ -289,8 +289,11 @@ def test_both_paths_give_the_same_floats(kalman: DragKalman, problem: BlockedPro
     rng = np.random.default_rng(16)
     rollout = problem.rollout
     for _ in range(CASES):
-        args = (float(rng.uniform(-0.6, 0.6)), float(rng.uniform(-25.0, 25.0)),
-                *rng.uniform(-0.5, 0.5, size=2).tolist())  # fmt: skip
+        args = (
+            float(rng.uniform(-0.6, 0.6)),
+            float(rng.uniform(-25.0, 25.0)),
+            *rng.uniform(-0.5, 0.5, size=2).tolist(),
+        )
         model = rollout.model
         constants = (model.mass_kg, model.heave_drag, model.drag_slope)
         means = rng.uniform(0.0, 20.0, size=rollout.windows)

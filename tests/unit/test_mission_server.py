@@ -210,13 +210,16 @@ def test_a_home_item_is_a_waypoint_with_finite_params_or_rejected(
     assert vehicle.unchanged(stored)
 
 
-@pytest.mark.parametrize(("x", "y", "result"), [
-    (math.nan, 0.0, m.MAV_MISSION_INVALID_PARAM5_X),
-    (math.inf, 0.0, m.MAV_MISSION_INVALID_PARAM5_X),
-    (0.0, math.nan, m.MAV_MISSION_INVALID_PARAM6_Y),
-    (0.0, -math.inf, m.MAV_MISSION_INVALID_PARAM6_Y),
-    (0.0, 1e30, m.MAV_MISSION_INVALID_PARAM6_Y),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    ("x", "y", "result"),
+    [
+        (math.nan, 0.0, m.MAV_MISSION_INVALID_PARAM5_X),
+        (math.inf, 0.0, m.MAV_MISSION_INVALID_PARAM5_X),
+        (0.0, math.nan, m.MAV_MISSION_INVALID_PARAM6_Y),
+        (0.0, -math.inf, m.MAV_MISSION_INVALID_PARAM6_Y),
+        (0.0, 1e30, m.MAV_MISSION_INVALID_PARAM6_Y),
+    ],
+)
 def test_a_float_item_with_non_finite_lat_lon_is_rejected(
     vehicle: Vehicle, gcs: Gcs, stored: tuple, x: float, y: float, result: int
 ) -> None:

@@ -116,10 +116,23 @@ def test_the_service_exits_2_naming_file_line_and_key(
     text = GOOD.replace(old, new, 1)
     path = _write(tmp_path, text)
     done = subprocess.run(
-        [sys.executable, "-m", "autopilot", "--config", str(path), "--state-dir",
-         str(tmp_path / "state"), "--log-dir", str(tmp_path / "logs")],
-        capture_output=True, text=True, timeout=60, cwd=ROOT, check=False,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "autopilot",
+            "--config",
+            str(path),
+            "--state-dir",
+            str(tmp_path / "state"),
+            "--log-dir",
+            str(tmp_path / "logs"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+        check=False,
+    )
     assert done.returncode == 2, done.stderr
     assert f"{path}:{_line_of(text, new)}: {key}:" in done.stderr
     assert "Traceback" not in done.stderr
@@ -335,8 +348,10 @@ def _numeric_fields(cls: type, path: tuple[str, ...]) -> list[tuple[tuple[str, .
 def _edges(meta: Any) -> list[float]:
     """Each declared bound, or an absurd value on a side with none."""
     values = [float(meta[k]) for k in ("gt", "ge", "lt", "le") if k in meta]
-    values = [v + (1e-9 * max(1.0, abs(v)) if k == "gt" else 0.0) for k, v in zip(
-        [k for k in ("gt", "ge", "lt", "le") if k in meta], values, strict=True)]  # fmt: skip
+    values = [
+        v + (1e-9 * max(1.0, abs(v)) if k == "gt" else 0.0)
+        for k, v in zip([k for k in ("gt", "ge", "lt", "le") if k in meta], values, strict=True)
+    ]
     if "gt" not in meta and "ge" not in meta:
         values.append(-1e300)
     if "lt" not in meta and "le" not in meta:

@@ -124,9 +124,14 @@ def test_removals_on_a_directory_leave_everything_else(tmp_path: Path) -> None:
     assert _tags(outcome.removed) == ["1"] and outcome.removed_bytes == 1000
     assert outcome.kept_bytes == 1300 and outcome.current_bytes == 300
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
-        [f"flight-{two}.tlog", "notes.txt", f"run-{STAMPS['a']}.csv", f"run-{two}.csv",
-         f"run-{three}.csv"]
-    )  # fmt: skip
+        [
+            f"flight-{two}.tlog",
+            "notes.txt",
+            f"run-{STAMPS['a']}.csv",
+            f"run-{two}.csv",
+            f"run-{three}.csv",
+        ]
+    )
     assert outcome.free_bytes is not None and outcome.free_bytes > 0
     assert outcome.failures == ()
     missing = enforce(tmp_path / "gone", set(), _limits(total_mb=1.0), NOW_S)

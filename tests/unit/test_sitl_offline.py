@@ -35,9 +35,15 @@ def _reported(
     sensors = Sensors(config.simulator.sensors, config.vehicle.rho_kg_m3)
     sim = config.simulator
     reported = wire.reported(
-        sensors.read(state), sensors.read_health(state, vehicle.power), faults, t_s, 0.1,
-        sim.faults, sensors.hpa_per_m, sim.hull.water_temperature_c,
-    )  # fmt: skip
+        sensors.read(state),
+        sensors.read_health(state, vehicle.power),
+        faults,
+        t_s,
+        0.1,
+        sim.faults,
+        sensors.hpa_per_m,
+        sim.hull.water_temperature_c,
+    )
     return reported, state
 
 

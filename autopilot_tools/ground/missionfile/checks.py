@@ -115,8 +115,20 @@ def with_placeholder_home(items: tuple[MissionItem, ...]) -> tuple[MissionItem, 
     if not items or is_home(items[0]):
         return items
     canonical = canonical_current(items)
-    home = MissionItem(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 1 if canonical else 0, 1,
-                       0.0, 0.0, 0.0, 0.0, 0, 0, 0.0)  # fmt: skip
+    home = MissionItem(
+        0,
+        MAV_FRAME_GLOBAL,
+        MAV_CMD_NAV_WAYPOINT,
+        1 if canonical else 0,
+        1,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        0,
+        0,
+        0.0,
+    )
     rest = tuple(replace(item, seq=i + 1) for i, item in enumerate(items))
     return (home, *(replace(x, current=0) for x in rest)) if canonical else (home, *rest)
 

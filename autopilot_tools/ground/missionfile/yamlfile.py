@@ -122,9 +122,10 @@ class YamlSetpoint:
     def validate(self) -> None:
         if self.identify is not None and not 0.0 < self.hold_s <= ex.MAX_DURATION_S:
             raise Invalid(
-                "hold_s", f"an identification steps for more than 0 s, at most "
-                f"{ex.MAX_DURATION_S:g} s; got {self.hold_s:g}"
-            )  # fmt: skip
+                "hold_s",
+                f"an identification steps for more than 0 s, at most "
+                f"{ex.MAX_DURATION_S:g} s; got {self.hold_s:g}",
+            )
         if self.identify is not None and self.yaw_deg != 0.0:
             raise Invalid("yaw_deg", "an identification's param4 is its difference step")
         if self.frame not in YAML_FRAMES:
@@ -156,9 +157,19 @@ def _yaml_item(seq: int, sp: YamlSetpoint) -> MissionItem:
 
 def _home_item(home: YamlHome) -> MissionItem:
     return MissionItem(
-        0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 1, 1, 0.0, 0.0, 0.0, 0.0,
-        _degrees_e7("lat_deg", home.lat_deg), _degrees_e7("lon_deg", home.lon_deg), home.alt_m,
-    )  # fmt: skip
+        0,
+        MAV_FRAME_GLOBAL,
+        MAV_CMD_NAV_WAYPOINT,
+        1,
+        1,
+        0.0,
+        0.0,
+        0.0,
+        0.0,
+        _degrees_e7("lat_deg", home.lat_deg),
+        _degrees_e7("lon_deg", home.lon_deg),
+        home.alt_m,
+    )
 
 
 def yaml_items(mission: YamlMission) -> tuple[MissionItem, ...]:
