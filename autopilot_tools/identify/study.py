@@ -190,7 +190,7 @@ def manoeuvre_study(config: VehicleConfig) -> None:
 
 
 def closing_study(config: VehicleConfig, tunings: list[str]) -> None:
-    """Issue 14, item 3: the tank test on each test vehicle under the MPC designed on each of
+    """The closing study: the tank test on each test vehicle under the MPC designed on each of
     :func:`designs`, one noise seed (the tests' + 2)."""
     print(
         "| vehicle | tuning | designed on | overshoot m (1 m / 3 m / 2 m) | settle Σ s "

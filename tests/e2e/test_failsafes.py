@@ -211,8 +211,8 @@ STUCK_TIMEOUT_S = 2.0
 def test_a_stuck_pressure_sensor_latches_the_sensor_failsafe_within_its_timeout(
     tmp_path: Path,
 ) -> None:
-    """Issue 15: a frozen reading with fresh timestamps went unnoticed for 24 s while the
-    vehicle floated up. Now: FS_STUCK_TOUT of board time after the value froze, to a sample."""
+    """A frozen reading with fresh timestamps latches the sensor failsafe FS_STUCK_TOUT of board
+    time after the value froze, to a sample, however well the stamps advance."""
     with flight(tmp_path, sitl_extra=("--fault", "stuck-pressure@SIGUSR1")) as f:
         hold_at(f, 1.0)
         assert f.gcs.wait("GLOBAL_POSITION_INT", 30.0, lambda m: m.relative_alt < -900)

@@ -1,4 +1,4 @@
-"""A flood on a ground-station port does not delay the control loop (issue 6.3).
+"""A flood on a ground-station port does not delay the control loop.
 
 Behaviour only, no timings: while a separate flooder process sends at least 10 000 datagrams
 a second from 64 source ports, the lockstep SITL never has to advance on its timeout, the run

@@ -1,4 +1,4 @@
-"""Hostile input on both links of the real daemon while the lockstep SITL flies it (issue 6.3).
+"""Hostile input on both links of the real daemon while the lockstep SITL flies it.
 
 The SITL talks to the daemon through a relay (``tests/support/relay.py``) that can slip datagrams
 onto the board's wire, so vehicle-link fuzz arrives from the board's own address, interleaved with

@@ -1,7 +1,7 @@
 """Hostile files against every command that reads one: exit 2, naming the file, in seconds.
 
-Issue 15 point 6: deeply nested YAML or JSON gave a RecursionError traceback, and a nine-line
-YAML alias bomb grew to 2.3 GB and never exited. Each file below is given to the real command
+Deeply nested YAML or JSON can end a naive loader in a RecursionError traceback, and a nine-line
+YAML alias bomb can grow to gigabytes and never exit. Each file below is given to the real command
 as a subprocess, with a memory cap, and must be refused with exit status 2, the file's name
 and no traceback, well inside the timeout.
 """
@@ -194,7 +194,7 @@ CASES: list[tuple[Command, str]] = [
     (mission_upload, "fifo"),
     *[(command, kind) for command in (plot_log, identify_log) for kind in ("device", "fifo")],
 ]
-"""Every command with the issue's two files; each loader with every kind is tested in-process
+"""Every command with the two hostile files; each loader with every kind is tested in-process
 below (the exit status is decided per command, the refusal per loader)."""
 EVERY_KIND = (
     "nested",

@@ -39,7 +39,7 @@ from tests.support.missions import Gcs, Vehicle
 LIMIT_TOL_N = 1e-9
 """The commands are computed in float64 and meet (17)-(18) exactly; this is rounding."""
 MISSION_GOAL_S = 300.0
-"""Issue 14's goal: the whole identification mission in at most 5 minutes of vehicle time."""
+"""The goal: the whole identification mission in at most 5 minutes of vehicle time."""
 MIN_SUM_STEP_N = 0.6
 MIN_DIFFERENCE_STEP_N = 0.5
 """docs/identification.md: the smallest steps about hover that still fit to the goals."""
@@ -235,7 +235,7 @@ def test_a_yaml_identification_that_means_nothing_is_refused_naming_the_key(
 
 
 def test_a_lower_max_depth_is_checked_against_the_bottom_of_the_band(tmp_path: Path) -> None:
-    """FS_MAX_DEPTH against a mission in play (issue 13.2): the item's band counts."""
+    """FS_MAX_DEPTH against a mission in play: the item's band counts."""
     items = load_mission(IDENTIFY)
     steps = setpoints(items)[1]
     vehicle = Vehicle(tmp_path / "state")

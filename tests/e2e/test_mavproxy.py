@@ -1,4 +1,4 @@
-"""Issue 5 with the real MAVProxy against the daemon and the lockstep SITL.
+"""The ground-station protocols with the real MAVProxy against the daemon and the lockstep SITL.
 
 ``wp load`` of the shipped .waypoints file is accepted and ``wp save`` reads back the same
 items; ``param set`` of r_w changes the running controller; arming and a mode change work;

@@ -1,4 +1,4 @@
-"""Issue 4's end-to-end test: upload, arm, start and fly the tank test with three processes."""
+"""End to end: upload, arm, start and fly the tank test with three processes."""
 
 from __future__ import annotations
 

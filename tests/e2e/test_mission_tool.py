@@ -159,7 +159,7 @@ def _plan_with(tmp_path: Path, count: int) -> Path:
 def test_a_plan_with_too_many_items_exits_2_before_any_link_opens(
     tmp_path: Path, count: int
 ) -> None:
-    """Issue 15: 100 000 items passed the file check, then struct.error, exit 1."""
+    """Too many items are refused by the file check, naming the file, never a struct.error."""
     path = _plan_with(tmp_path, count)
     done = tool(free_udp_port(), "upload", str(path))
     assert done.returncode == 2, done.stderr
@@ -176,7 +176,7 @@ def test_a_waypoint_file_without_its_header_is_not_called_yaml(tmp_path: Path) -
 
 
 def test_an_empty_file_never_clears_the_stored_mission_clear_does(tmp_path: Path) -> None:
-    """Issue 15: a header-only .waypoints uploaded "0 items" and wiped the stored mission."""
+    """A header-only .waypoints is refused, never uploaded as "0 items" over the stored mission."""
     empty = {
         "header_only.waypoints": "QGC WPL 110\n",
         "home_only.waypoints": (MISSIONS / "tank_test.waypoints").read_text().splitlines()[0]

@@ -1,4 +1,4 @@
-"""A parameter and a mission, raced, never persist a state the next start refuses (issue 13.2).
+"""A parameter and a mission, raced, never persist a state the next start refuses.
 
 Before: PARAM_SET FS_MAX_DEPTH=2.0 sent just before the last item of a 3.5 m mission was
 accepted, and so was the mission; the restart then discarded the mission as corrupt. Now each
@@ -92,7 +92,7 @@ def test_a_lower_max_depth_sent_after_a_deep_item_arrived_is_refused_and_the_mis
 def test_a_lower_max_depth_sent_just_before_the_deep_last_item_refuses_that_item(
     tmp_path: Path,
 ) -> None:
-    """The issue's race: FS_MAX_DEPTH=2.0, then at once the 3.5 m last item."""
+    """The race: FS_MAX_DEPTH=2.0, then at once the 3.5 m last item."""
     with flight(tmp_path) as f:
         assert f.gcs.upload(OLD) == mavlink2.MAV_MISSION_ACCEPTED
         _upload_all_but_the_last(f, DEEP)

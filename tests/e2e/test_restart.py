@@ -21,7 +21,7 @@ from tests.support.flight import READY_TIMEOUT_S, Flight, flight
 
 DEPTH_M = 2.0
 DEPTH_TOL_M = 0.05
-"""The issue's bound on the depth reported after the restart against the true depth."""
+"""The bound on the depth reported after the restart against the true depth."""
 LOWERED_MAX_DEPTH_M = 2.3
 HEAVIER_N = -12.0
 """A buoyancy loss the thrusters cannot hold (their range is 1.4–20 N downward)."""

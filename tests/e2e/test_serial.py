@@ -1,4 +1,4 @@
-"""The serial vehicle link (``serial:/dev/…:BAUD``) over a pseudo-terminal null modem (issue 6.6).
+"""The serial vehicle link (``serial:/dev/…:BAUD``) over a pseudo-terminal null modem.
 
 The lockstep SITL opens one end (its link is the same Link class), the daemon the other, and
 ``tests/support/nullmodem.py`` is the cable between: control samples flow over a real tty line set

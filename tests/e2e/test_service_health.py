@@ -144,7 +144,7 @@ def _rows(f: Flight) -> int:
 
 
 def test_log_files_deleted_in_flight_are_noticed_and_logging_starts_again(tmp_path: Path) -> None:
-    """Issue 15.6: removing the log directory in flight lost every later row silently."""
+    """Removing the log directory in flight loses no later row silently."""
     with flight(tmp_path) as f:
         logs = tmp_path / "logs"
         assert f.gcs.wait("SYS_STATUS", 10.0, lambda m: _rows(f) > 0), "rows are being written"

@@ -1,4 +1,4 @@
-"""Issue 15: a slow state directory never holds up the control samples.
+"""A slow state directory never holds up the control samples.
 
 The daemon runs with every fsync() delayed (a small LD_PRELOAD shim, built here with the
 machine's C compiler, so the daemon's own code is untouched) against the SITL board in real
@@ -24,7 +24,7 @@ from tests.support import ROOT
 from tests.support.flight import flight
 
 SLOW_FSYNC_S = 1.5
-"""The issue's slow disk: 1.5 s per fsync."""
+"""A slow disk: 1.5 s per fsync."""
 SHIM = r"""
 #define _GNU_SOURCE
 #include <dlfcn.h>

@@ -1,8 +1,8 @@
 """``--state-dir``: an unusable one stops ``autopilot`` with exit 2 naming it; a read-only one is
 reported and the service runs.
 
-Issue 15: a file, or a missing directory under a read-only mount, gave a traceback and exit 1,
-which systemd restarts forever. The read-only mount is made in a private mount namespace
+A file, or a missing directory under a read-only mount, must not give a traceback and exit 1,
+which systemd would restart forever. The read-only mount is made in a private mount namespace
 (``unshare -m``), where the sandbox allows it.
 """
 

@@ -478,7 +478,7 @@ UNITS = {
     "autopilot.service": f"{INSTALL_BIN}/autopilot",
     "autopilot-sitl.service": f"{INSTALL_BIN}/autopilot-sitl",
 }
-# The issue's bound on `systemd-analyze security` (0 = fully locked down, 10 = exposed).
+# The bound on `systemd-analyze security` (0 = fully locked down, 10 = exposed).
 MAX_EXPOSURE = 2.0
 # A ping interval (half of WatchdogSec) must span this many control samples, so that one
 # late sample cannot make the service miss its watchdog.
@@ -597,7 +597,7 @@ def _seconds(span: str) -> float:
     return float(found.group(1)) * scale
 
 
-def test_the_autopilot_unit_runs_the_daemon_as_the_issue_says(config: VehicleConfig) -> None:
+def test_the_autopilot_unit_runs_the_daemon_locked_down(config: VehicleConfig) -> None:
     d = _directives("autopilot.service")
     assert d[("Service", "Type")] == ["notify"]
     assert d[("Service", "NotifyAccess")] == ["main"]

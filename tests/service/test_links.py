@@ -1,4 +1,4 @@
-"""Who a ground-station link sends to, and for how long (issue 13.3, 13.4).
+"""Who a ground-station link sends to, and for how long.
 
 A real :class:`~autopilot.mavlink.links.Link` on a loopback UDP port, with a clock the test
 moves, and plain sockets for the ground stations and the strangers. Loopback delivery is done

@@ -1,5 +1,5 @@
 """The parameter protocol on the vehicle: changes that compose, echoes of what is in force and
-persisted, and the replies to reads and lists (issue 13.1, 13.7; issue 15.6).
+persisted, and the replies to reads and lists.
 
 The sans-IO server first, then the real daemon and lockstep SITL over UDP.
 """

@@ -1,4 +1,4 @@
-"""MAVLink 2 signing on ground-station links: the verifier alone, then the real daemon (issue 6.2).
+"""MAVLink 2 signing on ground-station links: the verifier alone, then the real daemon.
 
 End to end, a pymavlink ground station holding the key (``setup_signing``) flies against the
 daemon and the lockstep SITL, and a second socket plays the attacker: unsigned, wrongly keyed,

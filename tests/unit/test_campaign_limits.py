@@ -1,4 +1,4 @@
-"""Limits (17)–(18) hold on every sample of every run of a small campaign (issue 12)."""
+"""Limits (17)–(18) hold on every sample of every run of a small campaign."""
 
 from __future__ import annotations
 

@@ -240,7 +240,7 @@ def test_bad_file_names_file_key_line_and_reason(
 
 
 def test_a_rate_limit_error_names_its_own_key_and_line(tmp_path: Path) -> None:
-    """Issue 15: a bad du_max was reported as limits.du_min_n.0, on du_min's line."""
+    """A bad du_max is reported as its own key on its own line, not as du_min's."""
     text = GOOD.replace("du_max_n: [2.0, 2.0]", "du_max_n: [-2.0, 2.0]", 1)
     with pytest.raises(ConfigError) as caught:
         load_config(_write(tmp_path, text))

@@ -28,9 +28,9 @@ from autopilot.mavlink.mission_items import waypoint
 from sitl.closed_loop import RunOutcome, closed_loop
 
 EXACT_TOL_N = 1e-6
-"""The issue's requirement on the first move against an exact solver (DAQP, cold)."""
+"""The required agreement of the first move against an exact solver (DAQP, cold)."""
 BIAS_GOAL_M = 0.002
-"""The issue's goal on the hold's mean depth error with 1 cm depth noise."""
+"""The goal on the hold's mean depth error with 1 cm depth noise."""
 PREDICTION_TOL_M = 1e-9
 BOUND_TOL_N = 1e-9
 GUARD_BETWEEN_CHECKS_M = 2e-3

@@ -27,7 +27,7 @@ def test_arming_waits_for_readiness_and_a_clear_failsafe() -> None:
 
 
 def test_standby_right_after_disarm_clears_a_ground_station_failsafe() -> None:
-    """Issue 13: DENIED when STANDBY followed DISARM at once (the GCS fault was still present)."""
+    """STANDBY at once after DISARM is accepted although the GCS fault was present."""
     flight, events = fl.fault(
         _armed_auto(), Fault.GCS, "no heartbeat for 5.1 s", Action.SURFACE, 1.0
     )

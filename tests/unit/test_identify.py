@@ -3,9 +3,9 @@
 Each true vehicle flies the paper's tank test and the shipped identification mission
 (configs/missions/identify.yaml: thrust steps on the sum and difference around hover in a depth
 band), both under the control sample designed on the shipped config, with the SITL's 1 cm depth
-noise; the fit starts from the shipped config. The
-goals are issue 14's. A fixed noise seed makes each case deterministic; with calibrated 95 %
-intervals about one seed in twenty would put some true value outside one of them, and
+noise; the fit starts from the shipped config. The goals
+are docs/identification.md's. A fixed noise seed makes each case deterministic; with calibrated
+95 % intervals about one seed in twenty would put some true value outside one of them, and
 docs/identification.md reports the coverage over many seeds.
 """
 
@@ -57,7 +57,7 @@ INERTIA_TOL = 0.10
 SURPLUS_TOL_N = 0.2
 HEAVE_DRAG_TOL = 0.15
 RESTORING_TOL = 0.10
-"""Issue 14's goals: heave mass, pitch inertia, B − W, quadratic heave drag, z_g·W."""
+"""The identification goals: heave mass, pitch inertia, B − W, quadratic heave drag, z_g·W."""
 K_T_TOL = 0.02
 FIT_TIME_LIMIT_S = 120.0
 """The goal is 30 s on 2 cores; this only catches a fit gone several times slower (a loaded
@@ -134,7 +134,7 @@ of settling either way, a centimetre of overshoot)."""
 def test_the_mpc_designed_on_the_fit_flies_as_if_designed_on_the_truth(
     config: VehicleConfig,
 ) -> None:
-    """Issue 14, item 3, as an oracle: on a vehicle 20-40 % off, the MPC designed on the
+    """The closing study as an oracle: on a vehicle 20-40 % off, the MPC designed on the
     fitted model (keeping the shipped linear damping k_z, k_q, which the true vehicle shares)
     flies the tank test as the one designed on the true model does; the one designed on the
     shipped model flies it measurably differently. docs/identification.md has all vehicles."""

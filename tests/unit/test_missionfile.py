@@ -407,7 +407,7 @@ def test_an_unreadable_file_is_a_mission_file_error(tmp_path: Path) -> None:
         load_mission(binary)
 
 
-# --- what a file must hold, and how big it may be (issue 15) --------------------------------
+# --- what a file must hold, and how big it may be ---------------------------------------
 
 
 @pytest.mark.parametrize(

@@ -20,7 +20,7 @@ from autopilot.errors import ModelError
 from tests.support.plants import LinearPlant
 
 ACCURACY_N = 1e-3
-"""The issue's requirement on the applied first move against the exact QP optimum."""
+"""The required agreement of the applied first move against the exact QP optimum."""
 BOUND_TOL_N = 1e-9
 """How far floating point may put an applied thrust past a bound."""
 ACTIVE_TOL_N = 1e-5

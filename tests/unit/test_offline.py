@@ -69,7 +69,7 @@ BOUND_TOL_N = 1e-9
 ACTIVE_TOL_N = 1e-6
 """A limit counts as reached within OSQP's eps_abs (1e-6 in the config)."""
 HOLD_ERROR_TOL_M = 0.05
-"""Issue 3: the mean of (depth − set-point) over the last 20 s of each hold."""
+"""The mean of (depth − set-point) over the last 20 s of each hold."""
 TUNINGS = ("aggressive", "balanced", "conservative")
 SETPOINTS_M = (1.0, 3.0, 2.0)
 
@@ -112,7 +112,7 @@ def test_tank_test_completes_within_the_limits_at_every_sample(
     assert np.all(u <= np.array(lim.u_max_n) + BOUND_TOL_N)
     assert np.all(du >= np.array(lim.du_min_n) - BOUND_TOL_N)
     assert np.all(du <= np.array(lim.du_max_n) + BOUND_TOL_N)
-    # The paper's numbers, as the issue states them.
+    # The paper's numbers (Section 4).
     assert np.all((u >= 0.7 - BOUND_TOL_N) & (u <= 10.0 + BOUND_TOL_N))
     assert np.all(np.abs(du) <= 2.0 + BOUND_TOL_N)
 

@@ -1,8 +1,8 @@
 """One definition of every range: what the config loader accepts, the parameter table accepts.
 
-Issue 15 point 4: Np 500, Nc 40, max_iter 200 000, r_w 20 000 and du_max 50 N passed the
-loader and then stopped ``autopilot`` with a traceback (exit 1, which systemd retries). Each is
-refused by the loader now, and a property test checks that the loader and the table agree on
+Np 500, Nc 40, max_iter 200 000, r_w 20 000 and du_max 50 N would pass a loader without ranges
+and then stop ``autopilot`` with a traceback (exit 1, which systemd retries). Each is refused
+by the loader, and a property test checks that the loader and the table agree on
 every parameter, alone and in combination.
 """
 
@@ -50,7 +50,7 @@ START_TIMEOUT_S = 30.0
 TANK_TEST = load_yaml_mission(ROOT / "configs" / "missions" / "tank_test.yaml")
 
 ISSUE_VALUES = [
-    # (what, the line as shipped, as the issue set it, key named, parameter)
+    # (what, the line as shipped, the hostile line, key named, parameter)
     ("Np 500", "      np: 60\n", "      np: 500\n", "controller.tunings.aggressive.np", "MPC_NP"),
     ("Nc 40", "      nc: 8\n", "      nc: 40\n", "controller.tunings.aggressive.nc", "MPC_NC"),
     (

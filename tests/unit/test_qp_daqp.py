@@ -23,7 +23,7 @@ from tests.support import CONFIG_PATH
 from tests.support.plants import LinearPlant
 
 ACCURACY_N = 1e-3
-"""The issue's requirement on the applied first move against the exact QP optimum."""
+"""The required agreement of the applied first move against the exact QP optimum."""
 PLAN_TOL_N = 1e-3
 """How far apart the two backends' whole plans may be (OSQP's tolerance, not DAQP's)."""
 BOUND_TOL_N = 1e-9

@@ -106,7 +106,7 @@ studies:
     grid: {seed: [1, 2]}
     random:
       count: 20
-      seed: 12                 # the issue's number
+      seed: 12
       ranges:
         r_w: {low: 0.05, high: 0.2, log: true}
         nc: {low: 9, high: 14}
