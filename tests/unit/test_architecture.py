@@ -37,3 +37,35 @@ def test_the_core_names_no_mavlink_value() -> None:
 def test_the_check_sees_a_mavlink_value() -> None:
     tree = ast.parse("MAV_MISSION_ACCEPTED = 0\nresult = mavlink2.MAV_RESULT_DENIED\n")
     assert {"MAV_MISSION_ACCEPTED", "MAV_RESULT_DENIED"} <= _names(tree)
+
+
+EQ_3_CALLS = {"actuate", "rpm", "rpm_scalar"}
+"""The methods that turn a thrust into rpm (eq. (3))."""
+
+
+def _eq_3(tree: ast.AST) -> set[str]:
+    found = {n for n in _names(tree) if n in ("ThrustMap", "thrust_map")}
+    for node in ast.walk(tree):
+        call = isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+        if call and node.func.attr in EQ_3_CALLS:  # type: ignore[attr-defined]
+            found.add(node.func.attr)  # type: ignore[attr-defined]
+    return found
+
+
+def test_only_the_core_turns_thrust_into_rpm() -> None:
+    """The board link and the rest of the service encode the core's command as it is: none of
+    them reaches eq. (3) (tests/unit/test_offline.py counts one evaluation per sample)."""
+    offenders = {}
+    for package in ("service", "mavlink"):
+        for path in sorted((ROOT / "autopilot" / package).rglob("*.py")):
+            if "dialect" in path.parts:
+                continue  # generated message classes
+            names = _eq_3(ast.parse(path.read_text()))
+            if names:
+                offenders[str(path.relative_to(ROOT))] = sorted(names)
+    assert not offenders, f"eq. (3) outside the core: {offenders}"
+
+
+def test_the_eq_3_check_sees_a_conversion() -> None:
+    tree = ast.parse("command = ctx.controller.thrust_map.actuate(u)\nn = m.rpm(t)\n")
+    assert _eq_3(tree) == {"thrust_map", "actuate", "rpm"}

@@ -8,11 +8,13 @@ import subprocess
 import sys
 from dataclasses import astuple
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
 
 from autopilot.config import VehicleConfig
+from autopilot.core.control.thrusters import ThrustMap
 from autopilot.runlog import COLUMNS, Sample, read_run_log, write_run_log
 from autopilot_tools import sitl_cli as cli
 from autopilot_tools.analysis.summary import HOLD_WINDOW_S, TIME_TOL_S
@@ -273,3 +275,25 @@ def test_cli_plot_draws_a_run_log(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert png.read_bytes().startswith(PNG_SIGNATURE)
     assert cli.main(["plot", str(tmp_path / "missing.csv"), "--out", str(png)]) == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+def test_eq_3_runs_once_per_control_sample(
+    config: VehicleConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The core turns each sample's thrust into rpm once (eq. (3)); the board link and the
+    simulated ESC take that command as it is, and nothing else converts thrust to rpm."""
+    calls = {"actuate": 0, "rpm": 0, "rpm_scalar": 0}
+    for name in calls:
+        original = getattr(ThrustMap, name)
+
+        def counted(self: ThrustMap, *args: Any, _name: str = name, _f: Any = original) -> Any:
+            calls[_name] += 1
+            return _f(self, *args)
+
+        monkeypatch.setattr(ThrustMap, name, counted)
+    outcome: list[RunOutcome] = []
+    samples = list(
+        closed_loop(config, load_yaml_mission(TANK_TEST), max_duration_s=30.0, outcome=outcome)
+    )
+    assert len(samples) == outcome[0].samples > 200
+    assert calls == {"actuate": len(samples), "rpm": 0, "rpm_scalar": 0}
