@@ -205,3 +205,10 @@ class FailsafeParams:
         metadata=param("FS_SURF_DEPTH", "at the surface above, m", gt=0.0, le=10.0)
     )
     """Shallower than this the vehicle is at the surface: the ascent is done, arming allowed."""
+    depth_margin_m: float = field(
+        metadata=param(
+            "FS_DEPTH_MARGIN", "warn of a mission within this of FS_MAX_DEPTH, m", ge=0.0, le=10.0
+        )
+    )
+    """A mission whose deepest band ends closer than this to FS_MAX_DEPTH is stored with a
+    warning: the controller's overshoot past a set-point can reach the depth failsafe."""

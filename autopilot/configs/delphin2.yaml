@@ -203,3 +203,4 @@ failsafe:                    # each is also a MAVLink parameter (FS_*); see docs
   reverse_thrust_n: 10.0     # assumed: each thruster may push up as hard as it pushes down (1800 rpm by eq. (3))
   drop_weight: true          # release the drop-weight if reverse thrust does not bring it up
   surface_depth_m: 0.3       # assumed: shallower than this the vehicle is at the surface
+  depth_margin_m: 0.7        # measured: offline, the paper tunings overshoot a dive from the surface to 3.0-3.3 m by 0.50-0.62 m (drag_aware 0.04 m)

@@ -200,7 +200,12 @@ class Vehicle:
         return self._request(fl.set_current(self.flight, seq))
 
     def replace_mission(self, plan: tuple[Setpoint, ...], items: int) -> Decision:
-        return self._request(fl.replace_mission(self.flight, plan, items, self._depth_now()))
+        margin_m = self._context.resolved.failsafe.depth_margin_m
+        return self._request(
+            fl.replace_mission(
+                self.flight, plan, items, self._depth_now(), self.max_depth_m, margin_m
+            )
+        )
 
     # ---- what the others read ---------------------------------------------------------
     def mission_state(self) -> tuple[int, fl.MissionState]:

@@ -4,7 +4,7 @@ pure."""
 from __future__ import annotations
 
 from autopilot.core.vehicle import flight as fl
-from autopilot.core.vehicle.events import Say
+from autopilot.core.vehicle.events import Say, Severity
 from autopilot.core.vehicle.failsafe import Action, Fault
 from autopilot.core.vehicle.mission import Setpoint
 from autopilot.core.vehicle.modes import Mode
@@ -64,6 +64,19 @@ def test_a_new_mission_gives_auto_way_to_depth_hold_at_the_depth_now() -> None:
     replaced = fl.replace_mission(flying, PLAN[:1], 1, 2.2).flight
     assert replaced.mode is Mode.DEPTH_HOLD and replaced.hold_depth_m == 2.2
     assert replaced.plan == PLAN[:1] and not replaced.running
+
+
+def test_a_mission_close_to_the_maximum_depth_is_stored_with_the_margin_it_leaves() -> None:
+    """The controller overshoots a set-point; a mission closer to FS_MAX_DEPTH than the margin
+    is stored with a warning that names the item and what is left, others without one."""
+    deep = (Setpoint(0, 1.0, 60.0, 0.2), Setpoint(1, 3.4, 60.0, 0.2), Setpoint(2, 3.3, 60.0, 0.2))
+    outcome = fl.replace_mission(fl.Flight(), deep, 3, 0.0, max_depth_m=3.8, margin_m=0.7)
+    assert outcome.decision.accepted and outcome.flight.plan == deep
+    warnings = [e for e in outcome.events if isinstance(e, Say) and e.severity is Severity.WARNING]
+    assert len(warnings) == 1
+    assert "mission item 1 reaches 3.40 m: 0.40 m left to FS_MAX_DEPTH 3.80 m" in warnings[0].text
+    calm = fl.replace_mission(fl.Flight(), PLAN, 2, 0.0, max_depth_m=3.8, margin_m=0.7)
+    assert [e.severity for e in calm.events if isinstance(e, Say)] == [Severity.INFO]
 
 
 def test_the_mission_state_follows_the_flight() -> None:

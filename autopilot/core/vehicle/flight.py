@@ -224,15 +224,36 @@ def set_current(flight: Flight, seq: int) -> Outcome:
 
 
 def replace_mission(
-    flight: Flight, plan: tuple[Setpoint, ...], items: int, depth_now_m: float
+    flight: Flight,
+    plan: tuple[Setpoint, ...],
+    items: int,
+    depth_now_m: float,
+    max_depth_m: float = math.inf,
+    margin_m: float = 0.0,
 ) -> Outcome:
-    """A newly stored mission (of ``items`` items). AUTO gives way to DEPTH_HOLD (or STANDBY)."""
+    """A newly stored mission (of ``items`` items). AUTO gives way to DEPTH_HOLD (or STANDBY).
+
+    A set-point whose band ends within ``margin_m`` of ``max_depth_m`` (FS_DEPTH_MARGIN of
+    FS_MAX_DEPTH) is stored with a warning that says the margin left: the controller may carry
+    the vehicle past a set-point by its overshoot, and the depth failsafe would end the dive."""
     changed = replace(flight, plan=plan, progress=Progress(), running=False)
     if flight.mode is Mode.AUTO:
         mode = Mode.DEPTH_HOLD if flight.armed else Mode.STANDBY
         changed = replace(changed, mode=mode, hold_depth_m=depth_now_m)
-    said = Say(Severity.INFO, f"mission of {items} items stored")
-    return Outcome(changed, Decision(True, "mission stored"), (said,))
+    said: tuple[Say, ...] = (Say(Severity.INFO, f"mission of {items} items stored"),)
+    close = [sp for sp in plan if max_depth_m - sp.deepest_m < margin_m]
+    if close:
+        worst = max(close, key=lambda sp: sp.deepest_m)
+        left = max_depth_m - worst.deepest_m
+        said += (
+            Say(
+                Severity.WARNING,
+                f"mission item {worst.seq} reaches {worst.deepest_m:.2f} m: {left:.2f} m left to "
+                f"FS_MAX_DEPTH {max_depth_m:.2f} m, under FS_DEPTH_MARGIN {margin_m:.2f} m; an "
+                "overshoot may trip the depth failsafe",
+            ),
+        )
+    return Outcome(changed, Decision(True, "mission stored"), said)
 
 
 def upload_refusal(flight: Flight) -> str | None:
