@@ -127,7 +127,7 @@ def relayed_flight(tmp_path: Path) -> Iterator[Rig]:
     try:
         with running_sitl(tmp_path) as (sitl, sitl_port):
             relay = Process(
-                [sys.executable, "-m", "tests.relay", "--sitl", str(sitl_port)],
+                [sys.executable, "-m", "tests.support.relay", "--sitl", str(sitl_port)],
                 tmp_path / "relay.log",
             )
             try:

@@ -25,7 +25,11 @@ STALL_S = 3.0
 """Longer than WatchdogSec: systemd would have restarted a service this quiet."""
 
 
-def test_an_unwritable_log_directory_is_reported_and_control_goes_on(tmp_path: Path) -> None:
+def test_an_unwritable_log_directory_keeps_the_vehicle_at_the_surface_unless_told(
+    tmp_path: Path,
+) -> None:
+    """No run log: SYS_STATUS says so, the LOGGING failsafe refuses to arm (the vehicle does not
+    dive unlogged); with FS_LOG_ENABLE disabled the operator may dive without logs, and does."""
     blocker = tmp_path / "not-a-directory"
     blocker.write_text("a file where the log directory should be\n")
     gcs = GroundStation()
@@ -42,10 +46,11 @@ def test_an_unwritable_log_directory_is_reported_and_control_goes_on(tmp_path: P
                 lambda m: not m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_LOGGING,
             )
             assert status is not None, "SYS_STATUS shows logging unhealthy"
-            ready = gcs.wait(
-                "HEARTBEAT", 30.0, lambda m: m.system_status == mavlink2.MAV_STATE_STANDBY
-            )
-            assert ready is not None, "control runs without logs"
+            refused = gcs.ask(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+            assert refused.result != mavlink2.MAV_RESULT_ACCEPTED, "no dive unlogged"
+            assert any("logging" in t for t in gcs.statustexts), gcs.statustexts
+            assert gcs.set_param("FS_LOG_ENABLE", 0.0) == 0.0  # disabled
+            assert gcs.set_mode(0) == mavlink2.MAV_RESULT_ACCEPTED  # clears the latched fault
             assert gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
             assert gcs.set_mode(2) == mavlink2.MAV_RESULT_ACCEPTED
             assert (
@@ -53,8 +58,7 @@ def test_an_unwritable_log_directory_is_reported_and_control_goes_on(tmp_path: P
                 == mavlink2.MAV_RESULT_ACCEPTED
             )
             reached = gcs.wait("GLOBAL_POSITION_INT", 60.0, lambda m: m.relative_alt < -800)
-            assert reached is not None, "the vehicle flies without its logs"
-            assert any("logging off" in t for t in gcs.statustexts)
+            assert reached is not None, "told to, the vehicle flies without its logs"
             stop_cleanly(daemon)
             assert "run log" in daemon.log() and "Traceback" not in daemon.log()
             stop_cleanly(sitl)

@@ -86,7 +86,7 @@ class Cable:
 
     def plug(self) -> None:
         self.proc = Process(
-            [sys.executable, "-m", "tests.nullmodem", str(self.board), str(self.autopilot)],
+            [sys.executable, "-m", "tests.support.nullmodem", str(self.board), str(self.autopilot)],
             self.tmp_path / "nullmodem.log",
         )
         assert "nullmodem ready" in self.proc.read_line(), self.proc.log()

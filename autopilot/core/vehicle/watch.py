@@ -74,9 +74,13 @@ def logging(
     ctx: Context, st: LoopState, problem: str | None
 ) -> tuple[LoopState, tuple[Event, ...]]:
     """The run log or the tlog stopped (``problem``, or None: both writing): the LOGGING
-    failsafe, so the vehicle never dives on unlogged (FS_LOG_ENABLE)."""
+    failsafe, so the vehicle never dives on unlogged (FS_LOG_ENABLE). Disabled, a stopped log is
+    no fault any more: one latched before can be cleared, and the operator dives unlogged."""
     if not enabled(Fault.LOGGING, ctx.resolved.failsafe):
-        return st, ()
+        failsafes, _ = st.flight.failsafes.observe(Fault.LOGGING, None)
+        if failsafes is st.flight.failsafes:
+            return st, ()
+        return replace(st, flight=replace(st.flight, failsafes=failsafes)), ()
     reason = f"logging stopped: {problem}" if problem is not None else None
     flight, events = apply_fault(ctx, st.flight, Fault.LOGGING, reason, st.depth_m)
     return (st if flight is st.flight else replace(st, flight=flight)), events
