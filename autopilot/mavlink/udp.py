@@ -25,8 +25,8 @@ DRAIN_ROUND = 64
 """Datagrams read from a UDP socket before handling them (and ranking them: see below)."""
 DRAIN_S = 0.001
 """How long one readiness callback goes on reading the shared socket. Longer costs the control
-loop (measured: an 8 MiB buffer read to the end left board samples unanswered under a flood);
-what is not read is left to the kernel, whose drops cost the loop nothing."""
+loop (a socket read to its end under a flood leaves board samples unanswered: docs/security.md,
+"Floods"); what is not read is left to the kernel, whose drops cost the loop nothing."""
 LANE_DRAIN_S = 0.005
 """The configured ground station's own socket is read to the end (it holds only its traffic)."""
 MAX_CROWD_FRAMES_PER_TURN = 64
