@@ -62,7 +62,7 @@ controller:
       r_w: 0.131             # weight on each block's change of thrust
       r_o: 50.0              # not used: this formulation's observer is its Kalman filter
       output_weights: [1.0, 0.6]
-      drag_aware:            # chosen by a search (docs/campaigns.md, "The drag-aware MPC")
+      drag_aware:            # chosen by a search (docs/campaigns.md, "Results")
         depth_noise_m: 0.01      # the depth sensor's noise (assumed, as the simulator's)
         pitch_noise_rad: 0.003   # the pitch sensor's noise (assumed, as the simulator's)
         force_noise_n: 0.438     # heave disturbance random walk per sample

@@ -49,7 +49,7 @@ GROUP_PATHS = {
 START_TIMEOUT_S = 30.0
 TANK_TEST = load_yaml_mission(ROOT / "configs" / "missions" / "tank_test.yaml")
 
-ISSUE_VALUES = [
+HOSTILE_VALUES = [
     # (what, the line as shipped, the hostile line, key named, parameter)
     ("Np 500", "      np: 60\n", "      np: 500\n", "controller.tunings.aggressive.np", "MPC_NP"),
     ("Nc 40", "      nc: 8\n", "      nc: 40\n", "controller.tunings.aggressive.nc", "MPC_NC"),
@@ -88,9 +88,9 @@ def _line_of(text: str, fragment: str) -> int:
 
 
 @pytest.mark.parametrize(
-    ("what", "old", "new", "key", "name"), ISSUE_VALUES, ids=[v[0] for v in ISSUE_VALUES]
+    ("what", "old", "new", "key", "name"), HOSTILE_VALUES, ids=[v[0] for v in HOSTILE_VALUES]
 )
-def test_the_issues_values_are_refused_by_the_loader_with_key_and_line(
+def test_hostile_values_are_refused_by_the_loader_with_key_and_line(
     tmp_path: Path, what: str, old: str, new: str, key: str, name: str, config: VehicleConfig
 ) -> None:
     assert old in GOOD, f"{what}: the shipped file changed"
@@ -108,7 +108,7 @@ def test_the_issues_values_are_refused_by_the_loader_with_key_and_line(
 
 
 @pytest.mark.parametrize(
-    ("what", "old", "new", "key", "name"), ISSUE_VALUES, ids=[v[0] for v in ISSUE_VALUES]
+    ("what", "old", "new", "key", "name"), HOSTILE_VALUES, ids=[v[0] for v in HOSTILE_VALUES]
 )
 def test_the_service_exits_2_naming_file_line_and_key(
     tmp_path: Path, what: str, old: str, new: str, key: str, name: str
