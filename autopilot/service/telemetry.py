@@ -33,6 +33,8 @@ class Snapshot:
     max_thrust_n: float
     sensors_healthy: bool
     logging_ok: bool = True
+    prearm_ok: bool = True
+    """The pre-arm checks pass now (MAV_CMD_RUN_PREARM_CHECKS would find nothing)."""
 
 
 def heartbeat(s: Snapshot) -> mavlink2.MAVLink_heartbeat_message:
@@ -81,6 +83,7 @@ def sys_status(s: Snapshot, load_permille: int = 0) -> mavlink2.MAVLink_sys_stat
         | mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
         | mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
         | mavlink2.MAV_SYS_STATUS_LOGGING
+        | mavlink2.MAV_SYS_STATUS_PREARM_CHECK
     )
     health = sensors
     if not s.sensors_healthy:
@@ -90,6 +93,8 @@ def sys_status(s: Snapshot, load_permille: int = 0) -> mavlink2.MAVLink_sys_stat
         )
     if not s.logging_ok:
         health &= ~mavlink2.MAV_SYS_STATUS_LOGGING
+    if not (s.prearm_ok or s.armed):  # as the common set has it: healthy while armed
+        health &= ~mavlink2.MAV_SYS_STATUS_PREARM_CHECK
     # No geofence here, so none is breached: ground stations that assume a fence (MAVProxy's
     # fence module) otherwise announce a "fence breach" on the first SYS_STATUS.
     health |= mavlink2.MAV_SYS_STATUS_GEOFENCE

@@ -59,6 +59,7 @@ def test_killed_at_2_m_in_auto_the_restarted_service_reports_the_true_depth(
             f.wait_status(mavlink2.MAV_STATE_STANDBY, READY_TIMEOUT_S)
             text = f.wait_text("restarted under water")
             assert "stored surface" in text
+            f.wait_prearm()
             assert gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
             assert gcs.set_mode(DEPTH_HOLD) == mavlink2.MAV_RESULT_ACCEPTED
             held = gcs.command(mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE, -DEPTH_M)

@@ -52,6 +52,15 @@ class Flight:
         )
         return msg
 
+    def wait_prearm(self, timeout_s: float = READY_TIMEOUT_S) -> None:
+        """Until SYS_STATUS says the pre-arm checks pass (the board's health reports in, the
+        surface known): arming then is refused only for what changed since."""
+        bit = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+        msg = self.gcs.wait(
+            "SYS_STATUS", timeout_s, lambda m: m.onboard_control_sensors_health & bit
+        )
+        assert msg is not None, f"pre-arm checks never passed; daemon log:\n{self.daemon.log()}"
+
     def wait_text(self, words: str, timeout_s: float = 20.0) -> str:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
@@ -137,6 +146,7 @@ def flight(
             gcs.wait_heartbeat(READY_TIMEOUT_S)
             if ready:
                 f.wait_status(mavlink2.MAV_STATE_STANDBY)
+                f.wait_prearm()
             yield f
     finally:
         gcs.close()
