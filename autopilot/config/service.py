@@ -66,6 +66,9 @@ class ServiceParams:
     """(low, high): a calibration mean outside this is not air pressure and is refused."""
     recalibrate_within_m: float = field(metadata={"gt": 0.0, "le": 10.0})
     """After a restart, a mean deeper than the stored surface by more than this keeps it."""
+    calibration_steady_m: float = field(metadata={"gt": 0.0, "le": 1.0})
+    """A window of readings whose least-squares line moves less than this (as depth) is at rest:
+    the vehicle has stopped rising; a rising one is not calibrated on its way up."""
     gravity_m_s2: float = field(metadata=GRAVITY_M_S2)
     attitude_hz: float = field(metadata={"gt": 0.0, "le": 50.0})
     """ATTITUDE to ground stations (wall clock)."""

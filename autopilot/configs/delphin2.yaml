@@ -150,6 +150,8 @@ service:                     # the onboard daemon, `autopilot`
   atmospheric_hpa: [870.0, 1090.0]  # air pressure ever recorded at sea level; lower it for a
                              # lake at altitude (about -120 hPa per 1000 m)
   recalibrate_within_m: 0.1  # restarted more than 10 cm below the stored surface: keep it
+  calibration_steady_m: 0.025  # at rest: the window's line moves under 2.5 cm (1 cm noise moves it 1 cm, 1 sd;
+                             # rising at its terminal 0.07 m/s the vehicle moves it 6.6 cm)
   gravity_m_s2: 9.80665      # standard gravity, for depth from pressure
   attitude_hz: 10.0          # ATTITUDE to ground stations
   position_hz: 4.0           # GLOBAL_POSITION_INT and VFR_HUD to ground stations

@@ -89,8 +89,8 @@ BAD_SURFACE_HPA = 1100.0
 could have made. Trusted, a restart at a true 2.40 m would measure 1.51 m."""
 UNDER_WATER_M = 2.4
 SURFACING_TOL_M = 0.1
-"""A calibration made as the vehicle comes to rest at the surface is off by at most the
-steadiness margin (``service.recalibrate_within_m``, 10 cm; docs/safety.md): measured 3.4 cm."""
+"""A calibration made once the vehicle is at rest at the surface (``service.calibration_steady_m``;
+docs/safety.md) is off by its draft and the sensor's noise, never by a rise still under way."""
 
 
 def test_a_stored_surface_that_is_not_air_pressure_is_not_trusted_after_a_restart_under_water(

@@ -260,6 +260,26 @@ def test_calibration_waits_for_air_pressure_and_says_so_once(config: VehicleConf
     assert st.surface.source == "calibrated" and cs.not_ready(st) is None
 
 
+RISE_M_S = 0.07
+"""The SITL vehicle's terminal rise with its thrusters stopped (B − W = 4 N against its drag)."""
+
+
+def test_a_vehicle_still_rising_in_air_pressure_range_is_not_calibrated(
+    config: VehicleConfig,
+) -> None:
+    """0.78 m of water reads as air (1090 hPa): rising through it at 0.07 m/s, the window is
+    not at rest and nothing is calibrated; at rest at the surface, it is."""
+    ctx = _context(config, surface_hpa=None)
+    st = cs.start(fl.Flight(), ctx.surface, None)
+    rising = [_board(config, k, 0.7 - RISE_M_S * k * H_MS / 1000.0) for k in range(90)]
+    st, effects = _run(ctx, st, rising[:90])
+    assert st.surface.hpa is None, f"calibrated at {st.depth_m:.2f} m while rising"
+    assert not any(isinstance(e, SurfaceCalibrated) for eff in effects for e in eff.events)
+    st, effects = _run(ctx, st, [_board(config, k, 0.0) for k in range(100, 115)])
+    assert st.surface.source == "calibrated"
+    assert st.surface.hpa == pytest.approx(SURFACE_HPA, abs=0.01)
+
+
 def test_a_restart_under_water_keeps_the_stored_surface(config: VehicleConfig) -> None:
     ctx = _context(config, surface_hpa=None)
     st = cs.start(fl.Flight(), ctx.surface, stored_hpa=SURFACE_HPA)

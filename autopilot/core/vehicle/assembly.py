@@ -76,6 +76,7 @@ def assemble(
         samples=svc.calibration_samples,
         atmospheric_hpa=svc.atmospheric_hpa,
         recalibrate_within_m=svc.recalibrate_within_m,
+        steady_within_m=svc.calibration_steady_m,
         rho_kg_m3=config.vehicle.rho_kg_m3,
         gravity_m_s2=svc.gravity_m_s2,
     )

@@ -6,7 +6,7 @@ depth the autopilot measures — and the depth failsafe — rests on p_surface. 
 1. ``service.surface_pressure_hpa`` in the config, if set: used as it is, never calibrated.
 2. Otherwise it is calibrated from the mean of ``calibration_samples`` readings, but only when
    the readings are steady (their least-squares drift across the window is within
-   ``recalibrate_within_m`` of water: a vehicle still rising to the surface is not there yet)
+   ``steady_within_m`` of water: a vehicle still rising to the surface is not there yet)
    and their mean is a plausible air pressure (``service.atmospheric_hpa``, a range wide enough
    for weather and the altitude of the water): a vehicle that starts under water reads ρ g z
    more than the air (about 98 hPa per metre) and is not calibrated there.
@@ -41,6 +41,7 @@ class SurfaceSettings:
     samples: int
     atmospheric_hpa: tuple[float, float]
     recalibrate_within_m: float
+    steady_within_m: float
     rho_kg_m3: float
     gravity_m_s2: float
 
@@ -82,7 +83,7 @@ def observe(
         return replace(ref, window=window), ()
     mean = sum(window) / len(window)
     per_m = settings.hpa_per_m()
-    if drift_hpa(window) > settings.recalibrate_within_m * per_m:
+    if drift_hpa(window) > settings.steady_within_m * per_m:
         return replace(ref, window=window), ()  # still moving: wait for the vehicle to settle
     stored = ref.stored_hpa
     if stored is not None and mean > stored + settings.recalibrate_within_m * per_m:
