@@ -50,6 +50,7 @@ from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
 from autopilot.core.vehicle.board import BoardReadings, BoardSample
 from autopilot.core.vehicle.events import Say
+from autopilot.mavlink.health import battery_report
 from autopilot.mavlink.mission_items import MissionItem, setpoints
 from autopilot.runlog import Sample
 from sitl import wire as board_wire
@@ -98,8 +99,7 @@ def board_sample(
     if s.hull:
         readings.hull(board_wire.cdeg(s.health.hull_temp_c) / 100.0)
     if s.battery:
-        battery = board_wire.battery_status(s.health)
-        readings.battery(battery.voltages[0] / 1000.0, battery.current_battery / 100.0)
+        readings.battery(*battery_report(board_wire.battery_status(s.health)))
     readings.leak_detector(s.leak if s.leak_detector else None)
     readings.truth(wire(truth.body.depth_m), wire(truth.body.pitch_rad), truth.buoyancy_surplus_n)
     sample = readings.pressure(s.t_ms, wire(s.press_hpa)) if s.pressure else None

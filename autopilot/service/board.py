@@ -22,6 +22,7 @@ import time
 from autopilot.core.control.thrusters import STOP, ActuatorCommand
 from autopilot.core.vehicle.board import BoardReadings
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.health import battery_report, leak_report
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.peers import Message, Peer
 from autopilot.service.vehicle import Vehicle
@@ -39,27 +40,11 @@ BOARD_DATA = frozenset(
         "SCALED_PRESSURE",
     }
 )
-UNMEASURED_MV = 65535
-"""BATTERY_STATUS.voltages: a cell or pack not measured."""
-LEAK_BIT = mavlink2.MAV_SYS_STATUS_SENSOR_LEAK
-EXTENDED_BITS = mavlink2.MAV_SYS_STATUS_EXTENSION_USED
 DROP_WEIGHT = 7
 """controls[7]: the drop-weight, released above 0.5 (docs/board.md)."""
 SAFE_STOP_REPEATS = 3
 CONTROLS = 8
 """SET_ACTUATOR_CONTROL_TARGET's controls: the front and rear thrusters are the first two."""
-
-
-def leak_report(msg: Message) -> bool | None:
-    """SYS_STATUS's leak detector (its extended sensor bits, as ArduSub reads one): True wet,
-    False dry, None when none is fitted or working (docs/board.md)."""
-    if not int(msg.onboard_control_sensors_present) & EXTENDED_BITS:
-        return None
-    present = int(getattr(msg, "onboard_control_sensors_present_extended", 0))
-    working = int(getattr(msg, "onboard_control_sensors_enabled_extended", 0))
-    if not present & working & LEAK_BIT:
-        return None
-    return not int(getattr(msg, "onboard_control_sensors_health_extended", 0)) & LEAK_BIT
 
 
 class Board:
@@ -120,10 +105,7 @@ class Board:
         elif kind == "ESC_STATUS":
             readings.esc(float(msg.rpm[0]), float(msg.rpm[1]))
         elif kind == "BATTERY_STATUS":
-            millivolts = int(msg.voltages[0])
-            volts = millivolts / 1000.0 if millivolts != UNMEASURED_MV else math.nan
-            amps = int(msg.current_battery) / 100.0 if int(msg.current_battery) >= 0 else math.nan
-            readings.battery(volts, amps)
+            readings.battery(*battery_report(msg))
         elif kind == "SYS_STATUS":
             readings.leak_detector(leak_report(msg))
         elif kind == "SCALED_PRESSURE":  # the hull's own barometer

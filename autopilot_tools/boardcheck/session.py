@@ -15,6 +15,7 @@ from dataclasses import dataclass
 
 from autopilot.aio import serve_until
 from autopilot.mavlink.dialect import delphin as mavlink2
+from autopilot.mavlink.health import battery_report
 from autopilot.mavlink.links import Link
 from autopilot.mavlink.peers import Message, Peer
 from autopilot_tools.boardcheck.rules import Recording
@@ -27,8 +28,6 @@ BOARD_DATA = (
     "BATTERY_STATUS",
     "SYS_STATUS",
 )
-UINT16_MAX = 65535
-"""BATTERY_STATUS.voltages: a cell not measured."""
 FIRST_SAMPLE_TIMEOUT_S = 5.0
 HEARTBEAT_S = 1.0
 
@@ -81,8 +80,7 @@ class Session:
                 (now, int(msg.time_boot_ms), float(msg.press_abs), int(msg.temperature))
             )
         elif kind == "BATTERY_STATUS":
-            cells = [v for v in msg.voltages if v != UINT16_MAX]
-            rec.battery.append((now, sum(cells) / 1000.0, int(msg.current_battery) / 100.0))
+            rec.battery.append((now, *battery_report(msg)))
         elif kind == "SYS_STATUS":
             rec.sys_status.append(
                 (
