@@ -5,7 +5,7 @@ Columns (units in the names; angles in rad, thrust in N, speeds in rev/min):
     t_s, depth_m, pitch_rad, depth_ref_m, pitch_ref_rad, u_front_n, u_rear_n, du_front_n,
     du_rear_n, rpm_front, rpm_rear, solve_us, solver_status, mission_seq, iterations, step_us,
     mode, true_depth_m, true_pitch_rad, buoyancy_surplus_n, tuning, pitch_rate_rad_s,
-    esc_rpm_front, esc_rpm_rear
+    esc_rpm_front, esc_rpm_rear, speed_ref_m_s, surge_m_s
 
 ``depth_m``, ``pitch_rad`` and ``pitch_rate_rad_s`` are what the controller measured (the
 board's ATTITUDE); ``rpm_*`` are the speeds commanded for ``u`` by eq. (3), ``esc_rpm_*`` the
@@ -17,9 +17,12 @@ thrust itself (autopilot/core/vehicle/excitation.py), ``idle`` without a set-poi
 change shows at the sample where it took effect.
 ``solve_us`` is OSQP's own solve time; ``step_us`` the wall time of the whole controller step
 (observer, QP, eq. (3)), empty where no clock was used. ``mission_seq`` is the index of the
-mission item being flown, −1 outside a mission.
+mission item being flown, −1 outside a mission. ``speed_ref_m_s`` is the forward speed through
+the water the set-point asks (a mission's MAV_CMD_DO_CHANGE_SPEED or the command's; 0 in hover,
+empty without a set-point), ``surge_m_s`` the controller's estimate of the surge speed (0 on a
+vehicle that only hovers).
 
-The last three columns came later: a log written before them reads with them empty (NaN).
+The last five columns came later: a log written before them reads with them empty (NaN).
 """
 
 from __future__ import annotations
@@ -59,13 +62,21 @@ class Sample:
     pitch_rate_rad_s: float = math.nan
     esc_rpm_front: float = math.nan
     esc_rpm_rear: float = math.nan
+    speed_ref_m_s: float = math.nan
+    surge_m_s: float = math.nan
 
 
 COLUMNS = tuple(f.name for f in fields(Sample))
 _values = operator.attrgetter(*COLUMNS)
 """The row of a Sample, fast (dataclasses.astuple deep-copies: 100 µs a row)."""
 _TYPES = {f.name: f.type for f in fields(Sample)}
-LATER_COLUMNS = ("pitch_rate_rad_s", "esc_rpm_front", "esc_rpm_rear")
+LATER_COLUMNS = (
+    "pitch_rate_rad_s",
+    "esc_rpm_front",
+    "esc_rpm_rear",
+    "speed_ref_m_s",
+    "surge_m_s",
+)
 """Columns an older run log lacks; read as NaN there."""
 
 

@@ -96,11 +96,13 @@ def _load(args: argparse.Namespace) -> tuple[VehicleConfig, tuple[MissionItem, .
     except (ConfigError, MissionError) as exc:
         return str(exc)
     tank_m = config.simulator.tank_depth_m
-    result, index = check_mission(mission, tank_m)
+    max_speed = config.vehicle.max_speed_m_s
+    result, index = check_mission(mission, tank_m, max_speed)
     if result != MAV_MISSION_ACCEPTED:
         return (
             f"{args.mission}: setpoints.{index}: rejected (MAV_MISSION_RESULT {result}); "
-            f"set-points must lie between the surface and the tank floor at {tank_m} m"
+            f"set-points must lie between the surface and the tank floor at {tank_m} m, "
+            f"speeds within 0..{max_speed:g} m/s (vehicle.max_speed_m_s)"
         )
     if args.tuning is not None and args.tuning not in config.controller.tunings:
         defined = ", ".join(config.controller.tunings)

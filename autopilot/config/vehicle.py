@@ -9,6 +9,9 @@ from autopilot.config.fields import (
     plausible,
 )
 
+HOVER_ONLY_M_S = 0.0
+"""``vehicle.max_speed_m_s`` of a vehicle that only hovers: no forward speed may be asked."""
+
 
 @dataclass(frozen=True)
 class VehicleParams:
@@ -44,6 +47,10 @@ class VehicleParams:
     """The deepest the hull and its pressure sensor are rated for (assumed; the paper does not
     give it). FS_MAX_DEPTH may not be set deeper, and a measured depth more than 1 m below it
     is taken as a sensor fault. The simulator's tank is ``simulator.tank_depth_m``."""
+    max_speed_m_s: float = field(default=HOVER_ONLY_M_S, metadata=plausible(0.0, 10.0))
+    """The fastest forward (surge) speed through the water a mission item or command may ask
+    for (``MAV_CMD_DO_CHANGE_SPEED``). 0, the default, is a hover-only vehicle: any speed item
+    above 0 is refused (assumed; the paper flies only in hover)."""
 
 
 @dataclass(frozen=True)

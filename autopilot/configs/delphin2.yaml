@@ -20,6 +20,7 @@ vehicle:
   c_dw: 5.0                  # assumed: heave drag coefficient against V^(2/3)
   c_dq: 2.0                  # assumed: pitch drag coefficient against V^(2/3)
   depth_rating_m: 50.0       # assumed: hull and pressure sensor rating; FS_MAX_DEPTH's bound
+  max_speed_m_s: 0.0         # assumed: hover-only; the fastest surge speed a mission may ask
 
 thrusters:
   k_t: 0.46                  # assumed: with D below, eq. 3 gives 10 N = 1805 rpm, 0.7 N = 478 rpm

@@ -13,7 +13,12 @@ conventions, after ArduSub's:
 * MAV_CMD_NAV_IDENTIFY (the project's dialect) is the identification manoeuvre at a depth, in
   the same frames with the same z: param1 = duration of the steps in s, param2 = the safe band in
   m (0 means :data:`~autopilot.core.vehicle.excitation.DEFAULT_BAND_M`), param3 and param4 = the
-  steps on the thrust sum and difference in N (:mod:`autopilot.core.vehicle.excitation`).
+  steps on the thrust sum and difference in N (:mod:`autopilot.core.vehicle.excitation`);
+* MAV_CMD_DO_CHANGE_SPEED sets the speed through the water of the set-points after it
+  (:func:`~autopilot.core.vehicle.mission.check_speed`): param1 = speed type (0 only),
+  param2 = speed in m/s (−1 no change, −2 the default, hover), param3 = throttle (none:
+  −1, −2, 0 or NaN), param4, x, y, z reserved; in MAV_FRAME_MISSION (2), which QGroundControl
+  sends for it, or the flown items' frames, which MAVProxy's and Mission Planner's files carry.
 
 The core checks what an item asks of the vehicle and says why it cannot fly it
 (:class:`~autopilot.core.vehicle.mission.Problem`); :func:`check_item` adds the protocol's own
@@ -39,11 +44,14 @@ MAV_CMD_NAV_WAYPOINT: int = mavlink2.MAV_CMD_NAV_WAYPOINT
 MAV_CMD_NAV_IDENTIFY: int = mavlink2.MAV_CMD_NAV_IDENTIFY
 """The identification manoeuvre, declared in the project's MAVLink dialect (delphin.xml)."""
 FLOWN_COMMANDS = (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_IDENTIFY)
+MAV_CMD_DO_CHANGE_SPEED: int = mavlink2.MAV_CMD_DO_CHANGE_SPEED
 MAV_FRAME_GLOBAL: int = mavlink2.MAV_FRAME_GLOBAL
 MAV_FRAME_MISSION: int = mavlink2.MAV_FRAME_MISSION
 MAV_FRAME_GLOBAL_RELATIVE_ALT: int = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT
 MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: int = mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 FLOWN_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+SPEED_FRAMES = (MAV_FRAME_MISSION, *FLOWN_FRAMES)
+"""The frames a speed change may come in: it has no position, so the frame means nothing."""
 MAV_MISSION_TYPE_MISSION: int = mavlink2.MAV_MISSION_TYPE_MISSION
 MAV_MISSION_TYPE_FENCE: int = mavlink2.MAV_MISSION_TYPE_FENCE
 MAV_MISSION_TYPE_RALLY: int = mavlink2.MAV_MISSION_TYPE_RALLY
@@ -85,6 +93,10 @@ RESULT_OF: dict[Problem, int] = {
     Problem.NO_STEPS: MAV_MISSION_INVALID_PARAM3,
     Problem.STEP_DIFFERENCE: MAV_MISSION_INVALID_PARAM4,
     Problem.DEPTH: MAV_MISSION_INVALID_PARAM7,
+    Problem.SPEED_TYPE: MAV_MISSION_INVALID_PARAM1,
+    Problem.SPEED: MAV_MISSION_INVALID_PARAM2,
+    Problem.HOVER_ONLY: MAV_MISSION_INVALID_PARAM2,
+    Problem.THROTTLE: MAV_MISSION_INVALID_PARAM3,
 }
 """The MAV_MISSION_RESULT of each reason the core refuses a set-point: the field it came in."""
 
@@ -146,6 +158,25 @@ def identify(
     )
 
 
+def change_speed(seq: int, speed_m_s: float) -> MissionItem:
+    """The item QGroundControl sends for a speed change through the water: MAV_FRAME_MISSION,
+    speed type 0, throttle −1 (no change), the reserved params 0."""
+    return MissionItem(
+        seq=seq,
+        frame=MAV_FRAME_MISSION,
+        command=MAV_CMD_DO_CHANGE_SPEED,
+        current=1 if seq == 0 else 0,
+        autocontinue=1,
+        param1=float(plan.SPEED_TYPE_THROUGH_WATER),
+        param2=speed_m_s,
+        param3=plan.SPEED_NO_CHANGE,
+        param4=0.0,
+        x=0,
+        y=0,
+        z=0.0,
+    )
+
+
 def float32(value: float) -> float:
     """``value`` as MAVLink carries a float field: rounded to float32 (overflow gives ±inf)."""
     with np.errstate(over="ignore"):
@@ -199,8 +230,13 @@ def mission_id(items: tuple[MissionItem, ...]) -> int:
     return crc or 1
 
 
-def check_item(item: MissionItem, max_depth_m: float) -> int:
+def check_item(
+    item: MissionItem, max_depth_m: float, max_speed_m_s: float = plan.HOVER_SPEED_M_S
+) -> int:
     """The MAV_MISSION_RESULT for one item: MAV_MISSION_ACCEPTED or the specific reason.
+
+    ``max_speed_m_s`` is the vehicle's ``vehicle.max_speed_m_s`` (0: hover-only, the config's
+    default), against which a speed change is checked.
 
     param3 and param4 of a waypoint are ignored when flying, so NaN there (MAVLink's "use the
     default") is accepted; an infinite value never means anything and is refused. The home
@@ -210,6 +246,8 @@ def check_item(item: MissionItem, max_depth_m: float) -> int:
     """
     if is_home(item):
         return _check_home(item)
+    if item.command == MAV_CMD_DO_CHANGE_SPEED:
+        return _check_speed(item, max_speed_m_s)
     if item.command not in FLOWN_COMMANDS:
         return MAV_MISSION_UNSUPPORTED
     if item.frame not in FLOWN_FRAMES:
@@ -230,9 +268,25 @@ def check_item(item: MissionItem, max_depth_m: float) -> int:
     return MAV_MISSION_ACCEPTED if problem is None else RESULT_OF[problem]
 
 
+def _check_speed(item: MissionItem, max_speed_m_s: float) -> int:
+    if item.frame not in SPEED_FRAMES:
+        return MAV_MISSION_UNSUPPORTED_FRAME
+    problem = plan.check_speed(item.param1, item.param2, item.param3, max_speed_m_s)
+    if problem is not None:
+        return RESULT_OF[problem]
+    if math.isinf(item.param4):
+        return MAV_MISSION_INVALID_PARAM4
+    if math.isinf(item.z):
+        return MAV_MISSION_INVALID_PARAM7
+    return MAV_MISSION_ACCEPTED
+
+
 def deepest_m(item: MissionItem) -> float:
     """The deepest a flown item may take the vehicle: its depth, and an identification item's
-    band below it (what FS_MAX_DEPTH is checked against, as :func:`check_item` does)."""
+    band below it (what FS_MAX_DEPTH is checked against, as :func:`check_item` does); a speed
+    change takes it nowhere (0)."""
+    if item.command == MAV_CMD_DO_CHANGE_SPEED:
+        return 0.0
     if item.command == MAV_CMD_NAV_IDENTIFY:
         return -item.z + plan.identify_band(item.param2)
     return -item.z
@@ -253,22 +307,39 @@ def _check_home(item: MissionItem) -> int:
     return MAV_MISSION_ACCEPTED
 
 
-def check_mission(items: tuple[MissionItem, ...], max_depth_m: float) -> tuple[int, int | None]:
+def check_mission(
+    items: tuple[MissionItem, ...],
+    max_depth_m: float,
+    max_speed_m_s: float = plan.HOVER_SPEED_M_S,
+) -> tuple[int, int | None]:
     """(result, index of the first bad item or None) for a whole mission."""
     if len(items) > MAX_ITEMS:
         return MAV_MISSION_NO_SPACE, None
     for index, item in enumerate(items):
         if item.seq != index:
             return MAV_MISSION_INVALID_SEQUENCE, index
-        result = check_item(item, max_depth_m)
+        result = check_item(item, max_depth_m, max_speed_m_s)
         if result != MAV_MISSION_ACCEPTED:
             return result, index
     return MAV_MISSION_ACCEPTED, None
 
 
 def setpoints(items: tuple[MissionItem, ...]) -> tuple[Setpoint, ...]:
-    """The flown set-points of a checked mission, in order (the home item is skipped)."""
-    return tuple(_setpoint(item) for item in items if not is_home(item))
+    """The flown set-points of a checked mission, in order (the home item is skipped), each
+    with the speed of the last speed change before it."""
+    flown: list[Setpoint] = []
+    speed_m_s, speed_seq = plan.HOVER_SPEED_M_S, -1
+    for item in items:
+        if is_home(item):
+            continue
+        if item.command == MAV_CMD_DO_CHANGE_SPEED:
+            speed_m_s, speed_seq = plan.speed_after(speed_m_s, item.param2), item.seq
+            continue
+        setpoint = _setpoint(item)
+        if speed_seq >= 0:
+            setpoint = replace(setpoint, speed_m_s=speed_m_s, speed_seq=speed_seq)
+        flown.append(setpoint)
+    return tuple(flown)
 
 
 def _setpoint(item: MissionItem) -> Setpoint:
@@ -280,14 +351,20 @@ def _setpoint(item: MissionItem) -> Setpoint:
 
 
 def reason_text(
-    result: int, seq: int, item: MissionItem | None = None, max_depth_m: float = math.nan
+    result: int,
+    seq: int,
+    item: MissionItem | None = None,
+    max_depth_m: float = math.nan,
+    max_speed_m_s: float = math.nan,
 ) -> str:
     """A short operator-facing reason (one STATUSTEXT carries 50 characters; longer ones go in
     chunks, which not every ground station joins)."""
+    if item is not None and item.command == MAV_CMD_DO_CHANGE_SPEED:
+        return f"item {seq}: {_speed_reason(result, item, max_speed_m_s)}"
     if item is not None:
         detail = {
             MAV_MISSION_UNSUPPORTED: f"command {item.command} (only {MAV_CMD_NAV_WAYPOINT}, "
-            f"{MAV_CMD_NAV_IDENTIFY})",
+            f"{MAV_CMD_NAV_IDENTIFY}, {MAV_CMD_DO_CHANGE_SPEED})",
             MAV_MISSION_UNSUPPORTED_FRAME: f"frame {item.frame} (3 or 6)",
             MAV_MISSION_INVALID_PARAM1: f"hold {item.param1:g} s",
             MAV_MISSION_INVALID_PARAM2: f"band {item.param2:g} m",
@@ -303,3 +380,18 @@ def reason_text(
         MAV_MISSION_INVALID_SEQUENCE: "out of sequence",
     }.get(result, f"result {result}")
     return f"item {seq}: {detail}"
+
+
+def _speed_reason(result: int, item: MissionItem, max_speed_m_s: float) -> str:
+    """Why a speed change was refused, in the words of :func:`reason_text`."""
+    hover_only = max_speed_m_s <= plan.HOVER_SPEED_M_S and item.param2 > 0.0  # NaN: False
+    if result == MAV_MISSION_INVALID_PARAM2 and hover_only:
+        return f"speed {item.param2:g} m/s: hover-only vehicle (vehicle.max_speed_m_s 0)"
+    return {
+        MAV_MISSION_UNSUPPORTED_FRAME: f"frame {item.frame} (2, 3 or 6)",
+        MAV_MISSION_INVALID_PARAM1: f"speed type {item.param1:g} (only 0, through the water)",
+        MAV_MISSION_INVALID_PARAM2: f"speed {item.param2:g} m/s not 0..{max_speed_m_s:g}",
+        MAV_MISSION_INVALID_PARAM3: f"throttle {item.param3:g} (a speed is set, not a throttle)",
+        MAV_MISSION_INVALID_PARAM4: "param4 infinite",
+        MAV_MISSION_INVALID_PARAM7: "param7 infinite",
+    }.get(result, f"result {result}")

@@ -169,11 +169,13 @@ class Downloads:
 @dataclass(frozen=True)
 class VehicleFacts:
     """What the vehicle says now, for one call: the deepest a set-point may be, why the mission
-    may not change now (None: it may), and the sequencer's state for MISSION_CURRENT."""
+    may not change now (None: it may), the sequencer's state for MISSION_CURRENT, and the
+    fastest a speed change may ask (``vehicle.max_speed_m_s``; 0: hover-only)."""
 
     max_depth_m: float
     refusal: str | None
     status: CurrentStatus
+    max_speed_m_s: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -359,10 +361,10 @@ class MissionServer:
         item, result = messages.item_from_message(msg)
         if item is None:
             return self._fail(upload, msg.seq, result, reason_text(result, msg.seq), now_s)
-        max_depth_m = self._facts.max_depth_m
-        result = check_item(item, max_depth_m)
+        max_depth_m, max_speed_m_s = self._facts.max_depth_m, self._facts.max_speed_m_s
+        result = check_item(item, max_depth_m, max_speed_m_s)
         if result != MAV_MISSION_ACCEPTED:
-            reason = reason_text(result, item.seq, item, max_depth_m)
+            reason = reason_text(result, item.seq, item, max_depth_m, max_speed_m_s)
             return self._fail(upload, item.seq, result, reason, now_s)
         upload.items.append(item)
         upload.retries = 0
@@ -372,7 +374,7 @@ class MissionServer:
             return [request_to(key, len(upload.items))]
         self._upload = None
         items = tuple(upload.items)
-        result, index = check_mission(items, max_depth_m)
+        result, index = check_mission(items, max_depth_m, max_speed_m_s)
         if result != MAV_MISSION_ACCEPTED:
             seq = index if index is not None else item.seq
             return self._fail(upload, item.seq, result, reason_text(result, seq), now_s)

@@ -96,7 +96,7 @@ class Autopilot:
         table = ParamTable(config)
         param_store = ParamStore(state_dir)
         values, resolved = initial(table, param_store)
-        mission_store = MissionStore(state_dir)
+        mission_store = MissionStore(state_dir, config.vehicle.max_speed_m_s)
         items = mission_store.load(resolved.failsafe.max_depth_m)
         self.surface_store = SurfaceStore(state_dir)
         context = assembly.assemble(config, resolved, svc.surface_pressure_hpa)
@@ -130,6 +130,7 @@ class Autopilot:
             self.writer,
             self.ground,
             self.params,
+            config.vehicle.max_speed_m_s,
         )
         self.params.check_against(self.missions)
         self.streams = Streams(

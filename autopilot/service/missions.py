@@ -69,9 +69,12 @@ class Missions(Part):
         writer: DiskWriter,
         ground: GroundStations,
         params: MaxDepth,
+        max_speed_m_s: float,
     ) -> None:
         """``items`` is the stored mission (already the vehicle's plan); ``ids`` the vehicle's
-        (system, component)."""
+        (system, component); ``max_speed_m_s`` the fastest a speed change may ask
+        (``vehicle.max_speed_m_s``; 0: hover-only)."""
+        self.max_speed_m_s = max_speed_m_s
         self.vehicle = vehicle
         self.ground = ground
         self.store = store
@@ -94,7 +97,10 @@ class Missions(Part):
 
     def _facts(self) -> VehicleFacts:
         return VehicleFacts(
-            self.params.strictest_max_depth_m(), self.vehicle.upload_refusal(), self._status()
+            self.params.strictest_max_depth_m(),
+            self.vehicle.upload_refusal(),
+            self._status(),
+            self.max_speed_m_s,
         )
 
     def _perform(self, answer: Answer) -> tuple[list[Reply], bool]:

@@ -4,9 +4,12 @@ Every command gets a COMMAND_ACK: ACCEPTED; TEMPORARILY_REJECTED when it may suc
 calibrated yet, no mission yet); DENIED with a STATUSTEXT saying why; UNSUPPORTED for a command this
 vehicle does not implement. MAV_CMD_RUN_PREARM_CHECKS is answered with one "PreArm: ..."
 STATUSTEXT per reason arming would be refused now (or "PreArm: checks passed"), then ACCEPTED, as
-ArduPilot answers it. Parameters arrive as floats, possibly NaN or infinite from a hostile or
-broken sender: they are checked before use. The decisions are the pure transitions of
-:mod:`autopilot.core.vehicle.flight`, applied by :class:`~autopilot.service.vehicle.Vehicle`.
+ArduPilot answers it. MAV_CMD_DO_CHANGE_SPEED (as MAVProxy's ``setspeed`` sends it, and as
+ArduSub accepts it) sets the speed through the water while armed in AUTO or DEPTH_HOLD
+(:func:`autopilot.core.vehicle.flight.change_speed`). Parameters arrive as floats, possibly NaN
+or infinite from a hostile or broken sender: they are checked before use. The decisions are the
+pure transitions of :mod:`autopilot.core.vehicle.flight`, applied by
+:class:`~autopilot.service.vehicle.Vehicle`.
 """
 
 from __future__ import annotations
@@ -103,6 +106,8 @@ class Operator(Part):
             return v.mission_start(first)
         if command == mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE:
             return v.change_depth(-params[0])
+        if command == mavlink2.MAV_CMD_DO_CHANGE_SPEED:  # param3 (throttle) is not used
+            return v.change_speed(params[0], params[1], self.missions.max_speed_m_s)
         if command == mavlink2.MAV_CMD_DO_MOTOR_TEST:
             return v.thruster_check()
         return None

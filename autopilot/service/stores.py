@@ -194,9 +194,11 @@ def shown(value: Any) -> str:
 
 # ---- the mission ---------------------------------------------------------------------------
 class MissionStore:
-    """The stored mission of one vehicle: read by :meth:`load`, replaced only whole."""
+    """The stored mission of one vehicle: read by :meth:`load`, replaced only whole; its speed
+    changes checked against ``max_speed_m_s`` (``vehicle.max_speed_m_s``; 0: hover-only)."""
 
-    def __init__(self, state_dir: str | Path) -> None:
+    def __init__(self, state_dir: str | Path, max_speed_m_s: float = 0.0) -> None:
+        self.max_speed_m_s = max_speed_m_s
         self.directory = Path(state_dir)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.file = StateFile(self.directory / MISSION_FILE, MISSION_MAX_BYTES, "stored mission")
@@ -219,7 +221,7 @@ class MissionStore:
         except _Corrupt as exc:
             self.file.refuse(str(exc), empty)
             return ()
-        result, index = check_mission(items, max_depth_m)
+        result, index = check_mission(items, max_depth_m, self.max_speed_m_s)
         if result != MAV_MISSION_ACCEPTED:
             reason = (
                 f"fails the mission checks (MAV_MISSION_RESULT {result} at item {index}; "
@@ -236,7 +238,7 @@ class MissionStore:
         Raises MissionError for a mission that fails the checks and OSError if it cannot be
         written; in both cases the file on disk is unchanged.
         """
-        result, index = check_mission(items, max_depth_m)
+        result, index = check_mission(items, max_depth_m, self.max_speed_m_s)
         if result != MAV_MISSION_ACCEPTED:
             raise MissionError(f"refusing to store a mission: result {result} at item {index}")
         ident = mission_id(items)

@@ -2,7 +2,11 @@
 
 Depth is reported the way ArduSub does, so existing ground stations show it: altitude is
 negative depth (GLOBAL_POSITION_INT.relative_alt = −depth in mm, VFR_HUD.alt = −depth in m,
-climb = −heave rate).
+climb = −heave rate). VFR_HUD's airspeed and groundspeed are both the surge speed estimate
+through the water (the vehicle has no velocity over the ground: in still water they are the
+same), its heading 0 (the board reports no yaw), its throttle the propeller's share of its
+maximum, or, on a vehicle without a propeller, the vertical thrusters' (ArduSub's throttle is
+its vertical thrust too).
 """
 
 from __future__ import annotations
@@ -33,6 +37,10 @@ class Snapshot:
     max_thrust_n: float
     sensors_healthy: bool
     logging_ok: bool = True
+    surge_m_s: float = 0.0
+    """The surge speed estimate (:attr:`autopilot.core.vehicle.sample.LoopState.surge_m_s`)."""
+    propeller_share: float | None = None
+    """The propeller's thrust as a share of its maximum, 0…1; None: the vehicle has none."""
 
 
 def heartbeat(s: Snapshot) -> mavlink2.MAVLink_heartbeat_message:
@@ -69,9 +77,13 @@ def global_position(s: Snapshot) -> mavlink2.MAVLink_global_position_int_message
 
 
 def vfr_hud(s: Snapshot) -> mavlink2.MAVLink_vfr_hud_message:
-    throttle = round(100.0 * max(s.thrust_n) / s.max_thrust_n) if s.max_thrust_n > 0 else 0
+    if s.propeller_share is not None:
+        throttle = round(100.0 * finite_or(s.propeller_share, 0.0))
+    else:
+        throttle = round(100.0 * max(s.thrust_n) / s.max_thrust_n) if s.max_thrust_n > 0 else 0
+    speed = finite_or(s.surge_m_s, 0.0)
     return mavlink2.MAVLink_vfr_hud_message(
-        0.0, 0.0, 0, max(0, min(100, throttle)), -s.depth_m, -s.heave_m_s
+        speed, speed, 0, max(0, min(100, throttle)), -s.depth_m, -s.heave_m_s
     )
 
 

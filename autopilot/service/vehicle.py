@@ -196,6 +196,9 @@ class Vehicle:
     def change_depth(self, depth_m: float) -> Decision:
         return self._request(fl.change_depth(self.flight, depth_m, self.max_depth_m))
 
+    def change_speed(self, speed_type: float, speed_m_s: float, max_speed_m_s: float) -> Decision:
+        return self._request(fl.change_speed(self.flight, speed_type, speed_m_s, max_speed_m_s))
+
     def set_current(self, seq: int) -> Decision:
         return self._request(fl.set_current(self.flight, seq))
 

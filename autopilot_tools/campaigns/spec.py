@@ -240,7 +240,7 @@ def load_campaign(path: str | Path) -> Campaign:
             items = load_mission(base / scenario.mission)
         except MissionError as exc:
             raise fail(where, f"the mission is bad: {exc}") from None
-        result, index = check_mission(items, floor_m)
+        result, index = check_mission(items, floor_m, config.vehicle.max_speed_m_s)
         if result != MAV_MISSION_ACCEPTED:
             raise fail(
                 where, f"item {index} rejected (MAV_MISSION_RESULT {result}), floor {floor_m} m"

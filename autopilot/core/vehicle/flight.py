@@ -22,6 +22,7 @@ from dataclasses import dataclass, field, replace
 from enum import Enum
 
 from autopilot.core.vehicle import ascent as asc
+from autopilot.core.vehicle import mission as msn
 from autopilot.core.vehicle.ascent import Ascent
 from autopilot.core.vehicle.events import CurrentItemChanged, Event, ItemReached, Say, Severity
 from autopilot.core.vehicle.failsafe import SEVERE, Action, Fault
@@ -85,6 +86,18 @@ class Failsafes:
 
 
 @dataclass(frozen=True)
+class SpeedCommand:
+    """A speed set by MAV_CMD_DO_CHANGE_SPEED as a command: it holds while the vehicle stays in
+    ``mode`` and, in AUTO, until the mission passes its next speed change (the set-points after
+    the speed change ``speed_seq`` it overrode), as ArduSub's does until the mode changes or the
+    mission sets another."""
+
+    speed_m_s: float
+    mode: Mode
+    speed_seq: int = -1
+
+
+@dataclass(frozen=True)
 class Flight:
     """What the vehicle is doing: see the module docstring."""
 
@@ -99,6 +112,8 @@ class Flight:
     failsafes: Failsafes = field(default_factory=Failsafes)
     ascent: Ascent = field(default_factory=Ascent)
     """The emergency ascent, while in SURFACE (:mod:`autopilot.core.vehicle.ascent`)."""
+    speed_command: SpeedCommand | None = None
+    """The speed a ground station commanded in flight (None: the mission's, or hover)."""
 
 
 @dataclass(frozen=True)
@@ -212,10 +227,48 @@ def change_depth(flight: Flight, depth_m: float, max_depth_m: float) -> Outcome:
     return Outcome(replace(flight, hold_depth_m=depth_m), Decision(True, "hold depth set"), (said,))
 
 
+def change_speed(
+    flight: Flight, speed_type: float, speed_m_s: float, max_speed_m_s: float
+) -> Outcome:
+    """MAV_CMD_DO_CHANGE_SPEED as a command: the speed through the water to hold from now, in
+    AUTO or DEPTH_HOLD, checked as a mission's speed change is
+    (:func:`autopilot.core.vehicle.mission.check_speed`)."""
+    problem = msn.check_speed(speed_type, speed_m_s, math.nan, max_speed_m_s)
+    if problem is msn.Problem.HOVER_ONLY:
+        return Outcome(flight, Decision(False, f"speed {speed_m_s:g} m/s: hover-only vehicle"))
+    if problem is not None:
+        value = speed_type if problem is msn.Problem.SPEED_TYPE else speed_m_s
+        return Outcome(flight, Decision(False, f"change speed: {problem.value} {value:g}"))
+    if not flight.armed or flight.mode not in (Mode.AUTO, Mode.DEPTH_HOLD):
+        return Outcome(
+            flight,
+            Decision(False, "change speed: only armed, in AUTO or DEPTH_HOLD", temporary=True),
+        )
+    current = mission_target(flight.plan, flight.progress)
+    chosen = msn.speed_after(speed(flight, current), speed_m_s)
+    seq = current.speed_seq if current is not None and flight.mode is Mode.AUTO else -1
+    said = Say(Severity.INFO, f"speed {chosen:.2f} m/s")
+    changed = replace(flight, speed_command=SpeedCommand(chosen, flight.mode, seq))
+    return Outcome(changed, Decision(True, "speed set"), (said,))
+
+
+def speed(flight: Flight, setpoint: Setpoint | None) -> float:
+    """The speed set-point flown with ``setpoint``: a commanded speed while it holds
+    (:class:`SpeedCommand`), else the set-point's own (DEPTH_HOLD's: hover)."""
+    command = flight.speed_command
+    holds = command is not None and command.mode is flight.mode
+    if command is not None and holds and flight.mode is Mode.AUTO:
+        holds = setpoint is not None and setpoint.speed_seq == command.speed_seq
+    if command is not None and holds:
+        return command.speed_m_s
+    return setpoint.speed_m_s if setpoint is not None else msn.HOVER_SPEED_M_S
+
+
 def set_current(flight: Flight, seq: int) -> Outcome:
     """MAV_CMD_DO_SET_MISSION_CURRENT or MISSION_SET_CURRENT: fly from item ``seq`` next (the
-    mission server broadcasts MISSION_CURRENT)."""
-    indices = [i for i, sp in enumerate(flight.plan) if sp.seq == seq]
+    mission server broadcasts MISSION_CURRENT). A speed change's seq moves to the set-point
+    after it, which flies at that speed."""
+    indices = [i for i, sp in enumerate(flight.plan) if sp.seq >= seq]
     if not indices:
         return Outcome(flight, Decision(False, f"no flown mission item {seq}"))
     said = Say(Severity.INFO, f"current mission item {seq}")
@@ -299,7 +352,8 @@ def reference(
     if not flight.armed:
         return flight, None, ()
     if flight.mode is Mode.DEPTH_HOLD:
-        return flight, Setpoint(-1, flight.hold_depth_m, 0.0, 0.0), ()
+        held = Setpoint(-1, flight.hold_depth_m, 0.0, 0.0)
+        return flight, replace(held, speed_m_s=speed(flight, None)), ()
     if flight.mode is not Mode.AUTO or not flight.running:
         return flight, None, ()
     before = flight.progress
@@ -323,4 +377,7 @@ def reference(
         events.append(Say(Severity.INFO, f"item {nxt.seq}: {nxt.depth_m:.2f} m"))
     if finished or moved:
         events.append(CurrentItemChanged())  # the spec: sent whenever the item changes
-    return flight, mission_target(flight.plan, progress), tuple(events)
+    flown = mission_target(flight.plan, progress)
+    if flown is not None and flight.speed_command is not None:
+        flown = replace(flown, speed_m_s=speed(flight, flown))
+    return flight, flown, tuple(events)

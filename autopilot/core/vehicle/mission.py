@@ -11,7 +11,11 @@ after ArduSub's and section 4 of the paper:
   mission is complete;
 * the identification manoeuvre (:mod:`autopilot.core.vehicle.excitation`) at a depth settles,
   then steps the thrust sum and difference for its duration inside its safe band, and is reached
-  when the duration is over.
+  when the duration is over;
+* a speed change (MAV_CMD_DO_CHANGE_SPEED) is not flown itself: it sets the forward speed
+  through the water, ``speed_m_s``, of every set-point after it, until the next one (ArduSub
+  applies its DO_CHANGE_SPEED to the navigation that follows in the same way). Before any, a
+  set-point's speed is 0: the vehicle hovers.
 """
 
 from __future__ import annotations
@@ -27,6 +31,16 @@ DEFAULT_BAND_M = 0.2
 """Section 4: the vehicle must stay within ±0.2 m of the set-point."""
 MAX_HOLD_S = 86_400.0
 """A day: a longer hold is taken as a typing error."""
+HOVER_SPEED_M_S = 0.0
+"""The speed of a set-point no speed change has set, and the vehicle's default speed: hover."""
+SPEED_NO_CHANGE = -1.0
+"""DO_CHANGE_SPEED's param2 (and param3) for "no change" (common.xml)."""
+SPEED_DEFAULT = -2.0
+"""DO_CHANGE_SPEED's param2 (and param3) for "return to the vehicle's default" (common.xml)."""
+SPEED_TYPE_THROUGH_WATER = 0
+"""SPEED_TYPE_AIRSPEED, for a vehicle in water its speed through the water: the only speed type
+this vehicle holds (it has no velocity over the ground, no DVL), and the one MAVProxy's
+``setspeed`` and QGroundControl's mission speed send for a vehicle that is not a multirotor."""
 
 
 class Problem(Enum):
@@ -40,6 +54,10 @@ class Problem(Enum):
     STEP_DIFFERENCE = "step on the thrust difference"
     NO_STEPS = "no steps: a hold, not an identification"
     BAND_OUTSIDE = "band reaching the surface or the floor"
+    SPEED_TYPE = "speed type (only 0, through the water)"
+    SPEED = "speed"
+    HOVER_ONLY = "speed on a hover-only vehicle"
+    THROTTLE = "throttle (this vehicle sets a speed, not a throttle)"
 
 
 def check_waypoint(
@@ -82,6 +100,35 @@ def check_identify(
     return None
 
 
+def check_speed(
+    speed_type: float, speed_m_s: float, throttle: float, max_speed_m_s: float
+) -> Problem | None:
+    """A speed change: through the water (:data:`SPEED_TYPE_THROUGH_WATER`), 0 to
+    ``max_speed_m_s`` or MAVLink's "no change" / "default" (:data:`SPEED_NO_CHANGE`,
+    :data:`SPEED_DEFAULT`); no throttle set-point (its "no change", "default", 0 or NaN).
+    ``max_speed_m_s`` 0 is a hover-only vehicle: only speed 0 is accepted there."""
+    if speed_type != SPEED_TYPE_THROUGH_WATER:
+        return Problem.SPEED_TYPE
+    if speed_m_s in (SPEED_NO_CHANGE, SPEED_DEFAULT):
+        pass
+    elif not (math.isfinite(speed_m_s) and speed_m_s >= 0.0):
+        return Problem.SPEED
+    elif speed_m_s > max_speed_m_s:
+        return Problem.HOVER_ONLY if max_speed_m_s <= HOVER_SPEED_M_S else Problem.SPEED
+    if not (math.isnan(throttle) or throttle in (SPEED_NO_CHANGE, SPEED_DEFAULT, 0.0)):
+        return Problem.THROTTLE
+    return None
+
+
+def speed_after(speed_now_m_s: float, speed_m_s: float) -> float:
+    """The speed in force after a checked speed change of ``speed_m_s`` (param2)."""
+    if speed_m_s == SPEED_NO_CHANGE:
+        return speed_now_m_s
+    if speed_m_s == SPEED_DEFAULT:
+        return HOVER_SPEED_M_S
+    return speed_m_s
+
+
 def identify_band(band_m: float) -> float:
     """The safe band an identification item asks for (0: the default)."""
     return band_m if band_m > 0.0 else ex.DEFAULT_BAND_M
@@ -114,6 +161,11 @@ class Setpoint:
     band_m: float
     pitch_rad: float = 0.0
     excite: Excitation | None = None
+    speed_m_s: float = HOVER_SPEED_M_S
+    """The forward (surge) speed through the water to hold while flying this item, m/s: the
+    speed set-point of the mission's last speed change before it (0: hover)."""
+    speed_seq: int = -1
+    """The seq of the speed change that set ``speed_m_s`` (-1: none)."""
 
     @property
     def deepest_m(self) -> float:

@@ -123,6 +123,11 @@ class LoopState:
     pitch_rate_rad_s: float = 0.0
     heave_m_s: float = 0.0
     """The controller's estimate of the heave rate, for telemetry."""
+    surge_m_s: float = 0.0
+    """The estimate of the forward (surge) speed through the water, m/s, for the run log and
+    VFR_HUD. The vehicle flown today only hovers: it has no surge model, propeller or speed
+    sensor, so this stays 0.0, carried from sample to sample. It is the seam where the
+    controller's own surge estimate goes once it has one; it is not a measurement."""
     samples: int = 0
     """Control samples that ran the controller or its safe command (the service's count)."""
     manoeuvre: ex.Manoeuvre | None = None
@@ -249,6 +254,7 @@ def log_row(
     result: StepResult | None,
     status: str,
     u_prev: tuple[float, float] | None = None,
+    surge_m_s: float = 0.0,
 ) -> Sample:
     """Step 7: the run-log row; ``du`` is the plan's, or with ``u_prev`` the change that was
     applied."""
@@ -285,6 +291,8 @@ def log_row(
         tuning=ctx.label,
         esc_rpm_front=bs.esc_rpm[0],
         esc_rpm_rear=bs.esc_rpm[1],
+        speed_ref_m_s=reference.speed_m_s if reference is not None else math.nan,
+        surge_m_s=surge_m_s,
     )
 
 
@@ -472,6 +480,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
                 pitch_rad=bs.pitch_rad,
                 pitch_rate_rad_s=bs.pitch_rate_rad_s,
                 heave_m_s=st.heave_m_s,
+                surge_m_s=st.surge_m_s,
                 samples=st.samples,
                 manoeuvre=st.manoeuvre,
                 watches=watches,
@@ -488,7 +497,9 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
     if problem is not None:
         # No MPC and no observer update on bad data; restart the observer when it is back.
         command = actuate(ctx, flight, safe_thrust(ctx, flight, watches.failed, st.u_n))
-        row = log_row(ctx, bs, flight, m.depth_m, None, command, None, "sensor_fault")
+        row = log_row(
+            ctx, bs, flight, m.depth_m, None, command, None, "sensor_fault", None, st.surge_m_s
+        )
         faulty = LoopState(
             flight=flight,
             surface=surface,
@@ -503,6 +514,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
             pitch_rad=bs.pitch_rad,
             pitch_rate_rad_s=bs.pitch_rate_rad_s,
             heave_m_s=st.heave_m_s,
+            surge_m_s=st.surge_m_s,
             samples=st.samples + 1,
             manoeuvre=st.manoeuvre,
             watches=sv.restarted(watches),
@@ -540,6 +552,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         flown.result,
         _status(flight, stepped),
         st.u_n if stepped else None,
+        st.surge_m_s,
     )
     done = LoopState(
         flight=flight,
@@ -555,6 +568,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         pitch_rad=bs.pitch_rad,
         pitch_rate_rad_s=bs.pitch_rate_rad_s,
         heave_m_s=controller.heave_rate(flown.ctrl),
+        surge_m_s=st.surge_m_s,
         samples=st.samples + 1,
         manoeuvre=flown.manoeuvre,
         watches=watches,
