@@ -1,12 +1,17 @@
-"""The paper's Figs. 4–6 drawn from a run log: depth, pitch, thrust u and its moves Δu, as PNG.
+"""The paper's Figs. 4–6 drawn from a run log: depth, pitch, thrust u and its moves Δu, as PNG,
+with the forward speed beside them.
 
-Four panels over time, sharing the time axis:
+Panels over time, sharing the time axis:
 
 1. depth with its set-point (the depth axis increases downward, z positive down), and the
    simulator's true depth when the log has it;
 2. pitch (degrees, positive nose-up) with its set-point;
 3. thrust u of the front and rear thrusters (N) with the amplitude limits (17) dashed;
-4. the moves Δu (N per sample) with the rate limits (18) dashed.
+4. the moves Δu (N per sample) with the rate limits (18) dashed;
+5. the forward speed through the water: its set-point (``speed_ref_m_s``) and the surge speed
+   estimate (``surge_m_s``; 0 throughout on a vehicle that hovers);
+6. only when the run log has them (:data:`FIN_COLUMN`, :data:`PROPELLER_COLUMN`): the
+   sternplanes' angle (degrees) and the propeller's thrust (N, right axis).
 
 Set-point changes (a new ``mission_seq``) are marked by thin vertical lines. Drawn with
 matplotlib's Agg canvas directly (no pyplot, no display, no global backend switch).
@@ -27,6 +32,14 @@ from autopilot.config.control import Limits
 from autopilot.runlog import Sample
 
 FIGURE_SIZE_IN = (10.0, 10.0)
+PANEL_HEIGHT_IN = 2.5
+"""Each panel past the paper's four adds this much height."""
+FIN_COLUMN = "fin_angle_rad"
+"""The run log's sternplane angle, rad (positive as the vehicle model defines it)."""
+PROPELLER_COLUMN = "propeller_thrust_n"
+"""The run log's propeller thrust, N (positive ahead)."""
+FIN_COLOUR = "tab:green"
+PROPELLER_COLOUR = "tab:purple"
 DPI = 120
 MEASURED_COLOUR = "tab:blue"
 TRUE_COLOUR = "tab:red"
@@ -38,6 +51,15 @@ SETPOINT_COLOUR = "black"
 
 def _column(samples: Sequence[Sample], name: str) -> np.ndarray:
     return np.array([getattr(s, name) for s in samples], dtype=float)
+
+
+def _optional(samples: Sequence[Sample], name: str) -> np.ndarray | None:
+    """A column the run log may lack (a vehicle without that actuator): None when it does, or
+    when it holds no value."""
+    if not hasattr(samples[0], name):
+        return None
+    values = _column(samples, name)
+    return None if np.all(np.isnan(values)) else values
 
 
 def _tracking(
@@ -53,14 +75,19 @@ def _tracking(
 def figure(
     samples: Sequence[Sample], limits: Limits | None = None, title: str | None = None
 ) -> Figure:
-    """The four panels of Figs. 4–6 for one run; ``limits`` adds the dashed limit lines."""
+    """The four panels of Figs. 4–6 for one run and the speed's (and the fins' and propeller's
+    when logged); ``limits`` adds the dashed limit lines."""
     if not samples:
         raise ValueError("a run log with no samples has nothing to plot")
     t = _column(samples, "t_s")
-    fig = Figure(figsize=FIGURE_SIZE_IN, dpi=DPI, layout="constrained")
+    fins, propeller = _optional(samples, FIN_COLUMN), _optional(samples, PROPELLER_COLUMN)
+    count = 5 if fins is None and propeller is None else 6
+    width, height = FIGURE_SIZE_IN
+    size = (width, height + PANEL_HEIGHT_IN * (count - 4))
+    fig = Figure(figsize=size, dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(4, 1, sharex=True)
-    depth_ax, pitch_ax, u_ax, du_ax = axes
+    axes = fig.subplots(count, 1, sharex=True)
+    depth_ax, pitch_ax, u_ax, du_ax, speed_ax = axes[:5]
 
     _tracking(
         depth_ax,
@@ -95,7 +122,10 @@ def figure(
         du_ax.set_ylim(min(limits.du_min_n) - 0.5, max(limits.du_max_n) + 1.0)
     u_ax.legend(loc="upper right", fontsize="small", ncols=3)
     du_ax.legend(loc="upper right", fontsize="small", ncols=3)
-    du_ax.set_xlabel("time (s)")
+    _speed(speed_ax, t, samples)
+    if count == 6:
+        _actuators(axes[5], t, fins, propeller)
+    axes[-1].set_xlabel("time (s)")
 
     changes = t[1:][np.diff(_column(samples, "mission_seq")) != 0]
     for ax in axes:
@@ -106,6 +136,29 @@ def figure(
     if title:
         fig.suptitle(title)
     return fig
+
+
+def _speed(ax: Axes, t: np.ndarray, samples: Sequence[Sample]) -> None:
+    ax.plot(t, _column(samples, "surge_m_s"), color=MEASURED_COLOUR, lw=0.9, label="surge")
+    reference = _column(samples, "speed_ref_m_s")
+    ax.step(t, reference, where="post", color=SETPOINT_COLOUR, ls="--", lw=1.2, label="set-point")
+    ax.set_ylabel("speed (m/s)")
+    ax.legend(loc="upper right", fontsize="small", ncols=2)
+
+
+def _actuators(
+    ax: Axes, t: np.ndarray, fins: np.ndarray | None, propeller: np.ndarray | None
+) -> None:
+    """The sternplanes' angle, and the propeller's thrust on its own axis."""
+    if fins is not None:
+        ax.plot(t, np.degrees(fins), color=FIN_COLOUR, lw=0.9, label="sternplanes")
+        ax.set_ylabel("sternplanes (°)")
+        ax.legend(loc="upper left", fontsize="small")
+    if propeller is not None:
+        right = ax.twinx() if fins is not None else ax
+        right.plot(t, propeller, color=PROPELLER_COLOUR, lw=0.9, label="propeller")
+        right.set_ylabel("propeller (N)")
+        right.legend(loc="upper right", fontsize="small")
 
 
 def _limit_lines(ax: Axes, values: tuple[float, ...], label: str) -> None:

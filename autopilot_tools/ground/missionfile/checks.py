@@ -11,6 +11,7 @@ from pathlib import Path
 from autopilot.errors import ConfigError, MissionError
 from autopilot.mavlink.dialect import delphin as mavlink
 from autopilot.mavlink.mission_items import (
+    MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAX_ITEMS,
@@ -52,12 +53,15 @@ def too_many(count: int) -> str:
 
 def a_mission(items: tuple[MissionItem, ...], file: str) -> tuple[MissionItem, ...]:
     """The items of a mission file, if there is a mission in it (not nothing, not home alone)."""
-    if not without_home(items)[1]:
+    rest = without_home(items)[1]
+    if not rest:
         what = "only a home position" if items else "no items"
         raise MissionFileError(
             file,
             f"{what}: no mission to upload (to clear the stored one: autopilot-mission clear)",
         )
+    if all(item.command == MAV_CMD_DO_CHANGE_SPEED for item in rest):
+        raise MissionFileError(file, "only speed changes: no set-point to fly at that speed")
     return items
 
 

@@ -8,6 +8,11 @@ vehicle's default). One with ``identify``
 becomes a MAV_CMD_NAV_IDENTIFY in the same frame: ``hold_s`` the time of its steps and
 ``band_m`` its safe band, ``sum_n`` and ``difference_n`` its steps (param3, param4).
 
+``speed_m_s`` on an entry is the forward speed through the water from that set-point on: a
+MAV_CMD_DO_CHANGE_SPEED item (:func:`~autopilot.mavlink.mission_items.change_speed`, as
+QGroundControl sends it) just before the entry's item. Without it the speed stays what it was
+(0, hover, before any); a vehicle whose ``vehicle.max_speed_m_s`` is lower refuses the upload.
+
 The optional keys carry what a ``.waypoints`` or ``.plan`` file may hold and this vehicle
 ignores, so that a mission converts to YAML and back unchanged: ``lat_deg``/``lon_deg`` (x, y;
 default 0), ``yaw_deg`` (a waypoint's param4; null is NaN, MAVLink's "keep the heading", as QGC
@@ -29,6 +34,7 @@ from autopilot.core.vehicle.mission import DEFAULT_BAND_M, MAX_HOLD_S
 from autopilot.errors import ConfigError, MissionError
 from autopilot.mavlink.mission_items import (
     FLOWN_FRAMES,
+    MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_IDENTIFY,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
@@ -36,6 +42,7 @@ from autopilot.mavlink.mission_items import (
     MAX_ITEMS,
     MissionItem,
     as_transmitted,
+    change_speed,
     identify,
     waypoint,
 )
@@ -118,6 +125,8 @@ class YamlSetpoint:
     lat_deg: float = 0.0
     lon_deg: float = 0.0
     frame: int = MAV_FRAME_GLOBAL_RELATIVE_ALT
+    speed_m_s: float | None = field(default=None, metadata={"ge": 0.0})
+    """The speed through the water from this set-point on (None: unchanged; 0: hover)."""
 
     def validate(self) -> None:
         if self.identify is not None and not 0.0 < self.hold_s <= ex.MAX_DURATION_S:
@@ -163,12 +172,22 @@ def _home_item(home: YamlHome) -> MissionItem:
 
 def yaml_items(mission: YamlMission) -> tuple[MissionItem, ...]:
     """The items a ground station sends for the file: home first if there is one, then the
-    set-points, current = 1 on item 0 alone."""
+    set-points, each after its speed change if it has one; current = 1 on item 0 alone."""
     head = () if mission.home is None else (_home_item(mission.home),)
-    points = [_yaml_item(len(head) + i, sp) for i, sp in enumerate(mission.setpoints)]
-    if head:
-        points = [replace(item, current=0) for item in points]
+    points: list[MissionItem] = []
+    for sp in mission.setpoints:
+        if sp.speed_m_s is not None:
+            points.append(change_speed(len(head) + len(points), sp.speed_m_s))
+        points.append(_yaml_item(len(head) + len(points), sp))
+    points = [replace(item, current=1 if item.seq == 0 else 0) for item in points]
     return tuple(as_transmitted(item) for item in (*head, *points))
+
+
+def _items_of(mission: YamlMission, file: str) -> tuple[MissionItem, ...]:
+    items = yaml_items(mission)
+    if len(items) > MAX_ITEMS:
+        raise MissionFileError(file, too_many(len(items)), field="setpoints")
+    return items
 
 
 def load_yaml_mission(path: str | Path) -> tuple[MissionItem, ...]:
@@ -176,7 +195,10 @@ def load_yaml_mission(path: str | Path) -> tuple[MissionItem, ...]:
     mission = load_yaml_dataclass(YamlMission, path, YAML_LIMITS)
     if len(mission.setpoints) > MAX_ITEMS:
         raise ConfigError(str(path), "setpoints", too_many(len(mission.setpoints)))
-    return yaml_items(mission)
+    try:
+        return _items_of(mission, str(path))
+    except MissionFileError as exc:
+        raise ConfigError(str(path), "setpoints", exc.reason) from None
 
 
 def parse_yaml_mission(text: str, file: str = "<text>") -> tuple[MissionItem, ...]:
@@ -187,7 +209,7 @@ def parse_yaml_mission(text: str, file: str = "<text>") -> tuple[MissionItem, ..
         raise MissionFileError(file, exc.reason, line=exc.line, field=exc.key or None) from None
     if len(mission.setpoints) > MAX_ITEMS:
         raise MissionFileError(file, too_many(len(mission.setpoints)), field="setpoints")
-    return yaml_items(mission)
+    return _items_of(mission, file)
 
 
 def yaml_problem(items: tuple[MissionItem, ...]) -> str | None:
@@ -197,8 +219,13 @@ def yaml_problem(items: tuple[MissionItem, ...]) -> str | None:
         return "YAML cannot hold an empty mission"
     if not canonical_current(items):
         return current_problem(items, "YAML")
-    for item in items:
+    for index, item in enumerate(items):
         where = f"item {item.seq}"
+        if item.command == MAV_CMD_DO_CHANGE_SPEED:
+            problem = _speed_problem(item, items[index + 1 : index + 2])
+            if problem is not None:
+                return f"{where}: {problem} cannot be written as YAML; write .waypoints or .plan"
+            continue
         if item.seq == 0 and item.frame == MAV_FRAME_GLOBAL:
             params = (item.param1, item.param2, item.param3, item.param4)
             if item.command != MAV_CMD_NAV_WAYPOINT or any(params) or item.autocontinue != 1:
@@ -207,7 +234,7 @@ def yaml_problem(items: tuple[MissionItem, ...]) -> str | None:
         if item.command not in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_IDENTIFY):
             return (
                 f"{where}: command {command_name(item.command)} cannot be written as YAML, which "
-                "holds depth set-points (16) and identifications (46100)"
+                "holds depth set-points (16), identifications (46100) and speed changes (178)"
             )
         if item.frame not in YAML_FRAMES:
             return (
@@ -224,7 +251,21 @@ def yaml_problem(items: tuple[MissionItem, ...]) -> str | None:
     return None
 
 
-def _entry(item: MissionItem) -> str:
+def _speed_problem(item: MissionItem, following: tuple[MissionItem, ...]) -> str | None:
+    """What a speed change has that YAML's ``speed_m_s`` cannot carry, or None: YAML writes the
+    item :func:`~autopilot.mavlink.mission_items.change_speed` makes, before a set-point."""
+    if not following or following[0].command not in (MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_IDENTIFY):
+        return "a speed change not followed by a set-point"
+    if not (math.isfinite(item.param2) and item.param2 >= 0.0):
+        return f"speed {float_text(item.param2)} (no change, or default)"
+    canonical = replace(change_speed(item.seq, item.param2), current=item.current)
+    difference = first_difference((as_transmitted(canonical),), (item,))
+    if difference is not None:
+        return f"a speed change other than QGroundControl's ({difference})"
+    return None
+
+
+def _entry(item: MissionItem, speed: MissionItem | None = None) -> str:
     parts = [
         f"depth_m: {float_text(-item.z)}",
         f"hold_s: {float_text(item.param1)}",
@@ -241,6 +282,8 @@ def _entry(item: MissionItem) -> str:
         parts += [f"lat_deg: {coordinate_text(item.x)}", f"lon_deg: {coordinate_text(item.y)}"]
     if item.frame != MAV_FRAME_GLOBAL_RELATIVE_ALT:
         parts.append(f"frame: {item.frame}")
+    if speed is not None:
+        parts.append(f"speed_m_s: {float_text(speed.param2)}")
     return "  - {" + ", ".join(parts) + "}"
 
 
@@ -259,24 +302,41 @@ def dump_yaml_mission(items: tuple[MissionItem, ...]) -> str:
             f"alt_m: {float_text(home.z)}}}"
         )
     lines.append("setpoints:")
-    lines += [_entry(item) for item in sent if item is not home]
+    seqs: list[int] = []
+    """The seq of each entry's set-point, for the reader's refusals."""
+    speed: MissionItem | None = None
+    for item in sent:
+        if item is home:
+            continue
+        if item.command == MAV_CMD_DO_CHANGE_SPEED:
+            speed = item
+            continue
+        lines.append(_entry(item, speed))
+        seqs.append(item.seq)
+        speed = None
     text = "\n".join(lines) + "\n"
     try:
         back = parse_yaml_mission(text, "<YAML written>")
     except MissionFileError as exc:
-        raise MissionError(f"cannot be written as YAML: {_in_item_terms(exc, home)}") from None
+        raise MissionError(f"cannot be written as YAML: {_in_item_terms(exc, seqs)}") from None
     difference = first_difference(sent, back)
     if difference is not None:
         raise MissionError(f"cannot be written as YAML: {difference}")
     return text
 
 
-def _in_item_terms(exc: MissionFileError, home: MissionItem | None) -> str:
-    """The reader's refusal of the written text, with ``setpoints.N`` as the item it came from."""
+def _in_item_terms(exc: MissionFileError, seqs: list[int]) -> str:
+    """The reader's refusal of the written text, with ``setpoints.N`` as the item it came from
+    (``seqs``: each entry's item)."""
     field_path, reason = exc.field or "", exc.reason
     parts = field_path.split(".")
-    if len(parts) >= 2 and parts[0] == "setpoints" and parts[1].isdigit():
-        seq = int(parts[1]) + (1 if home is not None else 0)
+    if (
+        len(parts) >= 2
+        and parts[0] == "setpoints"
+        and parts[1].isdigit()
+        and int(parts[1]) < len(seqs)
+    ):
+        seq = seqs[int(parts[1])]
         return f"item {seq}: {'.'.join(parts[2:]) or 'the entry'}: {reason}"
     return f"{field_path}: {reason}" if field_path else reason
 
