@@ -271,7 +271,9 @@ def check_item(
 def _check_speed(item: MissionItem, max_speed_m_s: float) -> int:
     if item.frame not in SPEED_FRAMES:
         return MAV_MISSION_UNSUPPORTED_FRAME
-    problem = plan.check_speed(item.param1, item.param2, item.param3, max_speed_m_s)
+    # The limit as a float field carries it, so that a station sending the limit itself is
+    # not refused because 1.2 rounds up to 1.2000000477 in float32.
+    problem = plan.check_speed(item.param1, item.param2, item.param3, float32(max_speed_m_s))
     if problem is not None:
         return RESULT_OF[problem]
     if math.isinf(item.param4):

@@ -22,6 +22,7 @@ from autopilot.core.vehicle.events import Severity
 from autopilot.core.vehicle.modes import Decision
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.links import Link
+from autopilot.mavlink.mission_items import float32
 from autopilot.mavlink.peers import Message, Peer
 from autopilot.service.ground import GroundStations
 from autopilot.service.missions import Missions
@@ -107,7 +108,8 @@ class Operator(Part):
         if command == mavlink2.MAV_CMD_DO_CHANGE_ALTITUDE:
             return v.change_depth(-params[0])
         if command == mavlink2.MAV_CMD_DO_CHANGE_SPEED:  # param3 (throttle) is not used
-            return v.change_speed(params[0], params[1], self.missions.max_speed_m_s)
+            # The limit as float32, as the item's check has it (mission_items.float32).
+            return v.change_speed(params[0], params[1], float32(self.missions.max_speed_m_s))
         if command == mavlink2.MAV_CMD_DO_MOTOR_TEST:
             return v.thruster_check()
         return None

@@ -32,6 +32,7 @@ TANK_TEST_DEPTHS_M = (1.0, 3.0, 2.0)
 TANK_TEST_HOLD_S = 60.0
 TANK_TEST_BAND_M = m.float32(0.2)
 MAV_CMD_DO_CHANGE_SPEED = 178  # a command without a location: x/y are not scaled
+MAV_CMD_NAV_LOITER_TIME = 19  # a command this vehicle does not fly
 
 HOME = MissionItem(0, m.MAV_FRAME_GLOBAL, 16, 1, 1, 0.0, 0.0, 0.0, 0.0, 0, 0, 0.0)
 
@@ -189,7 +190,8 @@ def test_yaml_round_trips_what_the_other_formats_carry(tmp_path: Path) -> None:
         ((sp(0, autocontinue=0),), dump_yaml_mission, "item 0: autocontinue 0"),
         ((sp(0), sp(1, current=1)), dump_yaml_mission, "item 1 is marked current"),
         ((sp(0, frame=10),), dump_yaml_mission, "frame 10 (GLOBAL_TERRAIN_ALT) cannot"),
-        ((sp(0, command=MAV_CMD_DO_CHANGE_SPEED),), dump_yaml_mission, "command 178"),
+        ((sp(0, command=MAV_CMD_NAV_LOITER_TIME),), dump_yaml_mission, "command 19"),
+        ((sp(0, command=MAV_CMD_DO_CHANGE_SPEED),), dump_yaml_mission, "not followed by a set"),
         ((sp(0, z=0.5),), dump_yaml_mission, "item 0: depth_m: must be at least 0.0"),
         ((sp(0, frame=6),), dump_plan, "item 0: frame 6 (GLOBAL_RELATIVE_ALT_INT) cannot"),
         ((sp(0, current=0), sp(1)), dump_plan, "item 0 is not marked current"),
