@@ -85,8 +85,8 @@ class Streams(Part):
             thrust_n=st.u_n,
             max_thrust_n=max(self.config.limits.u_max_n),
             sensors_healthy=vehicle.sensors_healthy,
-            logging_ok=self.logs.problem is None,
             surge_m_s=telemetry.finite_or(st.surge_m_s, 0.0),
+            logging_ok=self.logs.problem is None,
         )
 
     def requested(self, msg_id: int, param2: float = 0.0) -> list[Message]:

@@ -36,11 +36,11 @@ class Snapshot:
     thrust_n: tuple[float, float]
     max_thrust_n: float
     sensors_healthy: bool
-    logging_ok: bool = True
     surge_m_s: float = 0.0
     """The surge speed estimate (:attr:`autopilot.core.vehicle.sample.LoopState.surge_m_s`)."""
     propeller_share: float | None = None
     """The propeller's thrust as a share of its maximum, 0…1; None: the vehicle has none."""
+    logging_ok: bool = True
 
 
 def heartbeat(s: Snapshot) -> mavlink2.MAVLink_heartbeat_message:
