@@ -33,6 +33,7 @@ from autopilot_tools.ground.missionfile.plan import dump_plan, parse_plan
 from autopilot_tools.ground.missionfile.wpl import dump_waypoints, parse_waypoints
 from autopilot_tools.ground.missionfile.yamlfile import dump_yaml_mission, parse_yaml_mission
 from sitl.closed_loop import closed_loop
+from tests.support import ROOT
 
 MAX_DEPTH_M = 3.8
 MAX_SPEED_M_S = 1.2
@@ -152,7 +153,7 @@ def test_a_speed_applies_to_every_set_point_after_it_until_the_next() -> None:
 
 
 def test_a_mission_without_speed_changes_flies_as_before() -> None:
-    items = load_mission(Path("configs/missions/tank_test.yaml"))
+    items = load_mission(ROOT / "configs" / "missions" / "tank_test.yaml")
     assert all(sp.speed_m_s == 0.0 and sp.speed_seq == -1 for sp in setpoints(items))
 
 
