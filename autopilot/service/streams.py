@@ -85,6 +85,7 @@ class Streams(Part):
             thrust_n=st.u_n,
             max_thrust_n=max(self.config.limits.u_max_n),
             sensors_healthy=vehicle.sensors_healthy,
+            surge_m_s=telemetry.finite_or(st.surge_m_s, 0.0),
             logging_ok=self.logs.problem is None,
             prearm_ok=flight.armed or not vehicle.prearm(),
         )
