@@ -149,7 +149,7 @@ def problems(
             found.append("leak detected")
     hull = watches.hull_temp_c
     if enabled(Fault.TEMPERATURE, fs) and math.isfinite(hull) and hull > fs.temperature_max_c:
-        found.append(f"hull {hull:.1f} °C above FS_TEMP_MAX {fs.temperature_max_c:g} °C")
+        found.append(f"hull {hull:.1f} degC above FS_TEMP_MAX {fs.temperature_max_c:g} degC")
     if watches.failed:
         names = ", ".join(THRUSTER_NAMES[i] for i in sorted(watches.failed))
         found.append(f"{names} thruster failed: run the thruster check")

@@ -92,7 +92,7 @@ def health(fs: FailsafeParams, w: Watches, bs: BoardSample, t_s: float) -> tuple
         found.append((Fault.LEAK, "leak detected" if bs.leak else None))
     if enabled(Fault.TEMPERATURE, fs):
         hot = math.isfinite(bs.hull_temp_c) and bs.hull_temp_c > fs.temperature_max_c
-        hull = f"hull {bs.hull_temp_c:.1f} °C above {fs.temperature_max_c:g} °C"
+        hull = f"hull {bs.hull_temp_c:.1f} degC above FS_TEMP_MAX {fs.temperature_max_c:g} degC"
         found.append((Fault.TEMPERATURE, hull if hot else None))
     filtered, battery_t = w.battery_v, w.battery_t_s
     if math.isfinite(bs.battery_v):
@@ -184,9 +184,9 @@ def envelope(
     vrate = abs(heave_m_s)
     beyond = None
     if pitch_deg > fs.pitch_max_deg:
-        beyond = f"pitch {pitch_deg:.0f}° beyond FS_PITCH_MAX {fs.pitch_max_deg:g}°"
+        beyond = f"pitch {pitch_deg:.0f} deg beyond FS_PITCH_MAX {fs.pitch_max_deg:g} deg"
     elif roll_deg > fs.roll_max_deg:
-        beyond = f"roll {roll_deg:.0f}° beyond FS_ROLL_MAX {fs.roll_max_deg:g}°"
+        beyond = f"roll {roll_deg:.0f} deg beyond FS_ROLL_MAX {fs.roll_max_deg:g} deg"
     elif fs.vertical_rate_max_m_s > 0.0 and vrate > fs.vertical_rate_max_m_s:
         beyond = f"vertical rate {vrate:.2f} m/s beyond FS_VRATE_MAX {fs.vertical_rate_max_m_s:g}"
     since = _timer(w.envelope_since_s, beyond is not None, t_s)
