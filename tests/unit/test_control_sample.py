@@ -111,7 +111,6 @@ def test_flying_a_set_point_stays_inside_the_limits_and_logs_each_sample(
         ({"press_hpa": math.nan}, "not a number"),
         ({"pitch_rad": math.nan}, "not a number"),
         ({"attitude_ms": 0}, "sensor data 1.00 s old"),
-        ({"press_hpa": 8000.0}, "impossible depth"),  # 71 m: below the 50 m depth rating
     ],
 )
 def test_bad_data_latches_the_sensor_failsafe_and_slews_to_the_minimum_thrust(
@@ -144,6 +143,53 @@ def test_good_data_again_restarts_the_observer_from_the_thrust_applied(
     st, after = _run(ctx, st, [_board(config, 2, 0.2)])
     assert not st.stale and after[0].row is not None
     assert after[0].row.solver_status == "gentle", "SURFACE: no MPC even on good data"
+
+
+def test_a_depth_glitch_is_rejected_and_reported_and_a_run_of_them_is_the_sensor_failsafe(
+    config: VehicleConfig,
+) -> None:
+    ctx = _context(config)
+    glitch_max = ctx.resolved.failsafe.glitch_max
+    st = _flying(config, ctx, start_m=1.0)
+    st, _ = _run(ctx, st, [_board(config, k, 1.0) for k in range(1, 10)])
+    st, one = _run(ctx, st, [_board(config, 10, 3.0), _board(config, 11, 1.0)])
+    assert _said(one) == ["depth glitch rejected: 3.00 m after 1.00 m (1 so far)"]
+    assert st.flight.failsafes.active is None and st.flight.mode is Mode.AUTO
+    assert one[0].row is not None and one[0].row.solver_status == "solved", "MPC on the prediction"
+    run = [_board(config, k, 3.0 if k % 2 else -0.5) for k in range(12, 12 + glitch_max)]
+    st, said = _run(ctx, st, run)
+    texts = _said(said)
+    assert texts[0] == "depth glitch rejected: -0.50 m after 1.00 m (2 so far)"
+    assert "depth glitch rejected: -0.50 m after 1.00 m (4 so far)" in texts
+    assert not any("(3 so far)" in t or "(5 so far)" in t for t in texts), "powers of two"
+    assert st.flight.failsafes.is_latched(Fault.SENSOR) and st.flight.mode is Mode.SURFACE
+    assert f"{glitch_max} times in a row" in texts[-1]
+
+
+def test_an_impossible_depth_is_a_glitch_after_a_good_one_and_the_failsafe_with_none_before(
+    config: VehicleConfig,
+) -> None:
+    """71 m (8000 hPa) is below the 50 m depth rating; 2 m above the surface is above it."""
+    ctx = _context(config)
+    glitch_max = ctx.resolved.failsafe.glitch_max
+    st = _flying(config, ctx, start_m=0.2)
+    st, _ = _run(ctx, st, [_board(config, k, 0.2) for k in range(1, 10)])
+    st, one = _run(ctx, st, [_board(config, 10, -2.0), _board(config, 11, 0.2)])
+    assert _said(one) == ["depth glitch rejected: -2.00 m after 0.20 m (1 so far)"]
+    assert st.flight.failsafes.active is None, "one sample above the surface: a glitch"
+    deep = [_board(config, k, 0.2, press_hpa=8000.0) for k in range(12, 12 + glitch_max)]
+    st, run = _run(ctx, st, deep)
+    assert st.flight.failsafes.is_latched(Fault.SENSOR), "a run of them: the sensor failsafe"
+    assert f"{glitch_max} times in a row" in _said(run)[-1]
+    # Bad data restarts the estimate: the next impossible depth jumped from no good one.
+    ctx2 = _context(config)
+    st = _flying(config, ctx2, start_m=0.2)
+    st, _ = _run(ctx2, st, [_board(config, 1, 0.2, press_hpa=math.nan)])
+    st, wild = _run(ctx2, st, [_board(config, 2, 0.2, press_hpa=8000.0)])
+    assert wild[0].row is not None and wild[0].row.solver_status == "sensor_fault", "not a glitch"
+    assert not any("glitch" in t for t in _said(wild))
+    st, after = _run(ctx2, st, [_board(config, 3, 0.2)])
+    assert not any("glitch" in t for t in _said(after)), "a good depth after it is no glitch"
 
 
 def test_a_frozen_pressure_reading_is_a_sensor_fault_after_the_stuck_timeout(

@@ -96,12 +96,20 @@ def sensor_problem(
     """
     if not (math.isfinite(depth_m) and math.isfinite(pitch_rad)):
         return "depth or pitch is not a number"
-    if depth_m < -DEPTH_SLACK_M or depth_m > deepest_m + DEPTH_SLACK_M:
-        return f"impossible depth {depth_m:.2f} m"
+    if (impossible := impossible_depth(depth_m, deepest_m)) is not None:
+        return impossible
     if abs(pitch_rad) > PITCH_LIMIT_RAD:
         return f"impossible pitch {pitch_rad:.2f} rad"
     if data_age_s > timeout_s:
         return f"sensor data {data_age_s:.2f} s old"
+    return None
+
+
+def impossible_depth(depth_m: float, deepest_m: float) -> str | None:
+    """Why ``depth_m`` cannot be a measurement (above the surface, below the deepest the vehicle
+    can be, each by more than :data:`DEPTH_SLACK_M`), or None."""
+    if depth_m < -DEPTH_SLACK_M or depth_m > deepest_m + DEPTH_SLACK_M:
+        return f"impossible depth {depth_m:.2f} m"
     return None
 
 

@@ -49,8 +49,14 @@ from autopilot.core.vehicle import predive
 from autopilot.core.vehicle import supervisor as sv
 from autopilot.core.vehicle import surface as sf
 from autopilot.core.vehicle.board import BoardSample, slow_board
-from autopilot.core.vehicle.events import Event, Ready
-from autopilot.core.vehicle.failsafe import DisturbanceWatch, Fault, action_for, sensor_problem
+from autopilot.core.vehicle.events import Event, Ready, Say, Severity
+from autopilot.core.vehicle.failsafe import (
+    DisturbanceWatch,
+    Fault,
+    action_for,
+    impossible_depth,
+    sensor_problem,
+)
 from autopilot.core.vehicle.flight import Flight
 from autopilot.core.vehicle.mission import Progress, Setpoint
 from autopilot.core.vehicle.modes import Decision, Mode
@@ -153,6 +159,10 @@ class Measured:
     pressure_repeats: Repeats
     attitude_repeats: Repeats
     problem: str | None
+    impossible: str | None = None
+    """Why the depth cannot be a measurement, when that is all that is wrong with the sample: a
+    glitch if it jumped there from a good depth (:func:`~autopilot.core.vehicle.supervisor.glitch`),
+    else the sensor failsafe's reason."""
 
 
 @dataclass(frozen=True)
@@ -229,14 +239,21 @@ def measure(
         attitude_repeats = attitude_repeats.observe(
             (bs.pitch_rad, bs.pitch_rate_rad_s), bs.attitude_ms
         )
+    impossible = impossible_depth(depth, ctx.plausible_depth_m) if math.isfinite(depth) else None
     problem = sensor_problem(
-        depth, bs.pitch_rad, abs(age_s), fs.sensor_timeout_s, ctx.plausible_depth_m
+        0.0 if impossible else depth,
+        bs.pitch_rad,
+        abs(age_s),
+        fs.sensor_timeout_s,
+        ctx.plausible_depth_m,
     ) or slow_board(bs, ctx.sample_time_s)
     if problem is None and fs.stuck_timeout_s > 0.0:
         problem = pressure_repeats.stuck("pressure", bs.t_ms, fs.stuck_timeout_s) or (
             attitude_repeats.stuck("attitude", bs.t_ms, fs.stuck_timeout_s)
         )
-    return Measured(depth, pressure_repeats, attitude_repeats, problem)
+    return Measured(
+        depth, pressure_repeats, attitude_repeats, problem, None if problem else impossible
+    )
 
 
 def log_row(
@@ -442,6 +459,20 @@ def _status(flight: Flight, stepped: bool) -> str:
     return "idle"
 
 
+def _glitch(
+    fs: FailsafeParams, watches: sv.Watches, m: Measured
+) -> tuple[sv.Watches, bool, str | None, tuple[Say, ...]]:
+    """The glitch check of a sample with no other problem: whether its depth is rejected as a
+    glitch, the sensor failsafe's reason (a run of them, or an impossible depth that jumped from
+    no good one), and the report of it."""
+    watches_after, glitched, problem = sv.glitch(fs, watches, m.depth_m)
+    if m.impossible is not None and not glitched:
+        return watches, False, m.impossible, ()
+    report = sv.glitch_report(watches, watches_after, m.depth_m)
+    said = (Say(Severity.WARNING, report),) if report is not None else ()
+    return watches_after, glitched, problem, said
+
+
 def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopState, Effects]:
     """One control sample; see the module docstring for what it does, in order."""
     surface, said = sf.observe(ctx.surface, st.surface, bs.press_hpa)
@@ -482,7 +513,8 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         events.append(Ready())
     problem, glitched = m.problem, False
     if problem is None:
-        watches, glitched, problem = sv.glitch(fs, watches, m.depth_m)
+        watches, glitched, problem, said = _glitch(fs, watches, m)
+        events += said
     flight, said = apply_fault(ctx, flight, Fault.SENSOR, problem, m.depth_m)
     events += said
     if problem is not None:

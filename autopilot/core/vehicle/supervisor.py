@@ -18,8 +18,8 @@ timers run on the vehicle's own time. Thresholds and their sources: docs/safety.
 * **estimator**: the depth measured more than FS_EST_ERR from the estimate's prediction for
   FS_EST_TOUT: the estimate no longer follows the vehicle;
 * **glitches**: a depth more than FS_GLITCH_M from the last accepted one within one sample, beyond
-  anything the vehicle can do, is not controlled on (the prediction stands in for it) and is
-  counted; FS_GLITCH_MAX of them in a row are the sensor failsafe.
+  anything the vehicle can do, is not controlled on (the prediction stands in for it), counted
+  and reported (:func:`glitch_report`); FS_GLITCH_MAX of them in a row are the sensor failsafe.
 """
 
 from __future__ import annotations
@@ -242,6 +242,19 @@ def glitch(fs: FailsafeParams, w: Watches, depth_m: float) -> tuple[Watches, boo
         reason = f"depth jumped beyond {fs.glitch_m:g} m in a sample {run} times in a row"
         return watches, True, reason
     return watches, True, None
+
+
+def glitch_report(before: Watches, after: Watches, depth_m: float) -> str | None:
+    """What to tell the operator of a depth just rejected as a glitch (:func:`glitch`), or None.
+
+    The first, the second, the fourth, the eighth … (each power of two of the count), so that a
+    sensor that glitches now and then is reported each time at first, and one that glitches on
+    and on is still reported without a text every sample."""
+    total = after.glitch_total
+    if total == before.glitch_total or total & (total - 1):
+        return None
+    last = before.last_good_depth_m
+    return f"depth glitch rejected: {depth_m:.2f} m after {last:.2f} m ({total} so far)"
 
 
 def restarted(w: Watches) -> Watches:
