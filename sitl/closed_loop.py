@@ -25,7 +25,9 @@ first sample finds the vehicle disarmed and gives the first estimate (READY); th
 operator's own transitions arm it and start the mission (:func:`autopilot.core.vehicle.flight.arm`,
 :func:`~autopilot.core.vehicle.flight.mission_start`). It ends when the mission completes,
 ``FAILSAFE_TAIL_S`` after a failsafe latched (the vehicle is then surfacing and the mission
-cannot complete), or at ``max_duration_s``.
+cannot complete) — with ``until_surface``, not before the vehicle is at the surface in truth
+(shallower than FS_SURF_DEPTH), so that the run shows the whole ascent — or at
+``max_duration_s``.
 
 The controller is the paper's MPC unless the caller passes another with the same shape
 (:class:`autopilot.core.vehicle.sample.SampleController`), such as the PID baseline of
@@ -77,6 +79,9 @@ class RunOutcome:
     """When the first of them latched."""
     announcements: tuple[str, ...] = ()
     """What the vehicle said to its operator during the run (STATUSTEXT), in order."""
+    surfaced_t_s: float = math.nan
+    """When the vehicle, after the first failsafe latched, was first at the surface in truth
+    (its true depth shallower than FS_SURF_DEPTH); NaN if it was not before the run ended."""
 
 
 def wire(value: float) -> float:
@@ -140,6 +145,7 @@ def closed_loop(
     label: str | None = None,
     design: VehicleConfig | None = None,
     faults: FaultSet | None = None,
+    until_surface: bool = False,
 ) -> Iterator[Sample]:
     """Yield one run-log sample per control sample until the run ends (module docstring).
 
@@ -148,7 +154,8 @@ def closed_loop(
     ``controller``, if given, flies instead of the MPC built from ``tuning``, ``limits`` and
     ``solver``; ``label`` names it in the run log's ``tuning`` column. ``faults`` are the SITL's
     ``--fault`` kinds (:mod:`sitl.faults`) but those of the link (:data:`LINK_KINDS`), which
-    the SITL process has; a fault waiting for SIGUSR1 never starts here.
+    the SITL process has; a fault waiting for SIGUSR1 never starts here. ``until_surface``: a
+    run that latched a failsafe goes on until the vehicle is at the surface (module docstring).
     """
     faults = faults if faults is not None else FaultSet()
     link = sorted(set(faults.kinds()) & LINK_KINDS)
@@ -170,7 +177,7 @@ def closed_loop(
     body, command = vehicle.initial_state(), NO_COMMAND
     loop = cs.start(fl.Flight(plan=plan), ctx.surface, None)
     said: list[str] = []
-    first_failsafe_t_s = math.nan
+    tail = _Tail(design.failsafe.surface_depth_m, until_surface)
     k = 0
     while k < round(max_duration_s / h) and not loop.flight.progress.complete:
         t_s = k * h
@@ -189,18 +196,40 @@ def closed_loop(
             said += [e.text for e in effects.events if isinstance(e, Say)]
             loop = _operator(loop, said)
             command = _esc(effects.command, command, ctx.controller.thrust_map.max_rpm, t_s)
-        body = vehicle.step(body, command, h)
+        read, body = body, vehicle.step(body, command, h)
         k += 1
-        if loop.flight.failsafes.latched:
-            if math.isnan(first_failsafe_t_s):
-                first_failsafe_t_s = t_s
-            elif t_s - first_failsafe_t_s >= FAILSAFE_TAIL_S:
-                break
+        if loop.flight.failsafes.latched and tail.ended(t_s, read):
+            break
     if outcome is not None:
         flight = loop.flight
         complete = flight.progress.complete
         failsafe = flight.failsafes.active
-        outcome.append(RunOutcome(complete, k * h, k, failsafe, first_failsafe_t_s, tuple(said)))
+        outcome.append(
+            RunOutcome(
+                complete, k * h, k, failsafe, tail.failsafe_t_s, tuple(said), tail.surfaced_t_s
+            )
+        )
+
+
+@dataclass
+class _Tail:
+    """The run after its first failsafe: when that latched, when the vehicle was at the surface
+    in truth, and whether the run has shown enough of it."""
+
+    surface_m: float
+    until_surface: bool
+    failsafe_t_s: float = math.nan
+    surfaced_t_s: float = math.nan
+
+    def ended(self, t_s: float, truth: VehicleState) -> bool:
+        """Called each sample once a failsafe is latched, with the state the sample read."""
+        if math.isnan(self.failsafe_t_s):
+            self.failsafe_t_s = t_s
+        if math.isnan(self.surfaced_t_s) and truth.body.depth_m <= self.surface_m:
+            self.surfaced_t_s = t_s
+        if t_s - self.failsafe_t_s < FAILSAFE_TAIL_S:
+            return False
+        return not (self.until_surface and math.isnan(self.surfaced_t_s))
 
 
 def _esc(sent: ActuatorCommand | None, last: Command, max_rpm: float, t_s: float) -> Command:

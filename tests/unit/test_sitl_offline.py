@@ -12,7 +12,7 @@ from autopilot.core.vehicle.board import BoardReadings
 from autopilot.mavlink.mission_items import MissionItem
 from autopilot_tools.ground.missionfile import load_mission
 from sitl import wire
-from sitl.closed_loop import RunOutcome, board_sample, closed_loop
+from sitl.closed_loop import FAILSAFE_TAIL_S, RunOutcome, board_sample, closed_loop
 from sitl.faults import Fault, FaultSet
 from sitl.sensors import Sensors
 from sitl.vehicle import Delphin2, VehicleState
@@ -20,6 +20,8 @@ from tests.support import ROOT
 
 FAULT_AT_S = 30.0
 RUN_S = 80.0
+SURFACE_M = 0.3
+"""FS_SURF_DEPTH of the shipped config."""
 
 
 @pytest.fixture
@@ -85,3 +87,29 @@ def test_faults_of_the_link_are_the_sitl_processes(
 ) -> None:
     with pytest.raises(ValueError, match="reorder: a fault of the link"):
         next(closed_loop(config, mission, faults=FaultSet((Fault("reorder", 1.0),))))
+
+
+def test_until_surface_a_run_goes_on_to_the_surface_and_says_when(
+    config: VehicleConfig, mission: tuple[MissionItem, ...]
+) -> None:
+    """10 N heavy at 30 s (the tank test's 1 m item): the depth failsafe only once the vehicle
+    has sunk to 3.8 m, reverse thrust 10 s later at the floor, then up: more than the 20 s a run
+    shows after a failsafe."""
+    faults = FaultSet((Fault("heavy", FAULT_AT_S),))
+    short: list[RunOutcome] = []
+    rows = list(closed_loop(config, mission, faults=faults, outcome=short))
+    (cut,) = short
+    assert cut.duration_s == pytest.approx(cut.failsafe_t_s + FAILSAFE_TAIL_S + 0.1)
+    assert rows[-1].true_depth_m > SURFACE_M and math.isnan(cut.surfaced_t_s)
+    whole: list[RunOutcome] = []
+    rows = list(closed_loop(config, mission, faults=faults, outcome=whole, until_surface=True))
+    (run,) = whole
+    assert run.failsafe_t_s == cut.failsafe_t_s, "the same run, only longer"
+    assert run.surfaced_t_s > cut.duration_s
+    surfaced = next(s for s in rows if s.t_s >= run.surfaced_t_s)
+    assert surfaced.true_depth_m <= SURFACE_M
+    assert all(
+        s.true_depth_m > SURFACE_M
+        for s in rows
+        if run.failsafe_t_s < s.t_s < run.surfaced_t_s - 0.2
+    )
