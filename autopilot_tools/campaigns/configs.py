@@ -60,7 +60,8 @@ def plant_config(
         buoyancy_surplus_n=knobs.get("buoyancy_surplus_n", v.buoyancy_surplus_n),
     )
     steps = tuple(sorted((*sim.buoyancy_steps, *scenario.buoyancy_steps), key=lambda s: s.time_s))
-    sim = replace(sim, sensors=sensors, buoyancy_steps=steps)
+    sizes = replace(sim.faults, **scenario.fault_sizes)
+    sim = replace(sim, sensors=sensors, buoyancy_steps=steps, faults=sizes)
     return replace(design, vehicle=v, simulator=sim)
 
 

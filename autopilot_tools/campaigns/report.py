@@ -271,6 +271,59 @@ def _worker_time(result: CampaignRun, unique: Sequence[RunSpec]) -> float:
     )
 
 
+def fault_lines(campaign: Campaign, result: CampaignRun) -> list[str]:
+    """The faults section: per scenario with SITL faults and setting, the failsafes its runs
+    latched, how long after the fault's onset, and whether and when they were at the surface
+    (in truth: shallower than FS_SURF_DEPTH), over the seeds."""
+    groups: dict[tuple[str, str, str], list[Mapping[str, Any]]] = defaultdict(list)
+    for spec in campaign.unique_runs:
+        row = result.rows.get(spec.key)
+        if spec.faults and row is not None and row.get("status") != STATUS_ERROR:
+            groups[(spec.condition, spec.study, spec.setting)].append(row)
+    if not groups:
+        return []
+    cells = []
+    for (condition, study, setting), rows in groups.items():
+        kinds: dict[str, None] = {}
+        for r in rows:
+            kinds.update(dict.fromkeys(str(r.get("failsafe") or "").split(", ")))
+        onset = [_float(r.get("fault_t_s")) for r in rows]
+        latched = [_float(r.get("failsafe_t_s")) - t for r, t in zip(rows, onset, strict=True)]
+        surfaced = [_float(r.get("surfaced_t_s")) - t for r, t in zip(rows, onset, strict=True)]
+        up = [v for v in surfaced if math.isfinite(v)]
+        cells.append(
+            [
+                condition,
+                study,
+                f"`{setting}`",
+                ", ".join(k for k in kinds if k) or "none",
+                _span(latched),
+                f"{len(up)} of {len(rows)}",
+                _span(up),
+            ]
+        )
+    header = ["scenario", "study", "setting", "failsafes", "latched s", "surfaced", "surface s"]
+    return [
+        "",
+        "## Faults",
+        "",
+        "Each scenario with SITL faults, per setting over its seeds: the failsafes latched, when "
+        "the first latched after the fault's onset, and how many runs were at the surface in "
+        "truth (shallower than FS_SURF_DEPTH) before the run ended, and when (min–max, s after "
+        "the onset).",
+        "",
+        *_table(header, cells),
+    ]
+
+
+def _span(values: Sequence[float]) -> str:
+    finite = [v for v in values if math.isfinite(v)]
+    if not finite:
+        return "—"
+    low, high = min(finite), max(finite)
+    return f"{low:.1f}" if high - low < 0.05 else f"{low:.1f}–{high:.1f}"
+
+
 def summary_text(
     campaign: Campaign, result: CampaignRun, all_settings: Sequence[Setting], machine: str
 ) -> tuple[str, list[tuple[CompareRow, Setting | None]]]:
@@ -349,6 +402,7 @@ def summary_text(
             for i in front
         ],
     )
+    lines += fault_lines(campaign, result)
     failed = [
         (s, result.rows[s.key])
         for s in unique

@@ -46,6 +46,8 @@ IDENTITY_COLUMNS = (
     "error",
     "failsafe",
     "failsafe_t_s",
+    "fault_t_s",
+    "surfaced_t_s",
     "elapsed_s",
 )
 FINISHED = (STATUS_OK, STATUS_INCOMPLETE, STATUS_ERROR)

@@ -31,6 +31,7 @@ from autopilot_tools.campaigns.digest import code_digest
 from autopilot_tools.campaigns.spec import RunSpec
 from autopilot_tools.pid import PidController
 from sitl.closed_loop import RunOutcome, closed_loop
+from sitl.faults import FaultSet
 
 STATUS_OK = "ok"
 STATUS_INCOMPLETE = "incomplete"
@@ -79,6 +80,8 @@ def fly(spec: RunSpec, timed: bool = False) -> tuple[list[Sample], RunOutcome]:
             controller=controller,
             label=label,
             design=spec.design,
+            faults=FaultSet(spec.faults),
+            until_surface=bool(spec.faults),
         )
     )
     return samples, outcome[0]
@@ -88,7 +91,8 @@ def execute(spec: RunSpec) -> dict[str, Any]:
     """The results row of one run: identity, status, error text, wall time and metrics."""
     started = time.perf_counter()
     row: dict[str, Any] = {"key": spec.key, "status": STATUS_ERROR, "error": "", "code": ""}
-    row |= {"failsafe": "", "failsafe_t_s": math.nan}
+    row |= {"failsafe": "", "failsafe_t_s": math.nan, "surfaced_t_s": math.nan}
+    row["fault_t_s"] = min((f.time_s for f in spec.faults), default=math.nan)
     try:
         row["code"] = code_digest()
         samples, outcome = fly(spec, timed=True)
@@ -104,6 +108,7 @@ def execute(spec: RunSpec) -> dict[str, Any]:
         row |= metrics
         row["failsafe"] = outcome.failsafe or ""
         row["failsafe_t_s"] = outcome.failsafe_t_s
+        row["surfaced_t_s"] = outcome.surfaced_t_s
         row["status"] = STATUS_OK if outcome.complete else STATUS_INCOMPLETE
     except Exception as exc:  # a failed run is a result, not the end of the campaign
         text = f"{type(exc).__name__}: {exc}".replace("\n", " ")

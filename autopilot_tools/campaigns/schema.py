@@ -16,6 +16,7 @@ A campaign expands to at most :data:`MAX_RUNS` runs, counted before anything is 
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import math
 from collections.abc import Mapping
@@ -23,9 +24,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from autopilot.config.control import DragAwareSettings, Tuning
-from autopilot.config.simulator import BuoyancyStep
+from autopilot.config.simulator import BuoyancyStep, SimFaultParams
 from autopilot.typedyaml.building import Invalid
 from autopilot_tools.analysis.metrics import SUMMARY_METRICS
+from sitl.faults import LINK_KINDS, parse_fault
 
 CONTROLLERS = ("mpc", "pid")
 MAX_RUNS = 20_000
@@ -151,6 +153,12 @@ class Scenario:
     vehicle: dict[str, float] = field(default_factory=dict, metadata={"allow_empty": True})
     """Scenario knobs other than the seed (mismatch, noise) that hold in this scenario: a
     vehicle that differs from what the controller believes, without crossing a study's grid."""
+    faults: tuple[str, ...] = field(default=(), metadata={"allow_empty": True})
+    """The SITL's ``--fault`` kinds as ``KIND@T`` (T in s of the run), those of the vehicle, its
+    sensors and its clock (sitl/faults.py; not the link's). A run with faults that latches a
+    failsafe goes on until the vehicle is at the surface."""
+    fault_sizes: dict[str, float] = field(default_factory=dict, metadata={"allow_empty": True})
+    """``simulator.faults`` sizes that differ from the vehicle config's (``heavy_n: 4.0``)."""
 
     def validate(self) -> None:
         for name, value in self.vehicle.items():
@@ -158,6 +166,21 @@ class Scenario:
                 allowed = ", ".join(k for k in SCENARIO_KNOBS if k != "seed")
                 raise Invalid(f"vehicle.{name}", f"not a scenario knob ({allowed})")
             _check_knob(name, value, f"vehicle.{name}")
+        for i, text in enumerate(self.faults):
+            try:
+                fault = parse_fault(text)
+            except argparse.ArgumentTypeError as exc:
+                raise Invalid(f"faults.{i}", str(exc)) from None
+            if math.isinf(fault.time_s):
+                raise Invalid(f"faults.{i}", "a campaign run has no SIGUSR1: give the time")
+            if fault.kind in LINK_KINDS:
+                raise Invalid(f"faults.{i}", f"{fault.kind} is a fault of the link (SITL only)")
+        sizes = {f.name for f in dataclasses.fields(SimFaultParams)}
+        for name, value in self.fault_sizes.items():
+            if name not in sizes:
+                raise Invalid(f"fault_sizes.{name}", f"not a fault size ({', '.join(sizes)})")
+            if not value > 0.0:
+                raise Invalid(f"fault_sizes.{name}", f"must be positive, got {value:g}")
 
 
 @dataclass(frozen=True)

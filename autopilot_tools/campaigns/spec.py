@@ -42,6 +42,7 @@ from autopilot_tools.campaigns.schema import (
 )
 from autopilot_tools.ground.missionfile import load_mission
 from autopilot_tools.pid import PidParams
+from sitl.faults import Fault, parse_fault
 
 KEY_HEX_DIGITS = 16
 
@@ -68,6 +69,8 @@ class RunSpec:
     max_duration_s: float
     solve_budget_s: float
     """The vehicle's own solver time limit: a slower solve would have failed on board."""
+    faults: tuple[Fault, ...] = ()
+    """The scenario's SITL faults (:mod:`sitl.faults`)."""
 
 
 @dataclass(frozen=True)
@@ -130,8 +133,11 @@ def _runs(
                 + [f"{k}={knob_text(point[k])}" for k in CONDITION_KNOBS if k in study_point]
             )
             knobs = resolved_knobs(tuning_name, tuning, pid, dob, plant, point)
+            faults = tuple(parse_fault(text) for text in spec.scenarios[scenario_name].faults)
+            with_faults = {"faults": [(f.kind, f.time_s) for f in faults]} if faults else {}
             key = run_key(
                 {
+                    **with_faults,
                     "code": code,
                     "controller": study.controller,
                     "design": dump_dataclass(design),
@@ -159,6 +165,7 @@ def _runs(
                 mission=missions[scenario_name],
                 max_duration_s=spec.max_duration_s,
                 solve_budget_s=config.controller.solver.time_limit_s,
+                faults=faults,
             )
 
 

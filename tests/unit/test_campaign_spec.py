@@ -245,3 +245,34 @@ def test_a_scenario_may_fly_a_mission_in_any_format(tmp_path: Path) -> None:
     text = HEAD.replace("a: {mission: short.yaml}", f"a: {{mission: {broken}}}", 1)
     with pytest.raises(ConfigError, match="header line 'QGC WPL 110' is missing"):
         load_campaign(write_campaign(tmp_path, text + f"{MPC_STUDY}}}\n"))
+
+
+@pytest.mark.parametrize(
+    ("scenario", "key", "reason"),
+    [
+        ("{mission: short.yaml, faults: [leak@soon]}", "faults.0", "KIND one of"),
+        ("{mission: short.yaml, faults: [leak@SIGUSR1]}", "faults.0", "give the time"),
+        ("{mission: short.yaml, faults: [slow-rate@5]}", "faults.0", "a fault of the link"),
+        ("{mission: short.yaml, fault_sizes: {heavy: 4.0}}", "fault_sizes.heavy", "not a fault"),
+        ("{mission: short.yaml, fault_sizes: {heavy_n: 0.0}}", "fault_sizes.heavy_n", "positive"),
+    ],
+)
+def test_a_scenarios_faults_are_the_sitls_with_a_time_and_known_sizes(
+    tmp_path: Path, scenario: str, key: str, reason: str
+) -> None:
+    head = HEAD.replace("  a: {mission: short.yaml}", f"  a: {scenario}")
+    path = write_campaign(tmp_path, head + f"{MPC_STUDY} grid: {{}}}}\n")
+    with pytest.raises(ConfigError) as raised:
+        load_campaign(path)
+    assert f"scenarios.a.{key}: " in str(raised.value) and reason in str(raised.value)
+
+
+def test_a_scenarios_faults_reach_its_runs_and_their_keys(tmp_path: Path) -> None:
+    faulty = "{mission: short.yaml, faults: [heavy@5], fault_sizes: {heavy_n: 4.0}}"
+    head = HEAD.replace("  a: {mission: short.yaml}", f"  a: {faulty}")
+    plain = load_campaign(write_campaign(tmp_path, HEAD + f"{MPC_STUDY} grid: {{}}}}\n"))
+    (run,) = load_campaign(write_campaign(tmp_path, head + f"{MPC_STUDY} grid: {{}}}}\n")).runs
+    assert [(f.kind, f.time_s) for f in run.faults] == [("heavy", 5.0)]
+    assert run.plant.simulator.faults.heavy_n == 4.0
+    assert run.design.simulator.faults.heavy_n != 4.0, "the controller's config is the vehicle's"
+    assert run.key != plain.runs[0].key
