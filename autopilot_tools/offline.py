@@ -3,6 +3,8 @@
 ``simulate`` loads the vehicle config and a YAML mission, flies the mission in-process with
 :func:`sitl.closed_loop.closed_loop` (core controller against the nonlinear eqs. (1)–(2), no
 network), writes the run log and prints the per-set-point summary beside the paper's figures.
+``--fault KIND@T`` gives the vehicle the SITL's faults (not the link's); a run with one that
+latches a failsafe goes on until the vehicle is at the surface, and says when it was.
 Exit status: 0 when the mission completed, 1 when it did not within ``--max-duration-s``,
 2 when a config or mission file (or an option) is bad — the message names file, line, key
 and reason, and no run starts.
@@ -14,6 +16,7 @@ limits of the config dashed.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -33,6 +36,7 @@ from autopilot_tools.analysis.summary import format_summary, summarise
 from autopilot_tools.ground.missionfile import load_mission
 from sitl.args import add_buoyancy_step_argument, non_negative_int, positive_float, with_overrides
 from sitl.closed_loop import DEFAULT_MAX_DURATION_S, RunOutcome, closed_loop
+from sitl.faults import LINK_KINDS, ON_SIGNAL, FaultSet, add_fault_arguments
 
 EXIT_COMPLETE = 0
 EXIT_INCOMPLETE = 1
@@ -53,6 +57,7 @@ def add_simulate_arguments(parser: argparse.ArgumentParser) -> None:
         "--seed", type=non_negative_int, help="sensor noise seed (default: the config's)"
     )
     add_buoyancy_step_argument(parser)
+    add_fault_arguments(parser)
     parser.add_argument(
         "--max-duration-s",
         type=positive_float,
@@ -102,6 +107,12 @@ def _load(args: argparse.Namespace) -> tuple[VehicleConfig, tuple[MissionItem, .
             f"{args.mission}: setpoints.{index}: rejected (MAV_MISSION_RESULT {result}); "
             f"set-points must lie between the surface and the tank floor at {tank_m} m"
         )
+    faults = FaultSet(tuple(args.fault))
+    link = sorted(set(faults.kinds()) & LINK_KINDS)
+    if link:
+        return f"--fault {link[0]}: a fault of the link, flown by the SITL process only"
+    if any(math.isinf(f.time_s) for f in faults.faults):
+        return f"--fault: no {ON_SIGNAL} offline: give the time, KIND@T"
     if args.tuning is not None and args.tuning not in config.controller.tunings:
         defined = ", ".join(config.controller.tunings)
         return f"--tuning: unknown tuning {args.tuning!r} in {args.config} (defined: {defined})"
@@ -131,6 +142,8 @@ def simulate(args: argparse.Namespace) -> int:
                 max_duration_s=args.max_duration_s,
                 clock=time.perf_counter,
                 outcome=outcome,
+                faults=FaultSet(tuple(args.fault)),
+                until_surface=bool(args.fault),
             )
             for sample in run:
                 writer.write(sample)
@@ -149,6 +162,8 @@ def simulate(args: argparse.Namespace) -> int:
     result = outcome[0]
     if result.failsafe is not None:
         print(f"FAILSAFE {result.failsafe} latched at t = {result.failsafe_t_s:.1f} s")
+    if not math.isnan(result.surfaced_t_s):
+        print(f"at the surface (true depth) at t = {result.surfaced_t_s:.1f} s")
     status = "complete" if result.complete else "NOT complete"
     print(
         f"mission {status} after {result.duration_s:.1f} s ({result.samples} samples); "

@@ -273,3 +273,20 @@ def test_cli_plot_draws_a_run_log(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert png.read_bytes().startswith(PNG_SIGNATURE)
     assert cli.main(["plot", str(tmp_path / "missing.csv"), "--out", str(png)]) == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+def test_cli_flies_a_fault_to_the_surface_and_refuses_the_links(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "leak.csv"
+    assert _simulate(out, "--fault", "leak@60") == 1, "the mission cannot complete"
+    printed = capsys.readouterr().out
+    assert "FAILSAFE leak latched at t = 60.0 s" in printed
+    surfaced = float(printed.split("at the surface (true depth) at t = ")[1].split(" s")[0])
+    samples = list(read_run_log(out))
+    at = next(s for s in samples if s.t_s >= surfaced - TIME_TOL_S)
+    assert at.true_depth_m <= 0.3 < samples[samples.index(at) - 1].true_depth_m
+    assert _simulate(out, "--fault", "reorder@5") == 2
+    assert "a fault of the link" in capsys.readouterr().err
+    assert _simulate(out, "--fault", "leak@SIGUSR1") == 2
+    assert "no SIGUSR1 offline" in capsys.readouterr().err
