@@ -266,15 +266,6 @@ def test_cli_buoyancy_step_is_applied_and_the_controller_recovers(tmp_path: Path
     assert abs(np.mean([s.true_depth_m - s.depth_ref_m for s in tail])) <= HOLD_ERROR_TOL_M
 
 
-def test_cli_plot_draws_a_run_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    log, png = tmp_path / "run.csv", tmp_path / "fig.png"
-    assert _simulate(log, "--max-duration-s", "20") == 1
-    assert cli.main(["plot", str(log), "--out", str(png), "--title", "aggressive"]) == 0
-    assert png.read_bytes().startswith(PNG_SIGNATURE)
-    assert cli.main(["plot", str(tmp_path / "missing.csv"), "--out", str(png)]) == 2
-    assert "cannot read" in capsys.readouterr().err
-
-
 def test_cli_flies_a_fault_to_the_surface_and_refuses_the_links(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -290,3 +281,12 @@ def test_cli_flies_a_fault_to_the_surface_and_refuses_the_links(
     assert "a fault of the link" in capsys.readouterr().err
     assert _simulate(out, "--fault", "leak@SIGUSR1") == 2
     assert "no SIGUSR1 offline" in capsys.readouterr().err
+
+
+def test_cli_plot_draws_a_run_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log, png = tmp_path / "run.csv", tmp_path / "fig.png"
+    assert _simulate(log, "--max-duration-s", "20") == 1
+    assert cli.main(["plot", str(log), "--out", str(png), "--title", "aggressive"]) == 0
+    assert png.read_bytes().startswith(PNG_SIGNATURE)
+    assert cli.main(["plot", str(tmp_path / "missing.csv"), "--out", str(png)]) == 2
+    assert "cannot read" in capsys.readouterr().err
