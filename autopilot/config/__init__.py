@@ -28,6 +28,7 @@ from autopilot.config.fields import Pair
 from autopilot.config.service import ServiceParams
 from autopilot.config.simulator import SimulatorParams
 from autopilot.config.vehicle import THRUSTERS, ThrusterParams, VehicleParams
+from autopilot.config.vertical_plane import VerticalPlaneParams
 from autopilot.resources import DEFAULT_CONFIG
 from autopilot.typedyaml import load_yaml_dataclass
 from autopilot.typedyaml.building import Invalid
@@ -44,6 +45,8 @@ class VehicleConfig:
     simulator: SimulatorParams
     service: ServiceParams
     failsafe: FailsafeParams
+    vertical_plane: VerticalPlaneParams | None = None
+    """The vehicle at speed (surge, propeller, sternplanes, hull lift); None: hover only."""
 
     def validate(self) -> None:
         self.check_settings(self.limits, self.failsafe)

@@ -80,6 +80,37 @@ controller:
     max_iter: 4000           # ADMM iterations (osqp) or active-set iterations (daqp)
     time_limit_s: 0.02       # a fifth of the sample: a slower solve is a failed solve
 
+vertical_plane:              # the vehicle at speed (docs/model.md, "From hover to flight"); sources are
+                             # files of the Delphin2's public software, DelphinROSv3 (src/...)
+  length_m: 2.0              # L of the lift and moment coefficients (lowlevel_controllers/scripts/depth_pitch_controller_MPC.py)
+  thruster_loss_speed_m_s: 1.0  # tunnel thrust falls as exp(-|u|) (depth_pitch_controller_MPC.py T_coeff; archive/simulation.py)
+  surge:                     # (m - X_udot) du/dt = F_p + X_uu |u| u (depth_pitch_controller_MPC.py rigidbodyDynamics)
+    mass_kg: 79.2            # m (depth_pitch_controller_MPC.py rigidbodyDynamics)
+    added_mass_kg: 3.469     # -X_udot (depth_pitch_controller_MPC.py rigidbodyDynamics: -3.46873716858361)
+    drag_kg_m: 29.98         # -X_uu (depth_pitch_controller_MPC.py rigidbodyDynamics: -29.9811131464837)
+  propeller:                 # thrust from the set-point (depth_pitch_controller_MPC.py propeller_model, after Turnock 2010 eq. 16.19)
+    kt0: 0.1001              # K_T0 (propeller_model)
+    j_alpha: 0.6947          # a (propeller_model)
+    j_beta: 1.6243           # b (propeller_model)
+    wake_fraction: 0.36      # w_t (propeller_model)
+    thrust_deduction: 0.5    # t (propeller_model)
+    diameter_m: 0.305        # D (propeller_model)
+    rps_per_setpoint: 0.5451 # n = 0.5451 SP - 2.384 rev/s (propeller_model)
+    rps_offset: 2.384        # (propeller_model)
+    dead_band_setpoint: 10.0 # below SP 10 the propeller gives nothing (propeller_model)
+    max_setpoint: 22.0       # the controller clips SP to 22 (depth_pitch_controller_MPC.py)
+    rate_setpoint_per_s: 5.0 # assumed: one set-point per 0.2 s, as the old MPC moved its propeller input by +-1 per 0.2 s sample (conMatricesnew1)
+  sternplanes:               # lift -1/2 rho L^2 C_l delta u|u|, moment -1/2 rho L^3 C_m delta u|u| (archive/simulation.py)
+    lift_per_deg: 1.574e-4   # C_l per degree (depth_pitch_controller_MPC.py CombineJ fCl)
+    moment_per_deg: 7.563e-5 # C_m per degree (depth_pitch_controller_MPC.py fCm)
+    min_deg: -29.0           # depth_pitch_controller_MPC.py conMatricesnew1 CSmin
+    max_deg: 30.0            # conMatricesnew1 CSmax
+    rate_deg_per_s: 20.0     # +-4 degrees per 0.2 s sample (conMatricesnew1 dCSmax)
+  hull:                      # lift -1/2 rho L^2 C_l alpha u|u|, moment +1/2 rho L^3 C_m alpha u|u| (depth_pitch_controller_MPC.py HL, HM);
+                             # assumed: alpha is the angle of attack, pitch + w/u (the source takes the pitch alone)
+    lift_per_deg: 0.001512   # hCl per degree (depth_pitch_controller_MPC.py)
+    moment_per_deg: 0.0001596  # hCm per degree (depth_pitch_controller_MPC.py)
+
 simulator:                   # the SITL vehicle (sitl/); the paper gives none of these
   substeps: 10               # assumed: RK4 steps per 0.1 s sample (sensors.rate_hz)
   tank_depth_m: 4.0          # text section 4: the tank is 4 m deep (the simulator's floor only)

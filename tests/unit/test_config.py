@@ -78,6 +78,27 @@ def _write(tmp_path: Path, text: str) -> Path:
 
 
 BAD_CASES = [
+    (
+        "sternplane range without zero",
+        "    min_deg: -29.0 ",
+        "    min_deg: 5.0 ",
+        "vertical_plane.sternplanes.min_deg",
+        "min_deg < 0 < max_deg",
+    ),
+    (
+        "propeller dead band above its range",
+        "    dead_band_setpoint: 10.0 ",
+        "    dead_band_setpoint: 30.0 ",
+        "vertical_plane.propeller.dead_band_setpoint",
+        "below max_setpoint",
+    ),
+    (
+        "thrust deduction of the whole thrust",
+        "    thrust_deduction: 0.5 ",
+        "    thrust_deduction: 1.0 ",
+        "vertical_plane.propeller.thrust_deduction",
+        "less than 1.0",
+    ),
     # (description, replace this, with this, key named in the error, words in the reason)
     ("unknown key", "  k_q: 0.0131 ", "  k_qq: 0.0131 ", "vehicle.k_qq", "unknown key"),
     (
@@ -433,3 +454,21 @@ def test_the_autopilot_exits_2_on_a_bad_log_limit_naming_file_line_and_key(
     expected = f"{path}:{line}: service.log_retention.max_total_mb: must be greater than 0"
     assert expected in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_the_vertical_plane_is_optional_and_a_file_without_it_is_hover_only(
+    config: VehicleConfig, tmp_path: Path
+) -> None:
+    plane = config.vertical_plane
+    assert plane is not None
+    assert (plane.surge.mass_kg, plane.surge.added_mass_kg, plane.surge.drag_kg_m) == (
+        79.2,
+        3.469,
+        29.98,
+    )
+    assert (plane.sternplanes.min_deg, plane.sternplanes.max_deg) == (-29.0, 30.0)
+    start = GOOD.index("\nvertical_plane:")
+    end = GOOD.index("\n\n", start + 1)
+    without = load_config(_write(tmp_path, GOOD[:start] + GOOD[end:]))
+    assert without.vertical_plane is None
+    assert dataclasses.replace(without, vertical_plane=plane) == load_config(CONFIG_PATH)
