@@ -271,4 +271,4 @@ def physics(
         key=lambda step: step.time_s,
     )
     sim = replace(sim, buoyancy_steps=tuple(steps))
-    return Delphin2(config.vehicle, config.thrusters, sim, faults.vehicle())
+    return Delphin2(config.vehicle, config.thrusters, sim, faults.vehicle(), config.vertical_plane)

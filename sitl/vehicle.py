@@ -35,6 +35,8 @@ import numpy.typing as npt
 
 from autopilot.config.simulator import SimulatorParams
 from autopilot.config.vehicle import ThrusterParams, VehicleParams
+from autopilot.config.vertical_plane import SternplaneParams, VerticalPlaneParams
+from autopilot.core.control.plane import Plane
 from autopilot.core.control.thrusters import ThrustMap
 from sitl.power import PowerModel, PowerState
 
@@ -124,6 +126,82 @@ def rk4_step(
     )
 
 
+PlaneState = tuple[float, float, float, float, float]
+"""(z, w, θ, q, u): the body state with the surge speed u, m/s."""
+
+
+def plane_accelerations(
+    c: BodyCoefficients[float],
+    p: Plane,
+    w: float,
+    theta: float,
+    q: float,
+    u: float,
+    front: float,
+    rear: float,
+    surplus: float,
+    propeller_n: float,
+    fin_deg: float,
+) -> tuple[float, float, float]:
+    """(ẇ, q̇, u̇) of eqs. (2) and (1) with the vertical plane's terms (:mod:`~autopilot.core.
+    control.plane`). Each added term is appended to the sums of :func:`accelerations` and is
+    exactly zero at u = 0 with the propeller stopped, so hover gives the same floats."""
+    eta = p.efficiency(u)
+    speed2 = u * abs(u)
+    attack = theta * speed2 + w * abs(u)
+    heave = (
+        (front + rear) * eta * math.cos(theta)
+        - surplus
+        - c.heave_drag_n_s2_m2 * abs(w) * w
+        - propeller_n * math.sin(theta)
+        - p.fin_force_n * fin_deg * speed2
+        - p.hull_force_n * attack
+    )
+    moment = (
+        c.x_front_m * front * eta
+        + c.x_rear_m * rear * eta
+        + c.restoring_n_m * math.sin(theta)
+        + c.pitch_drag_n_m_s2 * abs(q) * q
+        + p.fin_moment_n_m * fin_deg * speed2
+        - p.hull_moment_n_m * attack
+    )
+    surge = p.surge_acceleration(u, propeller_n)
+    return heave / c.mass_heave_kg, -moment / c.inertia_pitch_kg_m2, surge
+
+
+def plane_rk4_step(
+    c: BodyCoefficients[float],
+    p: Plane,
+    y: PlaneState,
+    front: float,
+    rear: float,
+    surplus: float,
+    propeller_n: float,
+    fin_deg: float,
+    dt: float,
+) -> PlaneState:
+    """:func:`rk4_step` with the surge speed as a fifth state; the same stages in the same order,
+    so (z, w, θ, q) come out as :func:`rk4_step`'s when the plane's terms are zero."""
+    z, w, th, q, u = y
+    args = (front, rear, surplus, propeller_n, fin_deg)
+    a1, b1, c1 = plane_accelerations(c, p, w, th, q, u, *args)
+    h = 0.5 * dt
+    w2, th2, q2, u2 = w + h * a1, th + h * q, q + h * b1, u + h * c1
+    a2, b2, c2 = plane_accelerations(c, p, w2, th2, q2, u2, *args)
+    w3, th3, q3, u3 = w + h * a2, th + h * q2, q + h * b2, u + h * c2
+    a3, b3, c3 = plane_accelerations(c, p, w3, th3, q3, u3, *args)
+    w4, th4, q4, u4 = w + dt * a3, th + dt * q3, q + dt * b3, u + dt * c3
+    a4, b4, c4 = plane_accelerations(c, p, w4, th4, q4, u4, *args)
+    sixth = dt / 6.0
+    return (
+        z + sixth * (w + 2.0 * w2 + 2.0 * w3 + w4),
+        w + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        th + sixth * (q + 2.0 * q2 + 2.0 * q3 + q4),
+        q + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4),
+        u + sixth * (c1 + 2.0 * c2 + 2.0 * c3 + c4),
+    )
+
+
 @dataclass(frozen=True)
 class RigidBody:
     """Depth (m), heave rate (m/s, down positive), pitch (rad), pitch rate (rad/s)."""
@@ -152,6 +230,12 @@ class VehicleState:
     """The weight of the water a leak has let in (already in ``buoyancy_surplus_n``)."""
     weight_dropped: bool = False
     """The drop-weight has fallen away (already in ``buoyancy_surplus_n``)."""
+    surge_m_s: float = 0.0
+    """The surge speed u (0 for a hover-only vehicle)."""
+    sternplane_deg: float = 0.0
+    """The sternplanes' actual angle δ, degrees, positive lifting the stern."""
+    propeller_setpoint: float = 0.0
+    """The propeller's set-point as the board holds it (its thrust follows from it and u)."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +246,10 @@ class Command:
     rpm: tuple[float, float]
     received_s: float
     release_s: float = math.inf
+    propeller_setpoint: float = 0.0
+    """The propeller's set-point SP (0: stopped; a vehicle without a propeller ignores it)."""
+    sternplane_deg: float = 0.0
+    """The sternplanes' commanded angle, degrees (the servos follow at their rate)."""
 
     def after(self, previous: Command) -> Command:
         """This command as the board holds it after ``previous``: a release, once commanded,
@@ -220,8 +308,11 @@ class Delphin2:
         thrusters: ThrusterParams,
         sim: SimulatorParams,
         faults: VehicleFaults = NO_FAULTS,
+        plane: VerticalPlaneParams | None = None,
     ) -> None:
         self.vehicle = vehicle
+        self.plane = Plane.of(vehicle, plane) if plane is not None else None
+        """The vertical plane at speed; None: the hover-only vehicle of eqs. (1)–(2)."""
         self.sim = sim
         self.faults = faults
         self.thrust_map = ThrustMap.from_config(thrusters, vehicle.rho_kg_m3)
@@ -335,8 +426,12 @@ class Delphin2:
         y = (b.depth_m, b.heave_m_s, b.pitch_rad, b.pitch_rate_rad_s)
         speeds = self.rotor_speeds(state.rpm, command, t_s, dt_s)
         thrust, body = self.thrust_map.thrust_scalar, self.body
-        for rpm in speeds:
-            y = self._bounded(rk4_step(body, y, thrust(rpm[0]), thrust(rpm[1]), surplus, dt))
+        surge, fin, setpoint = state.surge_m_s, state.sternplane_deg, state.propeller_setpoint
+        if self.plane is None:
+            for rpm in speeds:
+                y = self._bounded(rk4_step(body, y, thrust(rpm[0]), thrust(rpm[1]), surplus, dt))
+        else:
+            y, surge, fin, setpoint = self._plane_substeps(state, command, y, speeds, surplus, dt)
         sag_v = 0.0
         if on >= faults.battery_sag_s:
             elapsed_s = t_s + dt_s - faults.battery_sag_s
@@ -345,5 +440,57 @@ class Delphin2:
         power = state.power if state.power is not None else self.power.initial()
         power = self.power.step(power, speeds, dt_s, sag_v, heat_w)
         return VehicleState(
-            t_s + dt_s, RigidBody(*y), speeds[-1], surplus, applied, power, flooded, dropped
+            t_s + dt_s,
+            RigidBody(*y),
+            speeds[-1],
+            surplus,
+            applied,
+            power,
+            flooded,
+            dropped,
+            surge,
+            fin,
+            setpoint,
         )
+
+    @staticmethod
+    def sternplane(
+        fins: SternplaneParams, angle_deg: float, command_deg: float, dt: float
+    ) -> float:
+        """The servos over dt: toward the command, clipped to their range, at their rate."""
+        target = min(max(command_deg, fins.min_deg), fins.max_deg)
+        limit = fins.rate_deg_per_s * dt
+        return angle_deg + max(-limit, min(limit, target - angle_deg))
+
+    def _plane_substeps(
+        self,
+        state: VehicleState,
+        command: Command,
+        y: tuple[float, float, float, float],
+        speeds: list[tuple[float, float]],
+        surplus: float,
+        dt: float,
+    ) -> tuple[tuple[float, float, float, float], float, float, float]:
+        """The substeps of one sample with the vertical plane: the servos move, the propeller
+        turns at its set-point (clipped to the board's range; stale, it stops as the ESCs do),
+        then one RK4 step of (z, w, θ, q, u)."""
+        plane = self.plane
+        if plane is None:
+            raise ValueError("a hover-only vehicle has no vertical plane to step")
+        thrust, body = self.thrust_map.thrust_scalar, self.body
+        timeout = self.sim.thruster.command_timeout_s
+        top = plane.params.propeller.max_setpoint
+        u, fin = state.surge_m_s, state.sternplane_deg
+        setpoint = state.propeller_setpoint
+        t = state.t_s
+        for rpm in speeds:
+            stale = t - command.received_s > timeout
+            setpoint = 0.0 if stale else min(max(command.propeller_setpoint, 0.0), top)
+            fin = self.sternplane(plane.params.sternplanes, fin, command.sternplane_deg, dt)
+            propeller_n = plane.propeller_thrust(setpoint, u)
+            full = plane_rk4_step(
+                body, plane, (*y, u), thrust(rpm[0]), thrust(rpm[1]), surplus, propeller_n, fin, dt
+            )
+            y, u = self._bounded(full[:4]), full[4]
+            t += dt
+        return y, u, fin, setpoint
