@@ -164,6 +164,7 @@ def plane_accelerations(
         + c.pitch_drag_n_m_s2 * abs(q) * q
         + p.fin_moment_n_m * fin_deg * speed2
         - p.hull_moment_n_m * attack
+        + p.hull_damping_n_m_s * abs(u) * q
     )
     surge = p.surge_acceleration(u, propeller_n)
     return heave / c.mass_heave_kg, -moment / c.inertia_pitch_kg_m2, surge

@@ -152,6 +152,40 @@ class Tuning:
             raise Invalid("formulation", "formulation drag_aware needs its drag_aware settings")
 
 
+@dataclass(frozen=True)
+class EnvelopeSettings:
+    """The envelope MPC, from hover to flight with the sternplanes and a speed loop on the
+    propeller (docs/model.md, "From hover to flight"; ``autopilot/core/control/envelope/``).
+    It flies in the offline flight loop (``sitl/flight_loop.py``), not yet in the service, so
+    it is no tuning a ground station can select."""
+
+    np: int = field(metadata={"ge": 1, "le": MAX_HORIZON})
+    """Prediction horizon N_p, samples."""
+    nc: int = field(metadata={"ge": 1, "le": MAX_CONTROL_HORIZON})
+    """Control horizon N_c, samples."""
+    r_w: float = field(metadata={"gt": 0.0, "le": MAX_WEIGHT})
+    """Move weight per N of thrust, as (14)."""
+    r_o: float = field(metadata={"gt": 0.0, "le": MAX_OBSERVER_WEIGHT})
+    """The observer's (19) measurement weight."""
+    output_weights: Pair = field(metadata={"gt": 0.0, "le": MAX_WEIGHT})
+    """Weights on the (depth, pitch) errors."""
+    fin_move_weight: float = field(metadata=plausible(0.0, 1e4, low_open=True))
+    """The sternplanes' move weight per degree, as a multiple of r_w."""
+    fin_centre_weight: float = field(metadata=plausible(0.0, 1e4))
+    """Weight on the sternplanes' angle itself, per degree², over the control horizon: at rest,
+    where they do nothing, it brings them back to centre."""
+    speed_gain: float = field(metadata=plausible(0.0, 1e3))
+    """The speed loop's proportional gain, propeller set-points per m/s of speed error."""
+    speed_integral_gain: float = field(metadata=plausible(0.0, 1e3))
+    """The speed loop's integral gain, set-points per m/s per second."""
+
+    def validate(self) -> None:
+        if self.nc > self.np:
+            raise Invalid(
+                "nc", f"control horizon Nc={self.nc} exceeds prediction horizon Np={self.np}"
+            )
+
+
 QP_BACKENDS = ("osqp", "daqp")
 """The QP solvers the controller can use: OSQP (ADMM) or DAQP (exact dual active set)."""
 
@@ -197,6 +231,8 @@ class ControllerParams:
     q_ob: float = field(metadata=plausible(1e-6, 1e6))
     """Observer state weight: Q_ob = q_ob·I (the paper's Q_ob = I)."""
     solver: SolverSettings
+    envelope: EnvelopeSettings | None = None
+    """The envelope MPC's settings; None: a hover-only vehicle has none."""
 
     def validate(self) -> None:
         if self.tuning not in self.tunings:

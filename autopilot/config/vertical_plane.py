@@ -92,6 +92,8 @@ class HullLiftParams:
 
     lift_per_deg: float = field(metadata=plausible(0.0, 1.0))
     moment_per_deg: float = field(metadata=plausible(0.0, 1.0))
+    pitch_damping_n_m_s: float = field(metadata=plausible(0.0, 1e4))
+    """M_q at speed: the pitch damping moment is this times |u| q (u in m/s, q in rad/s)."""
 
 
 @dataclass(frozen=True)

@@ -72,6 +72,17 @@ controller:
         overshoot_margin_m: 0.021  # moving toward the set-point, plan no more past it
         drag_slope_speed_m_s: 0.1  # the drag's slope at this speed is in the QP's model
         iterations: 1            # one rollout and solve per sample (2 flew no better)
+  envelope:                  # beyond the paper: hover to flight with the sternplanes (docs/model.md,
+                             # "From hover to flight"); flown by sitl/flight_loop.py; all assumed
+    np: 60                   # assumed: as the aggressive tuning (Table 2)
+    nc: 8                    # assumed: as Table 2
+    r_w: 0.5                 # assumed: as the aggressive tuning, per N of thrust
+    r_o: 50.0                # assumed: as the tank tests' observer (text section 4)
+    output_weights: [1.0, 20.0]  # assumed: pitch weighed up to keep it within +-5 degrees at speed
+    fin_move_weight: 1.0     # assumed: a degree of sternplane weighs as a newton of thrust
+    fin_centre_weight: 0.01  # assumed: a light pull of the sternplanes to centre
+    speed_gain: 5.0          # assumed: propeller set-points per m/s of speed error
+    speed_integral_gain: 0.5 # assumed: set-points per m/s per second
   solver:                    # the QP solver; see autopilot/core/control/mpc.py and qp_daqp.py
     backend: osqp            # the paper's formulation: osqp (ADMM) or daqp (exact active set, ~2x
                              # faster step, `make bench`); the drag_aware one always runs daqp
@@ -110,6 +121,8 @@ vertical_plane:              # the vehicle at speed (docs/model.md, "From hover 
                              # assumed: alpha is the angle of attack, pitch + w/u (the source takes the pitch alone)
     lift_per_deg: 0.001512   # hCl per degree (depth_pitch_controller_MPC.py)
     moment_per_deg: 0.0001596  # hCm per degree (depth_pitch_controller_MPC.py)
+    pitch_damping_n_m_s: 24.2  # M_q per m/s: CombineJ's HDp grows by 20 |u| times its value at rest,
+                             # -0.01303 x 1/2 rho V^(2/3) with V = 0.08 m^3 (depth_pitch_controller_MPC.py)
 
 simulator:                   # the SITL vehicle (sitl/); the paper gives none of these
   substeps: 10               # assumed: RK4 steps per 0.1 s sample (sensors.rate_hz)

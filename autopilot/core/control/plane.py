@@ -8,11 +8,12 @@ stern (the sign of the Delphin2's own model, ``depth_pitch_controller_MPC.py``).
 at rest, the vertical plane adds (docs/model.md, "From hover to flight"):
 
     heave  Z = T η(u) cos θ − F_p sin θ − k_δZ δ u|u| − k_αZ (θ u|u| + w|u|)
-    pitch  M = −(x_f T_f + x_r T_r) η(u) − k_δM δ u|u| + k_αM (θ u|u| + w|u|)
+    pitch  M = −(x_f T_f + x_r T_r) η(u) − k_δM δ u|u| + k_αM (θ u|u| + w|u|) − c_qu |u| q
     surge  (m_x − X_u̇) u̇ = F_p − (−X_uu) |u| u
 
 with η(u) = exp(−|u| / u_η), k_δZ = ½ρL² C_lδ, k_δM = ½ρL³ C_mδ (per degree), k_αZ = ½ρL² C_lα,
-k_αM = ½ρL³ C_mα (per radian: the sources give them per degree). At u = 0 every added term is
+k_αM = ½ρL³ C_mα (per radian: the sources give them per degree), c_qu the pitch damping that
+grows with the speed. At u = 0 every added term is
 zero and η = 1: eqs. (1)–(2) exactly. The propeller's thrust F_p comes from its set-point SP by
 :meth:`Plane.propeller_thrust`.
 """
@@ -44,6 +45,8 @@ class Plane:
     """k_αZ, N per radian per (m/s)²."""
     hull_moment_n_m: float
     """k_αM, N·m per radian per (m/s)²."""
+    hull_damping_n_m_s: float
+    """c_qu: the pitch damping at speed is this times |u| q."""
     surge_mass_kg: float
     """m_x − X_u̇."""
     surge_drag_kg_m: float
@@ -60,6 +63,7 @@ class Plane:
             half_rho * length**3 * plane.sternplanes.moment_per_deg,
             half_rho * length**2 * plane.hull.lift_per_deg * DEG_PER_RAD,
             half_rho * length**3 * plane.hull.moment_per_deg * DEG_PER_RAD,
+            plane.hull.pitch_damping_n_m_s,
             plane.surge.mass_kg + plane.surge.added_mass_kg,
             plane.surge.drag_kg_m,
         )

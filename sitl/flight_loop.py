@@ -1,0 +1,250 @@
+"""The offline flight loop: a controller of the whole envelope (thrusters, sternplanes and the
+propeller's speed loop) flying legs of depth and speed against the simulated vehicle.
+
+Per control sample k (t = k·h): sensors (the SITL's noise) → depth and pitch → the controller's
+step with the leg's depth and speed demand → thrust by eq. (3), the sternplane angle and the
+propeller set-point → ``Delphin2.step(h)``. Deterministic for a given config and seed.
+
+It is the loop of the envelope's controllers, :class:`~autopilot.core.control.envelope.
+controller.EnvelopeController` and the old software's scheme of :mod:`autopilot_tools.
+handover`, until missions carry a speed: it flies no mission sequencer and no failsafes, which
+the service's control sample (:mod:`sitl.closed_loop`) adds to the hover controllers.
+
+A leg holds a depth and a speed demand for ``hold_s``; with ``settle`` it ends only once the
+vehicle has stayed within ``band_m`` of the depth that long (the vehicle's own at-speed test:
+"hold 1.0 m until within ±0.2 m for 50 s"). :func:`judge` measures a run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, replace
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from autopilot.config import VehicleConfig
+from autopilot.core.control.envelope.controller import EnvelopeController, EnvelopeStep
+from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.vehicle.sensing import depth_from_pressure
+from sitl.sensors import Sensors
+from sitl.vehicle import Command, Delphin2
+
+Vector = NDArray[np.float64]
+DEFAULT_BAND_M = 0.2
+"""The paper's ±0.2 m band (section 4), which the at-speed test also uses."""
+MAX_DURATION_S = 1200.0
+LIMIT_TOL = 1e-9
+"""A command this far beyond a limit is float rounding, not beyond it."""
+
+
+@dataclass(frozen=True)
+class Leg:
+    """Hold ``depth_m`` at ``speed_m_s`` for ``hold_s`` (with ``settle``: inside the band)."""
+
+    depth_m: float
+    speed_m_s: float
+    hold_s: float
+    settle: bool = False
+    band_m: float = DEFAULT_BAND_M
+
+
+TRANSIT = (
+    Leg(1.0, 0.0, 30.0, settle=True),
+    Leg(1.0, 1.0, 60.0),
+    Leg(2.0, 1.0, 90.0),
+    Leg(1.0, 0.0, 120.0),
+)
+"""Hover at 1 m, accelerate to 1.0 m/s, hold 2 m at speed, decelerate and hover at 1 m."""
+AT_SPEED = (
+    Leg(1.0, 0.0, 50.0, settle=True),
+    Leg(1.0, 0.8, 80.0),
+    Leg(1.0, 0.0, 60.0),
+)
+"""The Delphin2's own at-speed test: 1.0 m within ±0.2 m for 50 s, 0.8 m/s for 80 s, stop."""
+CASES = {"transit": TRANSIT, "at_speed": AT_SPEED}
+
+
+class FlightController(Protocol):
+    """What the loop needs of a controller of the envelope."""
+
+    def start(self, y0: Vector, speed_m_s: float = 0.0) -> Any: ...
+
+    def step(
+        self,
+        state: Any,
+        y: Vector,
+        reference: Vector,
+        speed_demand_m_s: float,
+        measured_speed_m_s: float | None = None,
+    ) -> tuple[EnvelopeStep, Any]: ...
+
+
+@dataclass(frozen=True)
+class FlightRow:
+    """One control sample of a flight: the truth, the demands and every actuator's command."""
+
+    t_s: float
+    leg: int
+    depth_m: float
+    pitch_rad: float
+    surge_m_s: float
+    depth_setpoint_m: float
+    speed_demand_m_s: float
+    thrust_n: tuple[float, float]
+    sternplane_deg: float
+    propeller_setpoint: float
+    speed_estimate_m_s: float
+    plan_ok: bool
+
+
+def fly(
+    config: VehicleConfig,
+    legs: Sequence[Leg],
+    controller: FlightController | None = None,
+    seed: int | None = None,
+    max_duration_s: float = MAX_DURATION_S,
+) -> Iterator[FlightRow]:
+    """Yield one row per control sample until the last leg ends (module docstring)."""
+    if config.vertical_plane is None:
+        raise ValueError("the flight loop needs the config's vertical_plane")
+    controller = controller if controller is not None else EnvelopeController(config)
+    sim = config.simulator
+    vehicle = Delphin2(config.vehicle, config.thrusters, sim, plane=config.vertical_plane)
+    sensors = Sensors(sim.sensors, config.vehicle.rho_kg_m3, seed)
+    thrust_map = ThrustMap.from_config(config.thrusters, config.vehicle.rho_kg_m3)
+    h = config.controller.sample_time_s
+    body = vehicle.initial_state()
+    state: Any = None
+    leg, leg_start_s, inside_since_s = 0, 0.0, math.nan
+    k = 0
+    while k < round(max_duration_s / h) and leg < len(legs):
+        t_s = k * h
+        reading = sensors.read(body)
+        depth = depth_from_pressure(
+            reading.press_abs_hpa,
+            sim.sensors.surface_pressure_hpa,
+            config.vehicle.rho_kg_m3,
+            sim.sensors.gravity_m_s2,
+        )
+        y = np.array([depth, reading.pitch_rad])
+        if state is None:
+            state = controller.start(y)
+        current = legs[leg]
+        reference = np.array([current.depth_m, 0.0])
+        result, state = controller.step(state, y, reference, current.speed_m_s)
+        thrust = (float(result.u[0]), float(result.u[1]))
+        rpm = (thrust_map.rpm_scalar(thrust[0]), thrust_map.rpm_scalar(thrust[1]))
+        fin, setpoint = float(result.u[2]), result.propeller_setpoint
+        command = Command(rpm, t_s, propeller_setpoint=setpoint, sternplane_deg=fin)
+        yield FlightRow(
+            t_s,
+            leg,
+            body.body.depth_m,
+            body.body.pitch_rad,
+            body.surge_m_s,
+            current.depth_m,
+            current.speed_m_s,
+            thrust,
+            fin,
+            setpoint,
+            result.speed_m_s,
+            result.plan.ok,
+        )
+        body = vehicle.step(body, command, h)
+        k += 1
+        inside = abs(body.body.depth_m - current.depth_m) <= current.band_m
+        if not inside:
+            inside_since_s = math.nan
+        elif math.isnan(inside_since_s):
+            inside_since_s = k * h
+        held_from = inside_since_s if current.settle else leg_start_s
+        if not math.isnan(held_from) and k * h - held_from >= current.hold_s - 1e-9:
+            leg, leg_start_s, inside_since_s = leg + 1, k * h, math.nan
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A run measured against the envelope's goals."""
+
+    complete: bool
+    duration_s: float
+    rms_error_m: float
+    """RMS of the depth error over the samples after each leg's depth was first reached."""
+    peak_error_m: float
+    """The largest depth error over those samples."""
+    peak_pitch_deg: float
+    """The largest |pitch| over the samples after the first depth was first reached."""
+    beyond_limits: int
+    """Samples with any command beyond its amplitude or rate limit."""
+    failed_solves: int
+    leg_peaks_m: tuple[float, ...] = ()
+    """The largest depth error of each leg once reached (nan: never reached)."""
+
+
+def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow]) -> Verdict:
+    """Depth error from the sample each leg's depth was first within its band (or, for a leg
+    of the same depth as the one before, from the leg's start); pitch from the first reach on;
+    each command against the config's limits (thrust (17)–(18), the sternplanes' range and rate,
+    the propeller's range and rate)."""
+    plane = config.vertical_plane
+    if plane is None:
+        raise ValueError("judging a flight needs the config's vertical_plane")
+    lim, h = config.limits, config.controller.sample_time_s
+    fins, prop = plane.sternplanes, plane.propeller
+    errors: list[float] = []
+    peaks = [math.nan] * len(legs)
+    pitches: list[float] = []
+    reached: set[int] = set()
+    beyond = 0
+    prev: FlightRow | None = None
+    for row in rows:
+        leg = legs[row.leg]
+        error = row.depth_m - row.depth_setpoint_m
+        same_depth = row.leg > 0 and legs[row.leg - 1].depth_m == leg.depth_m
+        if abs(error) <= leg.band_m or (same_depth and row.leg - 1 in reached):
+            reached.add(row.leg)
+        if row.leg in reached:
+            errors.append(error)
+            peak = peaks[row.leg]
+            peaks[row.leg] = abs(error) if math.isnan(peak) else max(peak, abs(error))
+        if reached:
+            pitches.append(abs(row.pitch_rad))
+        values = (*row.thrust_n, row.sternplane_deg, row.propeller_setpoint)
+        lows = (*lim.u_min_n, fins.min_deg, 0.0)
+        highs = (*lim.u_max_n, fins.max_deg, prop.max_setpoint)
+        outside = any(v < lo - LIMIT_TOL or v > hi + LIMIT_TOL
+                      for v, lo, hi in zip(values, lows, highs, strict=True))  # fmt: skip
+        if prev is not None:
+            before = (*prev.thrust_n, prev.sternplane_deg, prev.propeller_setpoint)
+            rates = (
+                *zip(lim.du_min_n, lim.du_max_n, strict=True),
+                (-fins.rate_deg_per_s * h, fins.rate_deg_per_s * h),
+                (-prop.rate_setpoint_per_s * h, prop.rate_setpoint_per_s * h),
+            )
+            outside |= any(
+                not lo - LIMIT_TOL <= v - b <= hi + LIMIT_TOL
+                for v, b, (lo, hi) in zip(values, before, rates, strict=True)
+            )
+        beyond += int(outside)
+        prev = row
+    done = bool(rows) and rows[-1].leg == len(legs) - 1
+    array = np.array(errors) if errors else np.array([math.nan])
+    return Verdict(
+        complete=done,
+        duration_s=(rows[-1].t_s + h) if rows else 0.0,
+        rms_error_m=float(np.sqrt(np.mean(array**2))),
+        peak_error_m=float(np.max(np.abs(array))),
+        peak_pitch_deg=math.degrees(max(pitches)) if pitches else math.nan,
+        beyond_limits=beyond,
+        failed_solves=sum(not row.plan_ok for row in rows),
+        leg_peaks_m=tuple(peaks),
+    )
+
+
+def with_noise(config: VehicleConfig, depth_noise_m: float) -> VehicleConfig:
+    """The config with the simulator's depth noise set (the goals' 1 cm)."""
+    sensors = replace(config.simulator.sensors, depth_noise_m=depth_noise_m)
+    return replace(config, simulator=replace(config.simulator, sensors=sensors))

@@ -1,0 +1,154 @@
+"""The envelope MPC: its model at rest is the paper's, at speed the vertical plane's terms; its
+QP against the closed form; its limits; the speed loop; and a flight through every transition.
+
+Frame: z positive down, θ positive nose-up, u positive ahead; δ positive lifts the stern.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from autopilot.config import VehicleConfig
+from autopilot.core.control.envelope.controller import EnvelopeController
+from autopilot.core.control.envelope.model import FIN, plane_model, scheduled_model
+from autopilot.core.control.envelope.problem import prediction
+from autopilot.core.control.model import design_model, linear_model
+from autopilot.core.control.mpc import prediction_matrices
+from autopilot.core.control.plane import Plane
+from sitl.flight_loop import AT_SPEED, Leg, fly, judge
+
+MATRIX_TOL = 1e-12
+SPEED_TOL_M_S = 0.02
+"""The speed loop's hold at a steady demand (its PI removes the rest)."""
+QP_TOL = 1e-6
+"""DAQP is exact: the unconstrained optimum to its tolerances."""
+
+
+def _plane(config: VehicleConfig) -> Plane:
+    assert config.vertical_plane is not None
+    return Plane.of(config.vehicle, config.vertical_plane)
+
+
+def test_at_rest_the_scheduled_model_is_the_papers_with_a_sternplane_column_of_zeros(
+    config: VehicleConfig,
+) -> None:
+    h = config.controller.sample_time_s
+    at_rest = plane_model(config.vehicle, _plane(config), 0.0, 0.0)
+    paper = linear_model(config.vehicle)
+    assert np.array_equal(at_rest.A, paper.A)
+    assert np.array_equal(at_rest.B[:, :FIN], paper.B)
+    assert not at_rest.B[:, FIN].any()
+    augmented = scheduled_model(config.vehicle, _plane(config), 0.0, 0.0, h)
+    designed = design_model(config.vehicle, h)
+    assert np.allclose(augmented.A, designed.A, rtol=0.0, atol=MATRIX_TOL)
+    assert np.allclose(augmented.B[:, :FIN], designed.B, rtol=0.0, atol=MATRIX_TOL)
+    assert np.allclose(augmented.B[:, FIN], 0.0, rtol=0.0, atol=MATRIX_TOL)
+
+
+def test_at_speed_the_thrusters_lose_and_the_sternplanes_gain_authority(
+    config: VehicleConfig,
+) -> None:
+    plane, v = _plane(config), config.vehicle
+    rest = plane_model(v, plane, 0.0, 0.0)
+    for speed in (0.5, 1.0):
+        fast = plane_model(v, plane, speed, plane.drag_n(speed))
+        assert np.allclose(fast.B[:, :FIN], rest.B[:, :FIN] * math.exp(-speed), atol=MATRIX_TOL)
+        assert fast.B[1, FIN] == pytest.approx(-plane.fin_force_n * speed**2 / v.mass_heave_kg)
+        assert fast.B[3, FIN] < 0.0, "a positive sternplane pitches the nose down"
+        assert fast.A[3, 2] > rest.A[3, 2], "the hull's moment works against the restoring one"
+
+
+def test_the_prediction_matrices_are_those_of_section_3(config: VehicleConfig) -> None:
+    model = scheduled_model(config.vehicle, _plane(config), 0.8, 19.0, 0.1)
+    F, Phi = prediction(model, 60, 8)
+    F_ref, Phi_ref = prediction_matrices(model, 60, 8)
+    assert np.allclose(F, F_ref, rtol=0.0, atol=MATRIX_TOL)
+    assert np.allclose(Phi, Phi_ref, rtol=0.0, atol=MATRIX_TOL)
+
+
+def test_with_no_limit_active_the_plan_is_the_unconstrained_optimum(
+    config: VehicleConfig,
+) -> None:
+    """Inside every limit, ΔU = −H⁻¹ q: the QP adds nothing but the limits."""
+    controller = EnvelopeController(config)
+    model, _ = controller.model_at(1.0, _plane(config).drag_n(1.0))
+    u_prev = np.array([5.0, 5.0, 0.0])
+    x = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    r = np.array([1.01, 0.0])
+    plan = controller.problem.solve(model, x, r, u_prev)
+    assert plan.ok and plan.moves is not None
+    s = controller.settings
+    F, Phi = prediction(model, s.np, s.nc)
+    q = np.tile(s.output_weights, s.np)
+    weights = np.tile([s.r_w, s.r_w, s.r_w * s.fin_move_weight], s.nc)
+    fin = np.kron(np.tril(np.ones((s.nc, s.nc))), np.eye(3))[FIN::3]
+    H = 2.0 * ((Phi.T * q) @ Phi + np.diag(weights) + s.fin_centre_weight * fin.T @ fin)
+    f = 2.0 * (Phi.T * q) @ (F @ x - np.tile(r, s.np))
+    expected = np.linalg.solve(H, -f)
+    assert np.abs(expected).max() < 1.0, "the case must leave every limit inactive"
+    assert np.allclose(plan.moves.ravel(), expected, rtol=0.0, atol=QP_TOL)
+
+
+def test_every_move_keeps_every_limit_from_rest_and_at_speed(config: VehicleConfig) -> None:
+    controller = EnvelopeController(config)
+    fins = config.vertical_plane.sternplanes if config.vertical_plane else None
+    assert fins is not None
+    state = controller.start(np.array([0.0, 0.0]), speed_m_s=1.0)
+    u_prev = state.u.copy()
+    for _ in range(100):  # a 3 m step at 1 m/s: the plan wants more than any limit gives
+        result, state = controller.step(state, np.array([0.0, 0.0]), np.array([3.0, 0.0]), 1.0)
+        du = result.u - u_prev
+        assert np.all(du <= controller.problem.du_max + MATRIX_TOL)
+        assert np.all(du >= controller.problem.du_min - MATRIX_TOL)
+        assert fins.min_deg <= result.u[FIN] <= fins.max_deg
+        u_prev = result.u
+    assert result.u[0] == pytest.approx(config.limits.u_max_n[0]), "the front thruster is at max"
+
+
+def test_the_speed_loop_reaches_its_demand_within_the_propellers_limits(
+    config: VehicleConfig,
+) -> None:
+    controller = EnvelopeController(config)
+    prop = config.vertical_plane.propeller if config.vertical_plane else None
+    assert prop is not None
+    state = controller.start(np.array([1.0, 0.0]))
+    setpoints = []
+    for _ in range(600):
+        result, state = controller.step(state, np.array([1.0, 0.0]), np.array([1.0, 0.0]), 0.8)
+        setpoints.append(result.propeller_setpoint)
+    assert state.speed.estimate_m_s == pytest.approx(0.8, abs=SPEED_TOL_M_S)
+    assert min(setpoints) >= 0.0 and max(setpoints) <= prop.max_setpoint
+    largest = max(np.abs(np.diff([0.0, *setpoints])))
+    assert largest <= prop.rate_setpoint_per_s * config.controller.sample_time_s + MATRIX_TOL
+
+
+def test_the_vehicles_at_speed_test_holds_depth_pitch_and_every_limit(
+    config: VehicleConfig,
+) -> None:
+    """The Delphin2's own test (1 m, then 0.8 m/s for 80 s, then stop) in the offline flight
+    loop with 1 cm depth noise: within ±0.2 m once reached, pitch within ±5°, no command beyond
+    a limit, no failed solve."""
+    sensors = replace(config.simulator.sensors, depth_noise_m=0.01, seed=1)
+    noisy = replace(config, simulator=replace(config.simulator, sensors=sensors))
+    rows = list(fly(noisy, AT_SPEED, seed=1))
+    verdict = judge(noisy, AT_SPEED, rows)
+    assert verdict.complete
+    assert verdict.peak_error_m <= AT_SPEED[0].band_m
+    assert verdict.peak_pitch_deg <= 5.0
+    assert verdict.beyond_limits == 0 and verdict.failed_solves == 0
+    assert max(row.surge_m_s for row in rows) == pytest.approx(0.8, abs=SPEED_TOL_M_S)
+
+
+def test_judge_counts_a_command_beyond_a_limit(config: VehicleConfig) -> None:
+    """The measure can fail: a sternplane command past its range is counted."""
+    legs = (Leg(1.0, 0.0, 1.0),)
+    rows = list(fly(config, legs, seed=1))
+    fins = config.vertical_plane.sternplanes if config.vertical_plane else None
+    assert fins is not None
+    assert judge(config, legs, rows).beyond_limits == 0
+    bad = [replace(rows[0], sternplane_deg=fins.max_deg + 1.0), *rows[1:]]
+    assert judge(config, legs, bad).beyond_limits == 2  # beyond the range, then the rate back
