@@ -181,7 +181,12 @@ class Verdict:
     """Samples with any command beyond its amplitude or rate limit."""
     failed_solves: int
     leg_peaks_m: tuple[float, ...] = ()
-    """The largest depth error of each leg once reached (nan: never reached)."""
+    """The largest depth error of each leg once reached (nan: never reached); for a leg that
+    changes the depth this is about the band itself, the error at which it was reached."""
+    leg_overshoots_m: tuple[float, ...] = ()
+    """How far each leg went past its depth on the far side from where it started (0: never)."""
+    excursions: int = 0
+    """Samples outside a leg's band after the leg had reached it."""
 
 
 def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow]) -> Verdict:
@@ -196,6 +201,9 @@ def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow])
     fins, prop = plane.sternplanes, plane.propeller
     errors: list[float] = []
     peaks = [math.nan] * len(legs)
+    overshoots = [0.0] * len(legs)
+    excursions = 0
+    starts: dict[int, float] = {}
     pitches: list[float] = []
     reached: set[int] = set()
     beyond = 0
@@ -203,11 +211,15 @@ def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow])
     for row in rows:
         leg = legs[row.leg]
         error = row.depth_m - row.depth_setpoint_m
+        start = starts.setdefault(row.leg, error)
+        if start != 0.0 and error * start < 0.0:
+            overshoots[row.leg] = max(overshoots[row.leg], abs(error))
         same_depth = row.leg > 0 and legs[row.leg - 1].depth_m == leg.depth_m
         if abs(error) <= leg.band_m or (same_depth and row.leg - 1 in reached):
             reached.add(row.leg)
         if row.leg in reached:
             errors.append(error)
+            excursions += int(abs(error) > leg.band_m)
             peak = peaks[row.leg]
             peaks[row.leg] = abs(error) if math.isnan(peak) else max(peak, abs(error))
         if reached:
@@ -241,6 +253,8 @@ def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow])
         beyond_limits=beyond,
         failed_solves=sum(not row.plan_ok for row in rows),
         leg_peaks_m=tuple(peaks),
+        leg_overshoots_m=tuple(overshoots),
+        excursions=excursions,
     )
 
 

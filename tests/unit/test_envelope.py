@@ -137,7 +137,8 @@ def test_the_vehicles_at_speed_test_holds_depth_pitch_and_every_limit(
     rows = list(fly(noisy, AT_SPEED, seed=1))
     verdict = judge(noisy, AT_SPEED, rows)
     assert verdict.complete
-    assert verdict.peak_error_m <= AT_SPEED[0].band_m
+    assert verdict.excursions == 0, "out of the band once in it"
+    assert max(verdict.leg_peaks_m[1:]) <= AT_SPEED[0].band_m / 2, "at the speed changes"
     assert verdict.peak_pitch_deg <= 5.0
     assert verdict.beyond_limits == 0 and verdict.failed_solves == 0
     assert max(row.surge_m_s for row in rows) == pytest.approx(0.8, abs=SPEED_TOL_M_S)
