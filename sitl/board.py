@@ -63,7 +63,10 @@ DEFAULT_LINK = "udpin:127.0.0.1:14560"
 BOARD_COMPONENT_ID = mavlink2.MAV_COMP_ID_PERIPHERAL
 DROP_WEIGHT_CONTROL = 7
 """SET_ACTUATOR_CONTROL_TARGET.controls entry of the drop-weight (docs/board.md): the last, so
-that entries 2–6 stay free for more thrusters."""
+that entries 2–6 stay free for more actuators."""
+PROPELLER_CONTROL = 2
+STERNPLANE_CONTROL = 3
+"""SET_ACTUATOR_CONTROL_TARGET.controls entries of the propeller and the sternplanes."""
 MAX_RATE_HZ = 1000.0
 
 
@@ -216,12 +219,16 @@ class SitlBoard:
         if msg.get_type() != "SET_ACTUATOR_CONTROL_TARGET":
             return
         controls = msg.controls
+        plane = self.config.vertical_plane
         command = command_from_controls(
             float(controls[0]),
             float(controls[1]),
             self.config.thrusters.max_rpm,
             self.state.t_s,
             float(controls[DROP_WEIGHT_CONTROL]),
+            float(controls[PROPELLER_CONTROL]),
+            float(controls[STERNPLANE_CONTROL]),
+            plane.propeller.max_setpoint if plane is not None else 0.0,
         )
         if command is None:
             return  # a board ignores a malformed set-point and keeps the last good one

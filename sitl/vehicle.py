@@ -261,21 +261,41 @@ class Command:
 
 
 NO_COMMAND = Command((0.0, 0.0), -math.inf)
+STERNPLANE_FULL_SCALE_DEG = 30.0
+"""The sternplane angle a control of ±1 stands for (docs/board.md): the larger end of the
+Delphin2's −29…+30° range."""
 RELEASE_ABOVE = 0.5
 """The drop-weight's control value above which the board releases it (docs/board.md)."""
 
 
 def command_from_controls(
-    front: float, rear: float, max_rpm: float, received_s: float, release: float = 0.0
+    front: float,
+    rear: float,
+    max_rpm: float,
+    received_s: float,
+    release: float = 0.0,
+    propeller: float = 0.0,
+    sternplane: float = 0.0,
+    max_setpoint: float = 0.0,
 ) -> Command | None:
     """What the board makes of SET_ACTUATOR_CONTROL_TARGET.controls: the thrusters' set-points
     (±1 is ±``max_rpm``) clipped to ±1, a non-finite one ignored (None: the last good command
-    stays); ``release``, the drop-weight's control, above :data:`RELEASE_ABOVE` (a NaN is not)."""
+    stays); ``release``, the drop-weight's control, above :data:`RELEASE_ABOVE` (a NaN is not);
+    the propeller (0–1 of ``max_setpoint``, 0 for a vehicle without one) and the sternplanes
+    (±1 is ±:data:`STERNPLANE_FULL_SCALE_DEG`), each clipped, a non-finite one taken as 0."""
     if not (math.isfinite(front) and math.isfinite(rear)):
         return None
     front, rear = max(-1.0, min(1.0, front)), max(-1.0, min(1.0, rear))
     release_s = received_s if release > RELEASE_ABOVE else math.inf
-    return Command((front * max_rpm, rear * max_rpm), received_s, release_s)
+    setpoint = max(0.0, min(1.0, propeller)) * max_setpoint if math.isfinite(propeller) else 0.0
+    fin = max(-1.0, min(1.0, sternplane)) if math.isfinite(sternplane) else 0.0
+    return Command(
+        (front * max_rpm, rear * max_rpm),
+        received_s,
+        release_s,
+        setpoint,
+        fin * STERNPLANE_FULL_SCALE_DEG,
+    )
 
 
 @dataclass(frozen=True)

@@ -16,11 +16,13 @@ from autopilot.config import VehicleConfig
 from autopilot.config.vertical_plane import VerticalPlaneParams
 from autopilot.core.control.plane import Plane
 from sitl.vehicle import (
+    STERNPLANE_FULL_SCALE_DEG,
     BodyCoefficients,
     Command,
     Delphin2,
     RigidBody,
     VehicleState,
+    command_from_controls,
     plane_accelerations,
 )
 
@@ -146,3 +148,22 @@ def test_hover_is_the_same_floats_with_or_without_the_vertical_plane(
         a, b = hover.step(a, command, H_S), plane.step(b, command, H_S)
         assert a == b, k
     assert b.surge_m_s == 0.0
+
+
+def test_the_board_reads_the_propeller_and_the_sternplanes_from_their_controls(
+    config: VehicleConfig,
+) -> None:
+    """controls[2] is the propeller's set-point over its largest, controls[3] the sternplanes'
+    angle over 30° (docs/board.md); clipped, and a non-finite value stops or centres them."""
+    top = _plane(config).propeller.max_setpoint
+    command = command_from_controls(0.1, 0.1, 2500.0, 1.0, 0.0, 0.5, -0.5, top)
+    assert command is not None
+    assert command.propeller_setpoint == 0.5 * top
+    assert command.sternplane_deg == -0.5 * STERNPLANE_FULL_SCALE_DEG
+    clipped = command_from_controls(0.1, 0.1, 2500.0, 1.0, 0.0, 3.0, -3.0, top)
+    assert clipped is not None
+    assert (clipped.propeller_setpoint, clipped.sternplane_deg) == (top, -30.0)
+    bad = command_from_controls(0.1, 0.1, 2500.0, 1.0, 0.0, math.nan, math.inf, top)
+    assert bad is not None and (bad.propeller_setpoint, bad.sternplane_deg) == (0.0, 0.0)
+    hover = command_from_controls(0.1, 0.1, 2500.0, 1.0)
+    assert hover is not None and (hover.propeller_setpoint, hover.sternplane_deg) == (0.0, 0.0)

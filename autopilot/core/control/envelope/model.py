@@ -15,9 +15,10 @@ the two equal.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import NDArray
 
 from autopilot.config.vehicle import VehicleParams
-from autopilot.core.control.model import StateSpace, augment, discretise_zoh, linear_model
+from autopilot.core.control.model import StateSpace, augment, linear_model
 from autopilot.core.control.plane import Plane
 
 N_INPUTS = 3
@@ -44,8 +45,37 @@ def plane_model(v: VehicleParams, plane: Plane, u_m_s: float, propeller_n: float
     return StateSpace(A, B, hover.C)
 
 
+TAYLOR_TERMS = 18
+"""Terms of the exponential's series after scaling to a norm of at most 1/2: the remainder is
+below 2⁻¹⁸/18! ≈ 6·10⁻²³ relative, far under double precision."""
+
+
+def expm_small(matrix: NDArray[np.float64]) -> NDArray[np.float64]:
+    """e^M by scaling and squaring a Taylor series: for the small matrices of (5), built every
+    sample, a few products instead of SciPy's Padé set-up (ms per call on this machine)."""
+    norm = float(np.abs(matrix).sum(axis=1).max())
+    squarings = max(0, int(np.ceil(np.log2(norm))) + 1) if norm > 0.5 else 0
+    scaled = matrix / 2.0**squarings
+    result = np.eye(matrix.shape[0])
+    term = np.eye(matrix.shape[0])
+    for k in range(1, TAYLOR_TERMS + 1):
+        term = term @ scaled / k
+        result = result + term
+    for _ in range(squarings):
+        result = result @ result
+    return result
+
+
 def scheduled_model(
     v: VehicleParams, plane: Plane, u_m_s: float, propeller_n: float, dt_s: float
 ) -> StateSpace:
-    """The augmented discrete model (5)–(9) at the speed, as ``design_model`` is at rest."""
-    return augment(discretise_zoh(plane_model(v, plane, u_m_s, propeller_n), dt_s))
+    """The augmented discrete model (5)–(9) at the speed, as ``design_model`` is at rest (the
+    exponential of (5) by :func:`expm_small`)."""
+    continuous = plane_model(v, plane, u_m_s, propeller_n)
+    n, m = continuous.n_states, continuous.n_inputs
+    block = np.zeros((n + m, n + m))
+    block[:n, :n] = continuous.A
+    block[:n, n:] = continuous.B
+    phi = expm_small(block * dt_s)
+    discrete = StateSpace(phi[:n, :n].copy(), phi[:n, n:].copy(), continuous.C.copy(), dt_s)
+    return augment(discrete)

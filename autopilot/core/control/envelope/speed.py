@@ -49,6 +49,14 @@ class SpeedLoop:
         self.max_setpoint = prop.max_setpoint
         self.max_move = prop.rate_setpoint_per_s * dt_s
         """The largest change of the set-point in one sample."""
+        self._steady: tuple[float, float] = (0.0, 0.0)
+        """The last demand and its steady set-point (a demand holds for many samples)."""
+
+    def steady_setpoint(self, demand_m_s: float) -> float:
+        """The set-point that holds ``demand_m_s`` (the last demand's, remembered)."""
+        if self._steady[0] != demand_m_s:
+            self._steady = (demand_m_s, self.plane.steady_setpoint(demand_m_s))
+        return self._steady[1]
 
     def predict(self, speed_m_s: float, setpoint: float) -> float:
         """û(k+1) from û(k) with ``setpoint`` held over the sample (RK4, F_p(SP, u) per stage)."""
@@ -75,7 +83,7 @@ class SpeedLoop:
         else:
             error = demand_m_s - speed_m_s
             integral = state.integral + s.speed_integral_gain * error * self.dt_s
-            wanted = self.plane.steady_setpoint(demand_m_s) + s.speed_gain * error + integral
+            wanted = self.steady_setpoint(demand_m_s) + s.speed_gain * error + integral
         clipped = min(max(wanted, 0.0), self.max_setpoint)
         move = min(max(clipped - state.setpoint, -self.max_move), self.max_move)
         if move != clipped - state.setpoint or clipped != wanted:
