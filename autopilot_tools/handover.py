@@ -86,6 +86,6 @@ class HandoverController(EnvelopeController):
         previous = self.demands(state, demand_m_s)[0]
         high = previous >= SWITCH_M_S and demand_m_s >= SWITCH_M_S
         if not high:
-            return reference
+            return reference  # the old software's pitch demand was 0 below 0.6 m/s
         pitch = HIGH_SPEED_PITCH * float(reference[0]) / math.sqrt(demand_m_s)
         return np.array([reference[0], pitch])

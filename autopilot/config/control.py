@@ -174,6 +174,13 @@ class EnvelopeSettings:
     fin_centre_weight: float = field(metadata=plausible(0.0, 1e4))
     """Weight on the sternplanes' angle itself, per degree², over the control horizon: at rest,
     where they do nothing, it brings them back to centre."""
+    trim_kept_thrust_n: float = field(metadata=plausible(0.0, 100.0))
+    """The pitch trim at speed leaves the two tunnel thrusters this much thrust between them
+    (above their floor, so that both outputs keep an input each) and lets the hull's lift carry
+    the rest of the buoyancy."""
+    trim_weight: float = field(metadata=plausible(0.0, 1e9))
+    """ρ of the trim: how dear a radian of trim is against a newton of thrust, squared; it keeps
+    the trim small where the hull's lift is small (at low speed)."""
     speed_gain: float = field(metadata=plausible(0.0, 1e3))
     """The speed loop's proportional gain, propeller set-points per m/s of speed error."""
     speed_integral_gain: float = field(metadata=plausible(0.0, 1e3))

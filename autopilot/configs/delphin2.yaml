@@ -81,6 +81,8 @@ controller:
     output_weights: [1.0, 20.0]  # assumed: pitch weighed up to keep it within +-5 degrees at speed
     fin_move_weight: 1.0     # assumed: a degree of sternplane weighs as a newton of thrust
     fin_centre_weight: 0.01  # assumed: a light pull of the sternplanes to centre
+    trim_kept_thrust_n: 4.0  # assumed: 2 N a thruster, above the 0.7 N floor, stays with the thrusters
+    trim_weight: 1000.0      # assumed: trims of 0.5, 1.6 and 0.7 degrees at 0.2, 0.5 and 1.0 m/s
     speed_gain: 5.0          # assumed: propeller set-points per m/s of speed error
     speed_integral_gain: 0.5 # assumed: set-points per m/s per second
   solver:                    # the QP solver; see autopilot/core/control/mpc.py and qp_daqp.py

@@ -153,3 +153,24 @@ def test_judge_counts_a_command_beyond_a_limit(config: VehicleConfig) -> None:
     assert judge(config, legs, rows).beyond_limits == 0
     bad = [replace(rows[0], sternplane_deg=fins.max_deg + 1.0), *rows[1:]]
     assert judge(config, legs, bad).beyond_limits == 2  # beyond the range, then the rate back
+
+
+def test_the_pitch_trim_is_zero_at_rest_grows_smoothly_and_keeps_the_thrust_it_should(
+    config: VehicleConfig,
+) -> None:
+    controller = EnvelopeController(config)
+    plane, v = controller.plane, config.vehicle
+    assert controller.trim_rad(0.0, 0.0) == 0.0
+    speeds = np.linspace(0.0, plane.max_speed_m_s(), 200)
+    trims = [math.degrees(controller.trim_rad(u, plane.drag_n(u))) for u in speeds]
+    assert max(abs(t) for t in trims) < 2.0, "well inside the ±5° goal"
+    assert max(abs(np.diff(trims))) < 0.1, "no jump anywhere along the speed"
+    assert all(t <= 0.0 for t in trims), "nose down: the hull's lift pushes down"
+    settings = controller.settings
+    assert settings is not None
+    free = EnvelopeController(config, replace(settings, trim_weight=0.0))
+    speed = 1.0
+    lift = plane.drag_n(speed) + plane.hull_force_n * speed**2
+    theta = free.trim_rad(speed, plane.drag_n(speed))
+    thrust = (v.buoyancy_surplus_n + lift * theta) / plane.efficiency(speed)
+    assert thrust == pytest.approx(settings.trim_kept_thrust_n)

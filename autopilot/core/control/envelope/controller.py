@@ -127,8 +127,27 @@ class EnvelopeController:
         return self.problem.bounds
 
     def reference(self, state: EnvelopeState, reference: Vector, demand_m_s: float) -> Vector:
-        """The (depth, pitch) set-point this sample plans toward: the mission's."""
-        return reference
+        """The (depth, pitch) set-point this sample plans toward: the mission's, its pitch
+        trimmed for the speed (:meth:`trim_rad`)."""
+        speed = state.speed.estimate_m_s
+        thrust = self.plane.propeller_thrust(state.speed.setpoint, speed)
+        return np.array([reference[0], reference[1] + self.trim_rad(speed, thrust)])
+
+    def trim_rad(self, speed_m_s: float, propeller_n: float) -> float:
+        """The pitch at which the hull's lift carries the buoyancy the thrusters need not.
+
+        Level at speed, η ΣT − L θ = B − W with L = F_p + k_αZ u|u| (the pitch's heave force,
+        :mod:`.model`). Minimising (ΣT − T_k)² + ρ θ² over θ, T_k the thrust kept:
+
+            θ = −L (B − W − η T_k) / (L² + η² ρ)
+
+        which is 0 at rest (L = 0) and grows smoothly with the speed: no threshold. The buoyancy
+        is the config's; an error in it leaves the trim off and the thrusters make it up."""
+        s, v = self.settings, self.config.vehicle
+        eta = self.plane.efficiency(speed_m_s)
+        lift = propeller_n + self.plane.hull_force_n * speed_m_s * abs(speed_m_s)
+        spare = v.buoyancy_surplus_n - eta * s.trim_kept_thrust_n
+        return -lift * spare / (lift * lift + eta * eta * s.trim_weight)
 
     def start(self, y0: Vector, speed_m_s: float = 0.0) -> EnvelopeState:
         """x̂(0) = [0; y(0)], inputs at rest, the speed as given."""
