@@ -82,7 +82,14 @@ class HandoverController(EnvelopeController):
             u_min[FIN] = u_max[FIN] = 0.0
         return Bounds(u_min, u_max, du_min, du_max)
 
-    def reference(self, state: EnvelopeState, reference: Vector, demand_m_s: float) -> Vector:
+    def reference(
+        self,
+        state: EnvelopeState,
+        reference: Vector,
+        demand_m_s: float,
+        speed_m_s: float,
+        propeller_n: float,
+    ) -> Vector:
         previous = self.demands(state, demand_m_s)[0]
         high = previous >= SWITCH_M_S and demand_m_s >= SWITCH_M_S
         if not high:

@@ -42,7 +42,7 @@ def test_above_the_switch_the_sternplanes_fly_and_the_thrusters_hold(
     assert (b.u_min[2], b.u_max[2]) == (controller.problem.u_min[2], controller.problem.u_max[2])
     slow = controller.bounds(state, 0.3, 1.0)
     assert (slow.u_min[2], slow.u_max[2]) == (0.0, 0.0), "no sternplanes below 0.4 m/s"
-    pitch = controller.reference(state, np.array([2.0, 0.0]), 1.0)[1]
+    pitch = controller.reference(state, np.array([2.0, 0.0]), 1.0, 0.9, 25.0)[1]
     assert pitch == pytest.approx(0.01 * 2.0 / math.sqrt(1.0))
 
 

@@ -126,12 +126,18 @@ class EnvelopeController:
         hands inputs over at set speeds narrows them here)."""
         return self.problem.bounds
 
-    def reference(self, state: EnvelopeState, reference: Vector, demand_m_s: float) -> Vector:
+    def reference(
+        self,
+        state: EnvelopeState,
+        reference: Vector,
+        demand_m_s: float,
+        speed_m_s: float,
+        propeller_n: float,
+    ) -> Vector:
         """The (depth, pitch) set-point this sample plans toward: the mission's, its pitch
-        trimmed for the speed (:meth:`trim_rad`)."""
-        speed = state.speed.estimate_m_s
-        thrust = self.plane.propeller_thrust(state.speed.setpoint, speed)
-        return np.array([reference[0], reference[1] + self.trim_rad(speed, thrust)])
+        trimmed for the speed û and the propeller's thrust (:meth:`trim_rad`)."""
+        trim = self.trim_rad(speed_m_s, propeller_n)
+        return np.array([reference[0], reference[1] + trim])
 
     def trim_rad(self, speed_m_s: float, propeller_n: float) -> float:
         """The pitch at which the hull's lift carries the buoyancy the thrusters need not.
@@ -168,7 +174,7 @@ class EnvelopeController:
         thrust = self.plane.propeller_thrust(state.speed.setpoint, speed)
         model, gain = self.model_at(speed, thrust)
         bounds = self.bounds(state, speed, speed_demand_m_s)
-        reference = self.reference(state, reference, speed_demand_m_s)
+        reference = self.reference(state, reference, speed_demand_m_s, speed, thrust)
         plan = self.problem.solve(model, state.estimate, reference, state.u, bounds)
         fallback = degraded = False
         remaining: NDArray[np.float64] | None
