@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import re
 import shlex
 from pathlib import Path
@@ -25,7 +26,12 @@ CALIBRATION_ROW = re.compile(
     r"^\| (python_loop|numpy) \| [^|]+ \| ([\d.]+) \| ([\d.]+) \| \d+ \|$", re.M
 )
 PAGE_ROUNDING_S = 5e-4
-"""The page gives the calibration to a millisecond, the BENCH line to four digits."""
+"""The page gives the calibration to a millisecond (±0.5 ms)."""
+
+
+def _line_rounding_s(value_s: float) -> float:
+    """The BENCH line gives four significant digits (``.4g``): ± half its last digit."""
+    return 0.5 * 10.0 ** (math.floor(math.log10(abs(value_s))) - 3) if value_s else 0.0
 
 
 def small_config(tmp_path: Path) -> Path:
@@ -113,7 +119,8 @@ def test_the_page_carries_the_machine_its_load_the_calibration_and_every_figure(
     calibration = {name: float(best) for name, best, _ in CALIBRATION_ROW.findall(text)}
     assert set(calibration) == {"python_loop", "numpy"}
     for name, best_s in calibration.items():
-        assert abs(best_s - float(host[f"calib_{name}_best_s"])) <= PAGE_ROUNDING_S, name
+        line_s = float(host[f"calib_{name}_best_s"])  # two roundings of one figure
+        assert abs(best_s - line_s) <= PAGE_ROUNDING_S + _line_rounding_s(line_s), name
     # Every BENCH line as printed, and each timed call's median, p99 and max in its table row.
     for line in out.splitlines():
         if line.startswith("BENCH "):
