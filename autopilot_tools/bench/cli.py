@@ -9,6 +9,8 @@ machine-readable line per figure::
     BENCH goal np=100 name=step_median_us value=… target=50 direction=<= met=yes
     BENCH controller_step np=148 … tuning=drag_aware solver=daqp formulation=drag_aware p99_us=…
     BENCH goal tuning=drag_aware np=148 name=drag_aware_step_p99_us value=… target=150 met=…
+    BENCH controller_step np=60 … tuning=envelope_0.5_m/s solver=daqp formulation=envelope p99_us=…
+    BENCH goal tuning=envelope_0.5_m/s np=60 name=envelope_step_p99_us value=… target=2e+04 met=…
 
 ``--markdown docs/benchmarks.md`` writes the same figures as a page, with the machine, its load,
 the date, the code and a calibration above them (:mod:`autopilot_tools.bench.page`).
@@ -43,6 +45,7 @@ from autopilot.errors import ConfigError
 from autopilot.resources import DEFAULT_CONFIG
 from autopilot_tools.bench import machine as bench_machine
 from autopilot_tools.bench.controller import PEERS
+from autopilot_tools.bench.envelope import ENVELOPE
 from autopilot_tools.bench.page import Run, render
 from autopilot_tools.bench.rows import format_bench_line
 from autopilot_tools.bench.sections import LOAD_S, QUICK_LOAD_S, SECTIONS, Options
@@ -80,7 +83,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help=f"{QUICK_STEPS} samples, {QUICK_PEER_STEPS} for do-mpc: checks the bench runs",
     )
-    parser.add_argument("--tuning", action="append", help="tuning to run (default: all)")
+    parser.add_argument(
+        "--tuning",
+        action="append",
+        help=f"tuning, or {ENVELOPE!r} for the envelope MPC (default: all and the envelope)",
+    )
     parser.add_argument(
         "--peers",
         default=",".join(PEERS),
@@ -104,8 +111,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"autopilot-bench: {exc}", file=sys.stderr)
         return 2
-    names = tuple(args.tuning or config.controller.tunings)
-    unknown = [n for n in names if n not in config.controller.tunings]
+    envelope = (ENVELOPE,) if config.controller.envelope and config.vertical_plane else ()
+    names = tuple(args.tuning or (*config.controller.tunings, *envelope))
+    unknown = [n for n in names if n not in config.controller.tunings and n not in envelope]
     if unknown:
         print(f"autopilot-bench: unknown tuning {unknown[0]!r}", file=sys.stderr)
         return 2

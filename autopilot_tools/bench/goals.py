@@ -31,6 +31,10 @@ DRAG_AWARE_GOALS = (
     ("drag_aware_step_p99_us", "drag-aware controller step p99, µs", 150.0),
     ("drag_aware_first_move_error_n", "drag-aware first move vs exact, N", 1e-6),
 )
+ENVELOPE_GOAL = ("envelope_step_p99_us", "envelope controller step p99, µs")
+"""At each speed the envelope is timed at: its step's p99 within the vehicle's budget for one
+solve (``controller.solver.time_limit_s``, a fifth of the 0.1 s sample), since it builds and
+solves its QP afresh every sample."""
 GOALS = (
     # (name, what it measures, target, True when larger is better): the step well inside the
     # sample and exact where it matters, and faster than the usual ways of writing the MPC.
@@ -109,4 +113,28 @@ def goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
         if peer is not None and "ratio_vs_our_qp" in peer.extra:
             line["value_vs_our_qp"] = peer.extra["ratio_vs_our_qp"]
         lines.append(line)
+    return lines
+
+
+def envelope_goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
+    """The envelope's step p99 against the solve budget, at each speed it was timed at."""
+    lines: list[dict[str, object]] = []
+    key, words = ENVELOPE_GOAL
+    for row in rows:
+        if row.extra.get("formulation") != "envelope":
+            continue
+        value = float(np.percentile(row.wall_us, 99))
+        target = float(row.extra["budget_us"])  # type: ignore[arg-type]
+        lines.append(
+            {
+                "tuning": row.tuning_name,
+                "np": row.tuning.np,
+                "name": key,
+                "value": value,
+                "target": target,
+                "direction": "<=",
+                "met": "yes" if value <= target else "no",
+                "what": words.replace(" ", "_"),
+            }
+        )
     return lines

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.config.control import Tuning
+from autopilot.config.control import EnvelopeSettings, Tuning
 
 
 @dataclass(frozen=True)
@@ -17,7 +17,7 @@ class Row:
     """One line of the table and one BENCH line."""
 
     kind: str
-    tuning: Tuning
+    tuning: Tuning | EnvelopeSettings
     tuning_name: str
     solver: str
     timed: str
@@ -57,9 +57,9 @@ class Row:
 
 
 HEADER = (
-    f"{'Np':>4} {'r_w':>4} {'solver':<13} {'timed':<16} {'n':>5} {'median µs':>10} "
+    f"{'Np':>4} {'r_w':>4} {'solver':<13} {'timed':<23} {'n':>5} {'median µs':>10} "
     f"{'p99 µs':>9} {'max µs':>8} {'cpu med µs':>10} {'own med µs':>10} {'iter':>5} {'active':>6} "
-    f"{'fail':>4} {'max err N':>9} {'× ours':>7}"
+    f"{'fail':>4} {'max err N':>9} {'× ours':>7} tuning"
 )
 
 
@@ -79,10 +79,11 @@ def table_line(row: Row) -> str:
     label = ("loop " if row.kind == "controller_step" else "") + str(f["solver"])
     cpu = f"{f['cpu_median_us']:>10.1f}" if "cpu_median_us" in f else f"{'-':>10}"
     return (
-        f"{f['np']:>4} {f['r_w']:>4g} {label:<13} {f['timed']!s:<16} {f['steps']:>5} "
+        f"{f['np']:>4} {f['r_w']:>4g} {label:<13} {f['timed']!s:<23} {f['steps']:>5} "
         f"{f['median_us']:>10.1f} {f['p99_us']:>9.1f} {f['max_us']:>8.0f} {cpu} "
         f"{f['own_median_us']:>10.1f} {f['iter_median']:>5.0f} {f['active_share']:>6.0%} "
-        f"{f['failed']:>4} {f['max_first_move_error_n']:>9.1e} {f['ratio_vs_ours']:>7.1f}"
+        f"{f['failed']:>4} {f['max_first_move_error_n']:>9.1e} {f['ratio_vs_ours']:>7.1f} "
+        f"{f['tuning']}"
     )
 
 

@@ -13,12 +13,14 @@ from dataclasses import dataclass
 from autopilot.config import VehicleConfig
 from autopilot_tools.bench import e2e as bench_e2e
 from autopilot_tools.bench.controller import controller_rows
+from autopilot_tools.bench.envelope import ENVELOPE, envelope_rows
 from autopilot_tools.bench.goals import (
     E2E_REAL_TIME_GOAL,
     FOOTPRINT_CPU_GOAL_PERCENT,
     FOOTPRINT_RSS_GOAL_MB,
     LOAD_P99_GOAL_MS,
     drag_aware_goal_lines,
+    envelope_goal_lines,
     goal_lines,
 )
 from autopilot_tools.bench.rows import HEADER, LEGEND, table_line
@@ -68,12 +70,15 @@ def controller_section(config: VehicleConfig, options: Options) -> SectionResult
     """Controller step in the closed loop, the same QPs to the peers, accuracy, both backends."""
     rows = []
     for name in options.tunings:
+        if name == ENVELOPE:
+            rows.extend(envelope_rows(config, options.steps, progress))
+            continue
         rows.extend(
             controller_rows(
                 config, name, options.steps, options.peer_steps, options.peers, progress
             )
         )
-    goals = goal_lines(rows) + drag_aware_goal_lines(rows)
+    goals = goal_lines(rows) + drag_aware_goal_lines(rows) + envelope_goal_lines(rows)
     notes = [
         f"goal at Np={g['np']}{' (' + str(g['tuning']) + ')' if 'tuning' in g else ''}: "
         f"{g['what']} = {g['value']:.4g} "
@@ -141,10 +146,15 @@ SECTIONS: dict[str, Section] = {
         "written in CVXPY and solved by OSQP with our settings, and the same MPC in do-mpc "
         "(CasADi + IPOPT), which gets the first samples only. Every first move is compared "
         "with the exact optimum (DAQP solved cold). A drag-aware tuning gets one row, its own "
-        "step (Kalman filter, drag rollout, one or two DAQP solves). The goals, judged at the "
+        "step (Kalman filter, drag rollout, one or two DAQP solves). The envelope MPC gets a row "
+        "per speed demand (0, 0.5 and 1.0 m/s): `EnvelopeController.step` in the offline "
+        "flight loop, from rest to that speed and depth steps between 1 m and 2 m at it (the "
+        "speed estimate, the model scheduled on it and its ZOH, the QP built and solved by DAQP "
+        "cold, the observer and the speed loop). The goals, judged at the "
         "paper's longest horizon (Np = 100) and at each drag-aware tuning, keep the step a "
-        "small fraction of the 0.1 s sample, exact where it matters, and faster than the "
-        "usual ways of writing the same MPC.",
+        "small fraction of the 0.1 s sample (the envelope's, which builds its QP each sample, "
+        "within the vehicle's 0.02 s budget for one solve), exact where it matters, and "
+        "faster than the usual ways of writing the same MPC.",
         controller_section,
     ),
     "e2e": Section(
