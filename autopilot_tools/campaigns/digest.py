@@ -34,9 +34,9 @@ RUN_MODULES = (
 folder, not its subpackages, which are listed on their own)."""
 
 
-def _sources() -> list[tuple[str, Path]]:
+def _sources(modules: tuple[str, ...]) -> list[tuple[str, Path]]:
     found = []
-    for name in RUN_MODULES:
+    for name in modules:
         module = importlib.import_module(name)
         path = Path(str(module.__file__))
         if path.name == "__init__.py":
@@ -47,10 +47,11 @@ def _sources() -> list[tuple[str, Path]]:
 
 
 @functools.cache
-def code_digest() -> str:
-    """SHA-256 over the paths and bytes of :data:`RUN_MODULES`, first 12 hex digits."""
+def code_digest(modules: tuple[str, ...] = RUN_MODULES) -> str:
+    """SHA-256 over the paths and bytes of ``modules`` (by default a closed-loop campaign's,
+    :data:`RUN_MODULES`), first 12 hex digits."""
     digest = hashlib.sha256()
-    for name, path in _sources():
+    for name, path in _sources(modules):
         digest.update(name.encode("utf-8") + b"\0")
         digest.update(path.read_bytes())
     return digest.hexdigest()[:CODE_HEX_DIGITS]

@@ -35,10 +35,11 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 from autopilot import cli
 from autopilot.errors import ConfigError
+from autopilot_tools.campaigns import flight, flight_report
 from autopilot_tools.campaigns.digest import code_digest
 from autopilot_tools.campaigns.results import (
     RESULTS_NAME,
@@ -64,7 +65,8 @@ PROGRESS_INTERVAL_S = 10.0
 """How often a progress line is printed when stderr is not a terminal."""
 EXIT_DONE, EXIT_FAILURES, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
-Engine = Callable[[Sequence[RunSpec]], Iterator[Row]]
+Engine = Callable[[Sequence[Any]], Iterator[Row]]
+"""Runs (:class:`RunSpec` or :class:`~.flight.FlightRun`) in, their rows out as they finish."""
 
 
 class Progress:
@@ -125,14 +127,15 @@ def _infrastructure_error(spec: RunSpec, exc: BaseException) -> Row:
     }
 
 
-def local_engine(workers: int) -> Engine:
-    """A process pool of ``workers`` fresh (spawned) interpreters."""
+def local_engine(workers: int, work: Callable[[Any], Row] = execute) -> Engine:
+    """A process pool of ``workers`` fresh (spawned) interpreters, each run given to ``work``
+    (a closed-loop run's :func:`~.runner.execute`, a flight's :func:`~.flight.execute_flight`)."""
 
-    def run(specs: Sequence[RunSpec]) -> Iterator[Row]:
+    def run(specs: Sequence[Any]) -> Iterator[Row]:
         context = multiprocessing.get_context("spawn")
         pool = ProcessPoolExecutor(max_workers=workers, mp_context=context)
         try:
-            futures = {pool.submit(execute, spec): spec for spec in specs}
+            futures = {pool.submit(work, spec): spec for spec in specs}
             for future in as_completed(futures):
                 try:
                     yield future.result()
@@ -293,8 +296,89 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def run_flights(
+    campaign: flight.FlightCampaign,
+    out_dir: Path,
+    engine: Engine,
+    resume: bool = False,
+    retry_failed: bool = False,
+    stream: IO[str] | None = None,
+) -> dict[str, Row]:
+    """Every flight of the campaign that has no row yet, appended as it finishes; every row."""
+    with _exclusive(out_dir):
+        results = ResultsFile(out_dir / RESULTS_NAME, flight.COLUMNS)
+        done: dict[str, Row] = {}
+        if results.path.exists():
+            if not resume:
+                raise CampaignError(
+                    f"{results.path} exists: pass --resume to continue it, or choose another --out"
+                )
+            done = results.read()
+            if retry_failed:
+                done = {k: r for k, r in done.items() if r["status"] != STATUS_ERROR}
+            results.rewrite(done.values())
+        todo = [run for run in campaign.runs if run.key not in done]
+        by_key = {run.key: run for run in todo}
+        already = len(campaign.runs) - len(todo)
+        progress = Progress(len(campaign.runs), already, stream if stream else sys.stderr)
+        with results:
+            for result in engine(todo) if todo else iter(()):
+                row = flight.row_for(by_key[result["key"]], result)
+                results.append(row)
+                done[row["key"]] = row
+                progress.update(row)
+    return done
+
+
+def _sweep_flights(args: argparse.Namespace) -> int:
+    """``sweep`` of a flight campaign (:mod:`autopilot_tools.campaigns.flight`)."""
+    try:
+        campaign = flight.load_flight_campaign(args.campaign)
+    except ConfigError as exc:
+        return _fail(exc)
+    if args.scheduler is not None:
+        return _fail("a flight campaign runs on the local pool (--workers), not on --scheduler")
+    if args.workers is not None and args.workers < 1:
+        return _fail(f"--workers must be at least 1, got {args.workers}")
+    out = Path(args.out) if args.out else DEFAULT_OUT_ROOT / Path(args.campaign).stem
+    workers = args.workers or os.cpu_count() or 1
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    started = time.perf_counter()
+    try:
+        rows = run_flights(
+            campaign, out, local_engine(workers, flight.execute_flight), args.resume,
+            args.retry_failed,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        print(
+            f"\nautopilot-sitl sweep: interrupted; finished runs are in {out / RESULTS_NAME}, "
+            "run again with --resume to continue",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    except (CampaignError, OSError) as exc:
+        return _fail(exc)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    wall = time.perf_counter() - started
+    worker_s = sum(float(r["elapsed_s"] or 0.0) for r in rows.values())
+    text = flight_report.summary(campaign, rows) + (
+        f"\nThis session: {_clock(wall)} wall time, {worker_s:.0f} s of worker time in all rows, "
+        f"{workers} local worker processes; {machine()}.\n"
+    )
+    (out / "summary.md").write_text(text, encoding="utf-8")
+    print(text, end="")
+    print(
+        f"autopilot-sitl sweep: wrote {out / RESULTS_NAME}, {out / 'summary.md'}", file=sys.stderr
+    )
+    statuses = [rows[run.key]["status"] for run in campaign.runs]
+    return EXIT_FAILURES if STATUS_ERROR in statuses else EXIT_DONE
+
+
 def sweep(args: argparse.Namespace) -> int:
     """The ``sweep`` subcommand."""
+    if flight.is_flight_campaign(args.campaign):
+        return _sweep_flights(args)
     needs = [("matplotlib", "a campaign's report (its figures)")]
     if args.scheduler is not None:
         needs.append(("distributed", "--scheduler"))
