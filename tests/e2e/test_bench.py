@@ -193,3 +193,25 @@ def test_goals_are_judged_at_np_100() -> None:
         "cvxpy_ratio": "no",
     }
     assert {g["met"] for g in goal_lines(rows[:1]) if "ratio" in str(g["name"])} == {"not_run"}
+
+
+def test_the_envelope_gets_a_step_and_a_goal_line_at_each_speed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    page = tmp_path / "benchmarks.md"
+    argv = ["--config", str(CONFIG_PATH), "--tuning", "envelope", "--peers", ""]
+    argv += ["--section", "controller", "--steps", "40", "--markdown", str(page)]
+    assert bench.main(argv) == 0
+    lines = bench_lines(capsys.readouterr().out)
+    steps = [f for kind, f in lines if kind == "controller_step"]
+    assert [f["speed_demand_m_s"] for f in steps] == ["0", "0.5", "1"]
+    for f in steps:
+        assert f["formulation"] == "envelope" and f["timed"] == "EnvelopeController.step"
+        assert f["steps"] == "40" and f["failed"] == "0" and float(f["p99_us"]) > 0.0
+    goals = [f for kind, f in lines if kind == "goal"]
+    assert [g["name"] for g in goals] == ["envelope_step_p99_us"] * 3
+    assert {g["target"] for g in goals} == {"2e+04"}, "the config's 0.02 s solve budget"
+    text = page.read_text()
+    for f, g in zip(steps, goals, strict=True):
+        assert f"| {f['tuning']} | 60 | 8 | 0.5 | daqp | EnvelopeController.step | 40 |" in text
+        assert f"| Np = 60 ({g['tuning'].replace('_', ' ')}) | {g['value']} |" in text
