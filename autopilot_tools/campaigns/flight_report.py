@@ -1,5 +1,10 @@
 """The summary of a flight campaign (:mod:`autopilot_tools.campaigns.flight`): two markdown
-tables of its rows, by speed and by mismatch set, each cell over every seed."""
+tables of its rows, by speed and by mismatch set, each cell over every seed.
+
+Every factor of a mismatch set scales a term that is zero at rest (the sternplanes' and the
+hull's lift and moment go with u|u|, the surge drag with |u|u, the thrusters' loss with |u|), so
+the runs at 0 m/s are the same flight whatever the set, and the table by mismatch set leaves
+them out."""
 
 from __future__ import annotations
 
@@ -18,7 +23,8 @@ def _f(row: Mapping[str, Any], name: str) -> float:
 
 def summary(campaign: FlightCampaign, rows: Mapping[str, Mapping[str, Any]]) -> str:
     """Two markdown tables: per controller and speed over every mismatch set and seed, and per
-    controller and mismatch set over every speed and seed."""
+    controller and mismatch set over every speed but 0 (at rest no mismatched term acts) and
+    every seed."""
     flown = [(run, rows[run.key]) for run in campaign.runs if run.key in rows]
     header = (
         "| depth RMS m (mean) | depth RMS m (worst run) | worst depth error from the acceleration "
@@ -62,7 +68,7 @@ def summary(campaign: FlightCampaign, rows: Mapping[str, Mapping[str, Any]]) -> 
             lines.append(f"| {controller} | {speed:g} " + cells(group))
     lines += [
         "",
-        "By mismatch set (every speed and seed):",
+        "By mismatch set (every speed above 0, every seed):",
         "",
         "| controller | mismatch " + header,
     ]
@@ -70,7 +76,7 @@ def summary(campaign: FlightCampaign, rows: Mapping[str, Mapping[str, Any]]) -> 
     for controller in spec.controllers:
         for name, factors in spec.mismatch.items():
             group = [r for run, r in flown if run.controller == controller
-                     and run.mismatch == name]  # fmt: skip
+                     and run.mismatch == name and run.speed_m_s > 0.0]  # fmt: skip
             scales = ", ".join(f"{k} ×{v:g}" for k, v in factors.changed().items()) or "nominal"
             lines.append(f"| {controller} | {name} ({scales}) " + cells(group))
     errors = [(run, r) for run, r in flown if r["status"] == STATUS_ERROR]

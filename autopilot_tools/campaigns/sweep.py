@@ -303,8 +303,9 @@ def run_flights(
     resume: bool = False,
     retry_failed: bool = False,
     stream: IO[str] | None = None,
-) -> dict[str, Row]:
-    """Every flight of the campaign that has no row yet, appended as it finishes; every row."""
+) -> tuple[dict[str, Row], int]:
+    """Every flight of the campaign that has no row yet, appended as it finishes; every row, and
+    how many runs this session flew."""
     with _exclusive(out_dir):
         results = ResultsFile(out_dir / RESULTS_NAME, flight.COLUMNS)
         done: dict[str, Row] = {}
@@ -327,7 +328,7 @@ def run_flights(
                 results.append(row)
                 done[row["key"]] = row
                 progress.update(row)
-    return done
+    return done, len(todo)
 
 
 def _sweep_flights(args: argparse.Namespace) -> int:
@@ -345,7 +346,7 @@ def _sweep_flights(args: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGTERM, _interrupt)
     started = time.perf_counter()
     try:
-        rows = run_flights(
+        rows, flown = run_flights(
             campaign, out, local_engine(workers, flight.execute_flight), args.resume,
             args.retry_failed,
         )  # fmt: skip
@@ -363,8 +364,8 @@ def _sweep_flights(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - started
     worker_s = sum(float(r["elapsed_s"] or 0.0) for r in rows.values())
     text = flight_report.summary(campaign, rows) + (
-        f"\nThis session: {_clock(wall)} wall time, {worker_s:.0f} s of worker time in all rows, "
-        f"{workers} local worker processes; {machine()}.\n"
+        f"\nThis session flew {flown} runs in {_clock(wall)} wall time on {workers} local worker "
+        f"processes; all rows: {worker_s:.0f} s of worker time; {machine()}.\n"
     )
     (out / "summary.md").write_text(text, encoding="utf-8")
     print(text, end="")

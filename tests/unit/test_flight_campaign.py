@@ -141,13 +141,16 @@ def test_the_sweep_writes_a_row_per_run_and_resumes_without_flying_again(tmp_pat
     )
     campaign = load_flight_campaign(_write(tmp_path, text))
     out = tmp_path / "out"
-    rows = run_flights(campaign, out, SerialFlights(), stream=io.StringIO())
+    rows, flown = run_flights(campaign, out, SerialFlights(), stream=io.StringIO())
+    assert flown == len(campaign.runs) == 2
     with open(out / RESULTS_NAME, encoding="utf-8", newline="") as stream:
         written = list(csv.DictReader(stream))
     assert [r["key"] for r in written] == [r.key for r in campaign.runs]
     assert {r["status"] for r in written} == {"incomplete"}, "20 s is too short to finish"
-    again = run_flights(campaign, out, lambda runs: iter(()), resume=True, stream=io.StringIO())
-    assert again.keys() == rows.keys()
+    again, flown = run_flights(
+        campaign, out, lambda runs: iter(()), resume=True, stream=io.StringIO()
+    )
+    assert again.keys() == rows.keys() and flown == 0
     assert "| envelope | 0.6 |" in summary(campaign, again)
 
 
