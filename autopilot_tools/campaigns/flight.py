@@ -32,6 +32,7 @@ from autopilot.core.control.envelope.controller import EnvelopeController
 from autopilot.errors import ConfigError
 from autopilot.typedyaml import load_yaml_document
 from autopilot.typedyaml.building import Invalid, dump_dataclass
+from autopilot.typedyaml.reading import DEFAULT_LIMITS, check_structure, read_text, yaml_loader
 from autopilot_tools.campaigns.digest import code_digest
 from autopilot_tools.campaigns.spec import run_key
 from autopilot_tools.handover import HandoverController
@@ -191,12 +192,23 @@ class FlightCampaign:
 
 
 def is_flight_campaign(path: str | Path) -> bool:
-    """Whether the campaign file says ``kind: flight`` (any other file is a closed-loop one)."""
+    """Whether the campaign file says ``kind: flight`` at its top (any other file, a bad one
+    included, is a closed-loop campaign's to load and report). Read within the loader's limits,
+    and its top keys only looked at, never built."""
+    name = str(path)
     try:
-        document = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError):
-        return False  # the campaign loader reports it
-    return isinstance(document, dict) and document.get("kind") == KIND
+        text = read_text(path, DEFAULT_LIMITS.max_bytes)
+        check_structure(text, name, DEFAULT_LIMITS)
+        node = yaml_loader(text, name).get_single_node()
+    except (ConfigError, OSError, yaml.YAMLError):
+        return False
+    if not isinstance(node, yaml.MappingNode):
+        return False
+    return any(
+        isinstance(key, yaml.ScalarNode) and key.value == "kind" and
+        isinstance(value, yaml.ScalarNode) and value.value == KIND
+        for key, value in node.value
+    )  # fmt: skip
 
 
 def mismatched(plane: VerticalPlaneParams, factors: Mapping[str, float]) -> VerticalPlaneParams:

@@ -20,12 +20,13 @@ from autopilot_tools.campaigns.flight import (
     FlightRun,
     execute_flight,
     flight_rows,
+    is_flight_campaign,
     load_flight_campaign,
 )
 from autopilot_tools.campaigns.flight_report import summary
 from autopilot_tools.campaigns.sweep import RESULTS_NAME, Row, run_flights
 from sitl.flight_loop import FlightRow
-from tests.support import CONFIG_PATH
+from tests.support import CONFIG_PATH, ROOT
 
 TOP_SPEED_M_S = 1.05
 """The most the propeller holds at its top set-point (docs/model.md, (C1))."""
@@ -163,3 +164,10 @@ def test_a_bad_flight_campaign_names_file_line_key_and_reason(
     out = tmp_path / "out"
     assert cli.main(["sweep", str(path), "--out", str(out)]) == 2
     assert "mismatch.all_high.surge_drag" in capsys.readouterr().err and not out.exists()
+
+
+def test_the_sweep_knows_a_flight_campaign_by_its_kind(tmp_path: Path) -> None:
+    assert is_flight_campaign(ROOT / "configs" / "campaigns" / "envelope.yaml")
+    assert not is_flight_campaign(ROOT / "configs" / "campaigns" / "disturbance.yaml")
+    assert not is_flight_campaign(_write(tmp_path, CAMPAIGN.replace("kind: flight", "kind: x")))
+    assert not is_flight_campaign(tmp_path / "nowhere.yaml")
