@@ -5,7 +5,7 @@ Columns (units in the names; angles in rad, thrust in N, speeds in rev/min):
     t_s, depth_m, pitch_rad, depth_ref_m, pitch_ref_rad, u_front_n, u_rear_n, du_front_n,
     du_rear_n, rpm_front, rpm_rear, solve_us, solver_status, mission_seq, iterations, step_us,
     mode, true_depth_m, true_pitch_rad, buoyancy_surplus_n, tuning, pitch_rate_rad_s,
-    esc_rpm_front, esc_rpm_rear, speed_ref_m_s, surge_m_s
+    esc_rpm_front, esc_rpm_rear, speed_ref_m_s, surge_m_s, fin_angle_rad, propeller_thrust_n
 
 ``depth_m``, ``pitch_rad`` and ``pitch_rate_rad_s`` are what the controller measured (the
 board's ATTITUDE); ``rpm_*`` are the speeds commanded for ``u`` by eq. (3), ``esc_rpm_*`` the
@@ -20,9 +20,11 @@ change shows at the sample where it took effect.
 mission item being flown, −1 outside a mission. ``speed_ref_m_s`` is the forward speed through
 the water the set-point asks (a mission's MAV_CMD_DO_CHANGE_SPEED or the command's; 0 in hover,
 empty without a set-point), ``surge_m_s`` the controller's estimate of the surge speed (0 on a
-vehicle that only hovers).
+vehicle that only hovers). ``fin_angle_rad`` is the sternplanes' commanded angle (positive
+lifting the stern) and ``propeller_thrust_n`` the propeller's thrust the controller expects of
+its set-point, both empty where the controller flies the thrusters alone.
 
-The last five columns came later: a log written before them reads with them empty (NaN).
+The last seven columns came later: a log written before them reads with them empty (NaN).
 """
 
 from __future__ import annotations
@@ -64,6 +66,8 @@ class Sample:
     esc_rpm_rear: float = math.nan
     speed_ref_m_s: float = math.nan
     surge_m_s: float = math.nan
+    fin_angle_rad: float = math.nan
+    propeller_thrust_n: float = math.nan
 
 
 COLUMNS = tuple(f.name for f in fields(Sample))
@@ -76,6 +80,8 @@ LATER_COLUMNS = (
     "esc_rpm_rear",
     "speed_ref_m_s",
     "surge_m_s",
+    "fin_angle_rad",
+    "propeller_thrust_n",
 )
 """Columns an older run log lacks; read as NaN there."""
 

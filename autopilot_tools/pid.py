@@ -160,8 +160,11 @@ class PidController:
         u0 = np.zeros(2) if u0_n is None else np.asarray(u0_n, dtype=float).copy()
         return PidState(u0, np.zeros(2), y, np.zeros(2))
 
-    def step(self, state: PidState, y: Vector, reference: Vector) -> tuple[StepResult, PidState]:
-        """One sample; ``y`` and ``reference`` are (depth m, pitch rad)."""
+    def step(
+        self, state: PidState, y: Vector, reference: Vector, speed_m_s: float = 0.0
+    ) -> tuple[StepResult, PidState]:
+        """One sample; ``y`` and ``reference`` are (depth m, pitch rad); it only hovers, so it
+        ignores the speed demand."""
         y = np.asarray(y, dtype=float)
         error = np.asarray(reference, dtype=float) - y
         raw_rate = (y - state.previous_y) / self.h_s
@@ -206,6 +209,10 @@ class PidController:
             float(state.previous_y[0] + h * state.rate[0]),
             float(state.previous_y[1] + h * state.rate[1]),
         )
+
+    def surge(self, state: PidState) -> float:
+        """No surge speed estimate: the PID only hovers."""
+        return 0.0
 
     def heave_rate(self, state: PidState) -> float:
         """The filtered measured heave rate, m/s."""

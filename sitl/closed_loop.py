@@ -46,7 +46,7 @@ import numpy as np
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, SolverSettings, Tuning
-from autopilot.core.control.thrusters import ActuatorCommand
+from autopilot.core.control.thrusters import ActuatorCommand, plane_controls
 from autopilot.core.vehicle import assembly
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
@@ -178,6 +178,8 @@ def closed_loop(
     loop = cs.start(fl.Flight(plan=plan), ctx.surface, None)
     said: list[str] = []
     tail = _Tail(design.failsafe.surface_depth_m, until_surface)
+    plane = config.vertical_plane
+    max_setpoint = plane.propeller.max_setpoint if plane is not None else 0.0
     k = 0
     while k < round(max_duration_s / h) and not loop.flight.progress.complete:
         t_s = k * h
@@ -195,7 +197,9 @@ def closed_loop(
                 yield effects.row
             said += [e.text for e in effects.events if isinstance(e, Say)]
             loop = _operator(loop, said)
-            command = _esc(effects.command, command, ctx.controller.thrust_map.max_rpm, t_s)
+            command = _esc(
+                effects.command, command, ctx.controller.thrust_map.max_rpm, t_s, max_setpoint
+            )
         read, body = body, vehicle.step(body, command, h)
         k += 1
         if loop.flight.failsafes.latched and tail.ended(t_s, read):
@@ -232,13 +236,19 @@ class _Tail:
         return not (self.until_surface and math.isnan(self.surfaced_t_s))
 
 
-def _esc(sent: ActuatorCommand | None, last: Command, max_rpm: float, t_s: float) -> Command:
-    """The command the ESCs hold after this sample: the sample's, as the link carries it."""
+def _esc(
+    sent: ActuatorCommand | None, last: Command, max_rpm: float, t_s: float, max_setpoint: float
+) -> Command:
+    """The command the ESCs, the propeller and the sternplanes hold after this sample: the
+    sample's, as the link carries it (SET_ACTUATOR_CONTROL_TARGET, the SITL board's decoding)."""
     if sent is None:
         return last
     front, rear = wire(sent.controls[0]), wire(sent.controls[1])
+    propeller, fins = (wire(c) for c in plane_controls(sent, max_setpoint))
     release = 1.0 if sent.drop_weight else 0.0
-    received = command_from_controls(front, rear, max_rpm, t_s, release)
+    received = command_from_controls(
+        front, rear, max_rpm, t_s, release, propeller, fins, max_setpoint
+    )
     return received.after(last) if received is not None else last
 
 

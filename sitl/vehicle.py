@@ -37,7 +37,7 @@ from autopilot.config.simulator import SimulatorParams
 from autopilot.config.vehicle import ThrusterParams, VehicleParams
 from autopilot.config.vertical_plane import SternplaneParams, VerticalPlaneParams
 from autopilot.core.control.plane import Plane
-from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.control.thrusters import STERNPLANE_FULL_SCALE_DEG, ThrustMap
 from sitl.power import PowerModel, PowerState
 
 Num = TypeVar("Num", float, npt.NDArray[np.float64])
@@ -261,9 +261,6 @@ class Command:
 
 
 NO_COMMAND = Command((0.0, 0.0), -math.inf)
-STERNPLANE_FULL_SCALE_DEG = 30.0
-"""The sternplane angle a control of ±1 stands for (docs/board.md): the larger end of the
-Delphin2's −29…+30° range."""
 RELEASE_ABOVE = 0.5
 """The drop-weight's control value above which the board releases it (docs/board.md)."""
 

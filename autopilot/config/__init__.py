@@ -50,6 +50,21 @@ class VehicleConfig:
 
     def validate(self) -> None:
         self.check_settings(self.limits, self.failsafe)
+        for name, tuning in self.controller.tunings.items():
+            self.check_tuning(tuning, f"controller.tunings.{name}.formulation")
+        if self.vehicle.max_speed_m_s > 0.0 and self.vertical_plane is None:
+            raise Invalid(
+                "vehicle.max_speed_m_s",
+                f"{self.vehicle.max_speed_m_s:g} m/s needs the vehicle at speed (vertical_plane)",
+            )
+
+    def check_tuning(self, tuning: Tuning, key: str = "formulation") -> None:
+        """A tuning's formulation against what the config has: the envelope MPC needs its
+        settings (``controller.envelope``) and the vehicle at speed (``vertical_plane``)."""
+        if tuning.formulation != "envelope":
+            return
+        if self.controller.envelope is None or self.vertical_plane is None:
+            raise Invalid(key, "formulation envelope needs controller.envelope and vertical_plane")
 
     def max_thrust_n(self) -> float:
         """What one thruster gives at ``max_rpm`` by eq. (3)."""

@@ -47,9 +47,11 @@ class Limits:
                 )
 
 
-FORMULATIONS = ("paper", "drag_aware")
-"""The MPC formulations a tuning can select: section 3 as printed (the default), or the
-drag-aware one beyond the paper (``autopilot/core/control/drag_aware/``, docs/model.md)."""
+FORMULATIONS = ("paper", "drag_aware", "envelope")
+"""The MPC formulations a tuning can select: section 3 as printed (the default), the drag-aware
+one beyond the paper (``autopilot/core/control/drag_aware/``), or the envelope MPC from hover
+to flight (``autopilot/core/control/envelope/``; it needs ``controller.envelope`` and
+``vertical_plane``), docs/model.md."""
 
 
 @dataclass(frozen=True)
@@ -122,8 +124,10 @@ class Tuning:
         default="paper",
         metadata=param("MPC_FORM", "formulation: " + ", ".join(FORMULATIONS), choices=FORMULATIONS),
     )
-    """``paper`` (section 3; r_o is its observer's weight) or ``drag_aware`` (N_c is then the
-    number of move blocks spanning N_p, and ``drag_aware`` holds its observer's settings)."""
+    """``paper`` (section 3; r_o is its observer's weight), ``drag_aware`` (N_c is then the
+    number of move blocks spanning N_p, and ``drag_aware`` holds its observer's settings) or
+    ``envelope`` (N_p, N_c, r_w, r_o and the output weights are the envelope MPC's; its other
+    settings are ``controller.envelope``)."""
     dob_force_noise_n: float = field(
         default=0.0,
         metadata=param(
@@ -156,8 +160,8 @@ class Tuning:
 class EnvelopeSettings:
     """The envelope MPC, from hover to flight with the sternplanes and a speed loop on the
     propeller (docs/model.md, "From hover to flight"; ``autopilot/core/control/envelope/``).
-    It flies in the offline flight loop (``sitl/flight_loop.py``), not yet in the service, so
-    it is no tuning a ground station can select."""
+    A tuning of ``formulation: envelope`` flies it through the control sample, with its own
+    N_p, N_c, r_w, r_o and output weights in place of these."""
 
     np: int = field(metadata={"ge": 1, "le": MAX_HORIZON})
     """Prediction horizon N_p, samples."""

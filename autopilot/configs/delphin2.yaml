@@ -73,8 +73,16 @@ controller:
         overshoot_margin_m: 0.021  # moving toward the set-point, plan no more past it
         drag_slope_speed_m_s: 0.1  # the drag's slope at this speed is in the QP's model
         iterations: 1            # one rollout and solve per sample (2 flew no better)
+    envelope:                # beyond the paper: hover to flight, the envelope MPC (docs/model.md,
+      formulation: envelope  # "From hover to flight"); its other settings: controller.envelope below
+      np: 60                 # assumed: as the aggressive tuning (Table 2)
+      nc: 8                  # assumed: as Table 2
+      r_w: 0.5               # assumed: as the aggressive tuning, per N of thrust
+      r_o: 50.0              # assumed: as the tank tests' observer (text section 4)
+      output_weights: [1.0, 20.0]  # assumed: pitch weighed up to keep it within +-5 degrees at speed
   envelope:                  # beyond the paper: hover to flight with the sternplanes (docs/model.md,
-                             # "From hover to flight"); flown by sitl/flight_loop.py; all assumed
+                             # "From hover to flight"); the settings of a tuning of formulation
+                             # envelope beyond Table 2's (np ... output_weights here: sitl/flight_loop.py's)
     np: 60                   # assumed: as the aggressive tuning (Table 2)
     nc: 8                    # assumed: as Table 2
     r_w: 0.5                 # assumed: as the aggressive tuning, per N of thrust

@@ -19,7 +19,7 @@ import logging
 import math
 import time
 
-from autopilot.core.control.thrusters import STOP, ActuatorCommand
+from autopilot.core.control.thrusters import STOP, ActuatorCommand, plane_controls
 from autopilot.core.vehicle.board import BoardReadings
 from autopilot.mavlink.dialect import delphin as mavlink2
 from autopilot.mavlink.health import battery_report, leak_report
@@ -42,6 +42,10 @@ BOARD_DATA = frozenset(
 )
 DROP_WEIGHT = 7
 """controls[7]: the drop-weight, released above 0.5 (docs/board.md)."""
+PROPELLER = 2
+"""controls[2]: the propeller's set-point ÷ ``vertical_plane.propeller.max_setpoint``."""
+STERNPLANES = 3
+"""controls[3]: the sternplanes' angle ÷ :data:`STERNPLANE_FULL_SCALE_DEG`."""
 SAFE_STOP_REPEATS = 3
 CONTROLS = 8
 """SET_ACTUATOR_CONTROL_TARGET's controls: the front and rear thrusters are the first two."""
@@ -51,7 +55,13 @@ class Board:
     """The vehicle link and what the board last said; see the module docstring."""
 
     def __init__(
-        self, url: str, system_id: int, component_id: int, vehicle: Vehicle, sample_time_s: float
+        self,
+        url: str,
+        system_id: int,
+        component_id: int,
+        vehicle: Vehicle,
+        sample_time_s: float,
+        max_setpoint: float = 0.0,
     ) -> None:
         self.link = Link("vehicle", url, system_id, component_id, self._on_message)
         self.vehicle = vehicle
@@ -60,6 +70,8 @@ class Board:
         self._heard = -math.inf
         self.peer: Peer | None = None
         self.last_attitude_wall = -math.inf
+        self.max_setpoint = max_setpoint
+        """The propeller's largest set-point (0: a vehicle without one)."""
 
     @property
     def last_sample_wall(self) -> float:
@@ -124,6 +136,7 @@ class Board:
             return
         controls = [0.0] * CONTROLS
         controls[0], controls[1] = command.controls
+        controls[PROPELLER], controls[STERNPLANES] = plane_controls(command, self.max_setpoint)
         controls[DROP_WEIGHT] = 1.0 if command.drop_weight else 0.0
         peer = self.peer
         msg = mavlink2.MAVLink_set_actuator_control_target_message(

@@ -118,6 +118,7 @@ class Autopilot:
             svc.component_id,
             self.vehicle,
             config.controller.sample_time_s,
+            plane.propeller.max_setpoint if (plane := config.vertical_plane) is not None else 0.0,
         )
         self.params = LiveParams(
             config, table, values, param_store, self.writer, self.vehicle, self.ground

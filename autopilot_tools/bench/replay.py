@@ -135,10 +135,10 @@ class TimedController:
         return self.inner.start(y0, u0_n)
 
     def step(
-        self, state: ControllerState, y: Vector, reference: Vector
+        self, state: ControllerState, y: Vector, reference: Vector, speed_m_s: float = 0.0
     ) -> tuple[StepResult, ControllerState]:
         started = self.clock()
-        result = self.inner.step(state, y, reference)
+        result = self.inner.step(state, y, reference, speed_m_s)
         self.step_us.append((self.clock() - started) * 1e6)
         return result
 
@@ -150,6 +150,9 @@ class TimedController:
 
     def heave_rate(self, state: ControllerState) -> float:
         return self.inner.heave_rate(state)
+
+    def surge(self, state: ControllerState) -> float:
+        return self.inner.surge(state)
 
     def predicted(self, state: ControllerState) -> tuple[float, float]:
         return self.inner.predicted(state)

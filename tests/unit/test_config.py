@@ -484,6 +484,16 @@ def test_the_vertical_plane_is_optional_and_a_file_without_it_is_hover_only(
     assert (plane.sternplanes.min_deg, plane.sternplanes.max_deg) == (-29.0, 30.0)
     start = GOOD.index("\nvertical_plane:")
     end = GOOD.index("\n\n", start + 1)
-    without = load_config(_write(tmp_path, GOOD[:start] + GOOD[end:]))
+    with pytest.raises(ConfigError, match=r"controller\.tunings\.envelope\.formulation: .*needs"):
+        load_config(_write(tmp_path, GOOD[:start] + GOOD[end:]))
+    first = GOOD.index("\n    envelope:                # beyond the paper")
+    last = GOOD.index("\n", GOOD.index("output_weights", first))
+    hover = GOOD[:first] + GOOD[last:start] + GOOD[end:]
+    without = load_config(_write(tmp_path, hover))
     assert without.vertical_plane is None
-    assert dataclasses.replace(without, vertical_plane=plane) == load_config(CONFIG_PATH)
+    tunings = load_config(CONFIG_PATH).controller.tunings
+    assert dataclasses.replace(
+        without,
+        vertical_plane=plane,
+        controller=dataclasses.replace(without.controller, tunings=tunings),
+    ) == load_config(CONFIG_PATH)

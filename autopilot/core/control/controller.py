@@ -28,6 +28,7 @@ Everything here is pure: time is the sample index, the caller owns the state.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +45,7 @@ from autopilot.core.control.formulation import ControllerState, PaperFormulation
 from autopilot.core.control.model import StateSpace, design_model
 from autopilot.core.control.mpc import ConstrainedMPC, Plan
 from autopilot.core.control.observer import Observer
-from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.control.thrusters import PlaneCommand, ThrustMap
 
 Vector = NDArray[np.float64]
 
@@ -60,6 +61,9 @@ class StepResult:
     """True when the solve failed and the last good plan supplied Δu(k)."""
     degraded: bool
     """True when no good plan is left: the caller must apply its safe command."""
+    plane: PlaneCommand | None = None
+    """The propeller and sternplane commands of a controller of the vertical plane (the
+    envelope MPC); None: the thrusters alone fly."""
 
 
 def disturbance_option(config: VehicleConfig, tuning: Tuning) -> DisturbanceFeedforward | None:
@@ -122,19 +126,23 @@ class Controller:
         u0 = np.zeros(2) if u0_n is None else np.asarray(u0_n, dtype=float).copy()
         return self._core.start(np.asarray(y0, dtype=float), u0)
 
-    def handover(self, state: ControllerState) -> ControllerState:
+    def handover(self, state: Any) -> ControllerState:
         """The state to continue with after a tuning or limit change.
 
         u(k−1) carries over, so the new QP slews from where the old one left off; so does the
         old plan, whose moves are clipped to the new limits if a fallback ever flies them. The
         estimate carries over within a formulation; between them it is converted.
         """
+        if not isinstance(state, ControllerState):  # the envelope MPC's: the thrusters' part
+            inputs = np.asarray(state.u, dtype=float)
+            state = ControllerState(np.asarray(state.estimate, dtype=float).copy(), inputs[:2])
         return self._core.handover(state)
 
     def step(
-        self, state: ControllerState, y: Vector, reference: Vector
+        self, state: ControllerState, y: Vector, reference: Vector, speed_m_s: float = 0.0
     ) -> tuple[StepResult, ControllerState]:
-        """One sample; ``y`` and ``reference`` are (depth m, pitch rad)."""
+        """One sample; ``y`` and ``reference`` are (depth m, pitch rad); a hover formulation
+        ignores the speed demand ``speed_m_s``."""
         plan, work = self._core.plan(state, y, reference)
         fallback = degraded = False
         if plan.ok and plan.moves is not None and plan.du is not None:
@@ -162,6 +170,10 @@ class Controller:
         estimate, kalman = self._core.advance(state, work, y, u, du)
         result = StepResult(plan, du, u, fallback, degraded)
         return result, ControllerState(estimate, u, remaining, count, extra, kalman)
+
+    def surge(self, state: ControllerState) -> float:
+        """The surge speed estimate: none, the paper's and the drag-aware MPC only hover."""
+        return 0.0
 
     def heave_rate(self, state: ControllerState) -> float:
         """The estimated heave rate ŵ(k), m/s: the drag-aware filter's own, else the depth

@@ -30,6 +30,37 @@ class ActuatorCommand:
     controls: tuple[float, float]
     drop_weight: bool = False
     """Release the drop-weight (the emergency ascent's last step; docs/board.md)."""
+    propeller_setpoint: float = 0.0
+    """The propeller's set-point, 0 or 10–22 (0: stopped; always 0 on a hovering vehicle)."""
+    sternplane_deg: float = 0.0
+    """The sternplanes' angle, degrees, positive lifting the stern (0 on a hovering vehicle)."""
+    propeller_thrust_n: float = 0.0
+    """The propeller's thrust the controller expects of that set-point at its speed, N, for the
+    run log (the board is sent the set-point)."""
+
+
+@dataclass(frozen=True)
+class PlaneCommand:
+    """What a controller of the vertical plane commands beside the thrust: the propeller's
+    set-point, the sternplanes' angle (degrees) and the propeller thrust it expects, N."""
+
+    propeller_setpoint: float = 0.0
+    sternplane_deg: float = 0.0
+    propeller_thrust_n: float = 0.0
+
+
+STERNPLANE_FULL_SCALE_DEG = 30.0
+"""The sternplanes' angle at a normalised control of ±1 (docs/board.md, controls[3]): the larger
+end of the Delphin2's −29…+30° range."""
+
+
+def plane_controls(command: ActuatorCommand, max_setpoint: float) -> tuple[float, float]:
+    """The normalised controls of the propeller (set-point ÷ ``max_setpoint``, in [0, 1]; 0 for
+    a vehicle without one) and the sternplanes (angle ÷ :data:`STERNPLANE_FULL_SCALE_DEG`, in
+    [−1, 1]), as the board is sent them (docs/board.md)."""
+    propeller = command.propeller_setpoint / max_setpoint if max_setpoint > 0.0 else 0.0
+    fins = command.sternplane_deg / STERNPLANE_FULL_SCALE_DEG
+    return min(max(propeller, 0.0), 1.0), min(max(fins, -1.0), 1.0)
 
 
 STOP = ActuatorCommand((0.0, 0.0), (0.0, 0.0), (0.0, 0.0))
@@ -64,9 +95,14 @@ class ThrustMap:
         thrust = np.asarray(thrust_n, dtype=float)
         return np.asarray(60.0 * np.sign(thrust) * np.sqrt(np.abs(thrust) / self.coefficient))
 
-    def actuate(self, thrust_n: tuple[float, float], drop_weight: bool = False) -> ActuatorCommand:
+    def actuate(
+        self,
+        thrust_n: tuple[float, float],
+        drop_weight: bool = False,
+        plane: PlaneCommand | None = None,
+    ) -> ActuatorCommand:
         """The command for a thrust pair: eq. (3) for each thruster, then the normalised
-        controls."""
+        controls; ``plane``, the propeller's and sternplanes' commands (default: none)."""
         scale, limit = self._rpm_per_sqrt_n, self.max_rpm
         front, rear = float(thrust_n[0]), float(thrust_n[1])
         rpm = (
@@ -77,7 +113,17 @@ class ThrustMap:
             min(max(rpm[0] / limit, -1.0), 1.0),
             min(max(rpm[1] / limit, -1.0), 1.0),
         )
-        return ActuatorCommand((front, rear), rpm, controls, drop_weight)
+        if plane is None:
+            return ActuatorCommand((front, rear), rpm, controls, drop_weight)
+        return ActuatorCommand(
+            (front, rear),
+            rpm,
+            controls,
+            drop_weight,
+            plane.propeller_setpoint,
+            plane.sternplane_deg,
+            plane.propeller_thrust_n,
+        )
 
     def thrust(self, rpm: Vector) -> Vector:
         """Inverse of eq. (3): T = ρ K_T D⁴ (n/60)², signed by n."""

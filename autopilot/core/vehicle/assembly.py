@@ -13,6 +13,7 @@ from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, SolverSettings, Tuning
 from autopilot.config.failsafe import FailsafeParams
 from autopilot.core.control.controller import Controller
+from autopilot.core.control.envelope.tuned import EnvelopeTuning
 from autopilot.core.vehicle import excitation as ex
 from autopilot.core.vehicle import surface as sf
 from autopilot.core.vehicle.params import Resolved, tuning_label
@@ -48,8 +49,11 @@ def resolved(
     )
 
 
-def controller(config: VehicleConfig, settings: Resolved) -> Controller:
+def controller(config: VehicleConfig, settings: Resolved) -> Controller | EnvelopeTuning:
     """The MPC of a set of settings: its tuning's formulation, limits and solver."""
+    if settings.tuning.formulation == "envelope":
+        fallback = settings.failsafe.solver_fallback_samples
+        return EnvelopeTuning(config, settings.tuning, settings.limits, fallback)
     return Controller(
         config,
         tuning=settings.tuning,
@@ -92,4 +96,5 @@ def assemble(
         label=label,
         geometry=ex.Geometry.of(config.vehicle),
         sample_time_s=config.controller.sample_time_s,
+        plane=isinstance(flying, EnvelopeTuning),
     )

@@ -15,7 +15,8 @@ a config that loads always gives a parameter set the table accepts, and a field 
 * ``MPC_TUNING`` selects one of the config's tunings (0, 1, 2 … in the file's order) and loads
   its values into the :class:`~autopilot.config.control.Tuning` parameters (MPC_NP … MPC_WPITCH);
   changing one of those afterwards modifies the active tuning (Table 2's parameters, section 4).
-* ``MPC_FORM`` is the tuning's formulation (0 the paper's, 1 drag-aware); ``MPC_DA_*`` are the
+* ``MPC_FORM`` is the tuning's formulation (0 the paper's, 1 drag-aware, 2 the envelope MPC,
+  which needs the config's ``controller.envelope`` and ``vertical_plane``); ``MPC_DA_*`` are the
   drag-aware settings (:class:`~autopilot.config.control.DragAwareSettings`) of a tuning that
   has them.
   A tuning without them (the paper's three) cannot be made drag-aware by MPC_FORM, as its file
@@ -201,6 +202,8 @@ def tuning_label(name: str | None, tuning: Tuning) -> str:
     values = f"Np={tuning.np} Nc={tuning.nc} r_w={tuning.r_w:g} r_o={tuning.r_o:g}"
     if tuning.formulation == "drag_aware":  # N_c is its number of blocks; it has no r_o
         values = f"drag-aware Np={tuning.np} blocks={tuning.nc} r_w={tuning.r_w:g}"
+    elif tuning.formulation == "envelope":
+        values = f"envelope {values}"
     elif tuning.dob_force_noise_n > 0.0:
         values += f" dob={tuning.dob_force_noise_n:g}"
     return f"{name} {values}" if name else values
@@ -299,6 +302,10 @@ class ParamTable:
                 validate()
             except Invalid as exc:
                 return None, self._reason(group, exc)
+        try:
+            self.config.check_tuning(parts["tuning"])
+        except Invalid as exc:
+            return None, self._reason("tuning", exc)
         try:
             self.config.check_settings(parts["limits"], parts["failsafe"])
         except Invalid as exc:

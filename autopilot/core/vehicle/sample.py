@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from autopilot.config.failsafe import FailsafeParams
 from autopilot.core.control.controller import StepResult
-from autopilot.core.control.thrusters import STOP, ActuatorCommand, ThrustMap
+from autopilot.core.control.thrusters import STOP, ActuatorCommand, PlaneCommand, ThrustMap
 from autopilot.core.vehicle import ascent as asc
 from autopilot.core.vehicle import excitation as ex
 from autopilot.core.vehicle import flight as fl
@@ -76,13 +76,17 @@ class SampleController(Protocol):
 
     def start(self, y0: Vector, u0_n: Vector | None = None) -> Any: ...
 
-    def step(self, state: Any, y: Vector, reference: Vector) -> tuple[StepResult, Any]: ...
+    def step(
+        self, state: Any, y: Vector, reference: Vector, speed_m_s: float = 0.0
+    ) -> tuple[StepResult, Any]: ...
 
     def applied(self, state: Any, u_n: Vector, y: Vector) -> Any: ...
 
     def handover(self, state: Any) -> Any: ...
 
     def heave_rate(self, state: Any) -> float: ...
+
+    def surge(self, state: Any) -> float: ...
 
     def predicted(self, state: Any) -> tuple[float, float]: ...
 
@@ -104,6 +108,9 @@ class Context:
     """How the identification steps split onto the thrusters (the lever arms of Table 1)."""
     sample_time_s: float
     """h: the controller's sample time, which the board must keep up with."""
+    plane: bool = False
+    """The controller commands the propeller and the sternplanes too (the envelope MPC): the
+    run log carries their commands."""
 
 
 @dataclass(frozen=True)
@@ -131,9 +138,8 @@ class LoopState:
     """The controller's estimate of the heave rate, for telemetry."""
     surge_m_s: float = 0.0
     """The estimate of the forward (surge) speed through the water, m/s, for the run log and
-    VFR_HUD. The vehicle flown today only hovers: it has no surge model, propeller or speed
-    sensor, so this stays 0.0, carried from sample to sample. It is the seam where the
-    controller's own surge estimate goes once it has one; it is not a measurement."""
+    VFR_HUD: the controller's own (the envelope MPC's û, from its propeller and surge model), 0.0
+    for a controller that only hovers. It is not a measurement."""
     samples: int = 0
     """Control samples that ran the controller or its safe command (the service's count)."""
     manoeuvre: ex.Manoeuvre | None = None
@@ -182,6 +188,8 @@ class Flown:
     saturation: DisturbanceWatch
     manoeuvre: ex.Manoeuvre | None
     events: tuple[Event, ...]
+    plane: PlaneCommand | None = None
+    """The propeller's and sternplanes' commands of the step that flew (None: stopped, centred)."""
 
 
 def start(flight: Flight, settings: sf.SurfaceSettings, stored_hpa: float | None) -> LoopState:
@@ -202,11 +210,14 @@ def safe_thrust(
     return NO_THRUST
 
 
-def actuate(ctx: Context, flight: Flight, u: tuple[float, float]) -> ActuatorCommand:
+def actuate(
+    ctx: Context, flight: Flight, u: tuple[float, float], plane: PlaneCommand | None = None
+) -> ActuatorCommand:
     """The sample's command for thrust ``u``: eq. (3), once; the drop-weight released once the
-    ascent has come to it."""
+    ascent has come to it; ``plane``, the propeller's and sternplanes' (default: stopped and
+    centred)."""
     drop = flight.armed and flight.mode is Mode.SURFACE and flight.ascent.drop_weight
-    return ctx.controller.thrust_map.actuate(u, drop)
+    return ctx.controller.thrust_map.actuate(u, drop, plane)
 
 
 def record(
@@ -310,6 +321,8 @@ def log_row(
         esc_rpm_rear=bs.esc_rpm[1],
         speed_ref_m_s=reference.speed_m_s if reference is not None else math.nan,
         surge_m_s=surge_m_s,
+        fin_angle_rad=math.radians(command.sternplane_deg) if ctx.plane else math.nan,
+        propeller_thrust_n=command.propeller_thrust_n if ctx.plane else math.nan,
     )
 
 
@@ -395,7 +408,8 @@ def _fly(
         u = stepped
         ctrl = controller.applied(ctrl, np.array(u), y)
     else:
-        result, ctrl = controller.step(ctrl, y, np.array([reference.depth_m, reference.pitch_rad]))
+        target = np.array([reference.depth_m, reference.pitch_rad])
+        result, ctrl = controller.step(ctrl, y, target, reference.speed_m_s)
         u = pair(result.u_n)
         solver = f"QP {result.plan.status}, no plan left" if result.degraded else None
         flight, said = apply_fault(ctx, flight, Fault.SOLVER, solver, depth)
@@ -405,10 +419,12 @@ def _fly(
     saturation, losing = _saturated(ctx, saturation, t_s, u, reference, depth)
     flight, said = apply_fault(ctx, flight, Fault.DISTURBANCE, losing, depth)
     events += said
+    plane = result.plane if result is not None else None
     if result is not None and result.degraded:  # already slewing toward (17): the safe one
         u = safe_thrust(ctx, flight, failed, st.u_n)
         ctrl = controller.applied(ctrl, np.array(u), y)
-    return Flown(flight, ctrl, u, reference, result, saturation, manoeuvre, tuple(events))
+        plane = None
+    return Flown(flight, ctrl, u, reference, result, saturation, manoeuvre, tuple(events), plane)
 
 
 def _supervise(
@@ -571,7 +587,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         ascent, said = asc.progress(flight.ascent, t_s, depth, fs)
         flight = replace(flight, ascent=ascent)
         events += said
-    command = actuate(ctx, flight, flown.u_n)
+    command = actuate(ctx, flight, flown.u_n, flown.plane)
     # No plan: the identification's step (whose change is logged as applied), or no set-point.
     stepped = flown.reference is not None and flown.result is None
     row = log_row(
@@ -584,7 +600,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         flown.result,
         _status(flight, stepped),
         st.u_n if stepped else None,
-        st.surge_m_s,
+        controller.surge(ctrl),  # û(k), the speed this sample's model was scheduled on
     )
     done = LoopState(
         flight=flight,
@@ -600,7 +616,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         pitch_rad=bs.pitch_rad,
         pitch_rate_rad_s=bs.pitch_rate_rad_s,
         heave_m_s=controller.heave_rate(flown.ctrl),
-        surge_m_s=st.surge_m_s,
+        surge_m_s=controller.surge(ctrl),
         samples=st.samples + 1,
         manoeuvre=flown.manoeuvre,
         watches=watches,
