@@ -139,7 +139,12 @@ def fly(gcs: GroundStation, items: tuple[MissionItem, ...], tuning_index: int | 
 
 
 def report(
-    out: Path, config: VehicleConfig, tuning: str, plan: tuple[Setpoint, ...], wall_s: float
+    out: Path,
+    config: VehicleConfig,
+    tuning: str,
+    plan: tuple[Setpoint, ...],
+    wall_s: float,
+    mission: str = "tank_test",
 ) -> None:
     run_logs = sorted((out / "logs").glob("run-*.csv"))
     if not run_logs:
@@ -154,8 +159,9 @@ def report(
     print(format_summary(summary, tuning, config.controller.tunings[tuning]))
     from autopilot_tools.analysis.plot import write_png  # noqa: PLC0415 - matplotlib is the plot extra
 
-    title = f"{tuning}: the tank test over MAVLink (time from mission start)"
-    figure = write_png(samples, out / "tank_test.png", config.limits, title)
+    what = "the tank test" if mission == "tank_test" else f"the {mission} mission"
+    title = f"{tuning}: {what} over MAVLink (time from mission start)"
+    figure = write_png(samples, out / f"{mission}.png", config.limits, title)
     print(f"\nplot:        {figure}")
     print(f"run log:     {run_logs[-1]}")
     for tlog in sorted((out / "logs").glob("flight-*.tlog"))[-1:]:
@@ -195,7 +201,7 @@ def run(args: argparse.Namespace) -> int:
         codes = processes.stop()
         gcs.close()
     print("  stopped: " + ", ".join(f"{name} exit {code}" for name, code in codes.items()))
-    report(out, config, tuning, plan, wall_s)
+    report(out, config, tuning, plan, wall_s, Path(mission.name).stem)
     return 0 if all(code == 0 for code in codes.values()) else 1
 
 

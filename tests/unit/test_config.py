@@ -497,3 +497,19 @@ def test_the_vertical_plane_is_optional_and_a_file_without_it_is_hover_only(
         vertical_plane=plane,
         controller=dataclasses.replace(without.controller, tunings=tunings),
     ) == load_config(CONFIG_PATH)
+
+
+def test_the_flight_config_is_the_shipped_one_with_the_envelope_active_and_speed_allowed() -> None:
+    flight_path = CONFIG_PATH.with_name("delphin2_flight.yaml")
+    hover = load_config(CONFIG_PATH)
+    flight = load_config(flight_path)
+    assert flight.controller.tuning == "envelope"
+    assert flight.active_tuning().formulation == "envelope"
+    assert flight.vehicle.max_speed_m_s == 1.0
+    assert hover.vehicle.max_speed_m_s == 0.0, "the shipped vehicle hovers only"
+    same = dataclasses.replace(
+        flight,
+        vehicle=hover.vehicle,
+        controller=dataclasses.replace(flight.controller, tuning=hover.controller.tuning),
+    )
+    assert same == hover, "delphin2_flight.yaml differs from delphin2.yaml in two values only"

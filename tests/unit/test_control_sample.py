@@ -343,3 +343,54 @@ def test_at_the_surface_a_restart_recalibrates_with_the_weather(config: VehicleC
     assert st.surface.source == "calibrated" and st.surface.hpa == pytest.approx(
         SURFACE_HPA, abs=0.01
     )
+
+
+ENVELOPE_AT_REST_TOL_N = 1e-6
+"""Two exact QP solutions (DAQP) of the same problem, by different code: float rounding."""
+
+
+def test_the_envelope_tuning_at_rest_flies_the_thrust_of_the_paper_form_and_no_fins_or_propeller(
+    config: VehicleConfig,
+) -> None:
+    envelope = config.controller.tunings["envelope"]
+    paper = replace(envelope, formulation="paper")
+    daqp = replace(config.controller.solver, backend="daqp")
+    flights = {}
+    for tuning in (envelope, paper):
+        settings = assembly.resolved(config, tuning, solver=daqp)
+        ctx = assembly.assemble(config, settings, SURFACE_HPA)
+        st = _flying(config, ctx, depth_m=2.0, start_m=1.0)
+        flights[tuning.formulation] = _run(ctx, st, [_board(config, k, 1.0) for k in range(1, 80)])
+    (st, at_rest), (_, hover) = flights["envelope"], flights["paper"]
+    for eff, ref in zip(at_rest, hover, strict=True):
+        assert eff.command is not None and ref.command is not None
+        np.testing.assert_allclose(
+            eff.command.thrust_n, ref.command.thrust_n, atol=ENVELOPE_AT_REST_TOL_N
+        )
+        assert (eff.command.propeller_setpoint, eff.command.sternplane_deg) == (0.0, 0.0)
+        assert eff.row is not None and ref.row is not None
+        assert (eff.row.fin_angle_rad, eff.row.propeller_thrust_n, eff.row.surge_m_s) == (0, 0, 0)
+        assert math.isnan(ref.row.fin_angle_rad), "a hover formulation logs no fins"
+    assert at_rest[-1].command is not None and at_rest[-1].command.thrust_n[0] > 5.0
+    assert st.surge_m_s == 0.0
+
+
+def test_the_envelope_tuning_at_speed_commands_the_propeller_and_reports_its_speed(
+    config: VehicleConfig,
+) -> None:
+    settings = assembly.resolved(config, config.controller.tunings["envelope"])
+    ctx = assembly.assemble(config, settings, SURFACE_HPA)
+    plan = fl.Flight(plan=(Setpoint(0, 1.0, 600.0, 0.2, speed_m_s=1.0),))
+    st = cs.start(plan, ctx.surface, None)
+    st, _ = cs.control_sample(ctx, st, _board(config, 0, 1.0))
+    flight = fl.arm(st.flight, True, force=False, not_ready=cs.not_ready(st)).flight
+    st = replace(st, flight=fl.mission_start(flight, 0).flight)
+    st, effects = _run(ctx, st, [_board(config, k, 1.0) for k in range(1, 60)])
+    setpoints = [eff.command.propeller_setpoint for eff in effects if eff.command is not None]
+    prop = config.vertical_plane.propeller if config.vertical_plane is not None else None
+    assert prop is not None
+    assert setpoints[0] > 0.0 and max(setpoints) <= prop.max_setpoint
+    assert np.all(np.diff(setpoints) <= prop.rate_setpoint_per_s * H_MS / 1000 + SLEW_TOL_N)
+    rows = [eff.row for eff in effects if eff.row is not None]
+    assert rows[-1].speed_ref_m_s == 1.0 and 0.0 < rows[-1].surge_m_s < 1.0
+    assert rows[-1].propeller_thrust_n > 0.0 and st.surge_m_s > 0.0
