@@ -52,11 +52,21 @@ class VehicleConfig:
         self.check_settings(self.limits, self.failsafe)
         for name, tuning in self.controller.tunings.items():
             self.check_tuning(tuning, f"controller.tunings.{name}.formulation")
-        if self.vehicle.max_speed_m_s > 0.0 and self.vertical_plane is None:
+        speed = self.vehicle.max_speed_m_s
+        if speed > 0.0 and self.vertical_plane is None:
             raise Invalid(
                 "vehicle.max_speed_m_s",
-                f"{self.vehicle.max_speed_m_s:g} m/s needs the vehicle at speed (vertical_plane)",
+                f"{speed:g} m/s needs the vehicle at speed (vertical_plane)",
             )
+        if self.vertical_plane is not None:
+            top = self.vertical_plane.max_speed_m_s(self.vehicle.rho_kg_m3)
+            if speed > top:
+                raise Invalid(
+                    "vehicle.max_speed_m_s",
+                    f"{speed:g} m/s is faster than the propeller holds at its largest set-point "
+                    f"({top:.3f} m/s, vertical_plane.propeller.max_setpoint "
+                    f"{self.vertical_plane.propeller.max_setpoint:g})",
+                )
 
     def check_tuning(self, tuning: Tuning, key: str = "formulation") -> None:
         """A tuning's formulation against what the config has: the envelope MPC needs its

@@ -15,6 +15,11 @@ from dataclasses import dataclass, field
 from autopilot.config.fields import NON_NEGATIVE, POSITIVE, plausible
 from autopilot.typedyaml.building import Invalid
 
+TOP_SPEED_SEARCH_M_S = 10.0
+"""The top speed is searched for below this."""
+TOP_SPEED_SEARCH_STEPS = 60
+"""Bisection steps of :meth:`VerticalPlaneParams.max_speed_m_s`."""
+
 FRACTION_OPEN = {"ge": 0.0, "lt": 1.0}
 ANGLE_DEG = plausible(-90.0, 90.0)
 
@@ -58,6 +63,21 @@ class PropellerParams:
     """The largest set-point the board takes."""
     rate_setpoint_per_s: float = field(metadata=POSITIVE)
     """How fast the set-point may change."""
+
+    def rps(self, setpoint: float) -> float:
+        """n = a·SP − b rev/s, or 0 below the dead band."""
+        if setpoint < self.dead_band_setpoint:
+            return 0.0
+        return max(0.0, self.rps_per_setpoint * setpoint - self.rps_offset)
+
+    def thrust_n(self, setpoint: float, u_m_s: float, rho_kg_m3: float) -> float:
+        """F_p = ρ n² D⁴ K_T(J) (1 − t), K_T = K_T0 (1 − (J/α)^β), J = u (1 − w_t)/(n D)."""
+        n = self.rps(setpoint)
+        if n <= 0.0:
+            return 0.0
+        advance = max(0.0, u_m_s) * (1.0 - self.wake_fraction) / (n * self.diameter_m)
+        kt = self.kt0 * (1.0 - float((advance / self.j_alpha) ** self.j_beta))
+        return rho_kg_m3 * n * n * self.diameter_m**4 * kt * (1.0 - self.thrust_deduction)
 
     def validate(self) -> None:
         if self.dead_band_setpoint >= self.max_setpoint:
@@ -108,3 +128,15 @@ class VerticalPlaneParams:
     hull: HullLiftParams
     thruster_loss_speed_m_s: float = field(metadata=plausible(0.0, 100.0, low_open=True))
     """u_η: a tunnel thruster gives exp(−|u| / u_η) of its thrust at rest."""
+
+    def max_speed_m_s(self, rho_kg_m3: float) -> float:
+        """The steady speed at the largest set-point: its thrust balances the drag −X_uu u²."""
+        low, high = 0.0, TOP_SPEED_SEARCH_M_S
+        top = self.propeller.max_setpoint
+        for _ in range(TOP_SPEED_SEARCH_STEPS):
+            mid = 0.5 * (low + high)
+            if self.propeller.thrust_n(top, mid, rho_kg_m3) > self.surge.drag_kg_m * mid * mid:
+                low = mid
+            else:
+                high = mid
+        return low

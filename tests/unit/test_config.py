@@ -513,3 +513,23 @@ def test_the_flight_config_is_the_shipped_one_with_the_envelope_active_and_speed
         controller=dataclasses.replace(flight.controller, tuning=hover.controller.tuning),
     )
     assert same == hover, "delphin2_flight.yaml differs from delphin2.yaml in two values only"
+
+
+@pytest.mark.parametrize(
+    ("speed", "plane", "words"),
+    [
+        ("1.1", True, r"1\.1 m/s is faster than the propeller holds .*\(1\.054 m/s"),
+        ("0.5", False, r"0\.5 m/s needs the vehicle at speed \(vertical_plane\)"),
+    ],
+)
+def test_a_top_speed_the_vehicle_cannot_hold_is_refused_with_its_key(
+    tmp_path: Path, speed: str, plane: bool, words: str
+) -> None:
+    text = GOOD.replace("  max_speed_m_s: 0.0 ", f"  max_speed_m_s: {speed} ", 1)
+    if not plane:
+        first = text.index("\n    envelope:                # beyond the paper")
+        last = text.index("\n", text.index("output_weights", first))
+        start = text.index("\nvertical_plane:")
+        text = text[:first] + text[last:start] + text[text.index("\n\n", start + 1) :]
+    with pytest.raises(ConfigError, match=r":\d+: vehicle\.max_speed_m_s: " + words):
+        load_config(_write(tmp_path, text))

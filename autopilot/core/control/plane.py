@@ -74,20 +74,12 @@ class Plane:
 
     def propeller_rps(self, setpoint: float) -> float:
         """n = a·SP − b rev/s, or 0 below the dead band."""
-        p = self.params.propeller
-        if setpoint < p.dead_band_setpoint:
-            return 0.0
-        return max(0.0, p.rps_per_setpoint * setpoint - p.rps_offset)
+        return self.params.propeller.rps(setpoint)
 
     def propeller_thrust(self, setpoint: float, u_m_s: float) -> float:
-        """F_p = ρ n² D⁴ K_T(J) (1 − t), K_T = K_T0 (1 − (J/α)^β), J = u (1 − w_t)/(n D)."""
-        p = self.params.propeller
-        n = self.propeller_rps(setpoint)
-        if n <= 0.0:
-            return 0.0
-        advance = max(0.0, u_m_s) * (1.0 - p.wake_fraction) / (n * p.diameter_m)
-        kt = p.kt0 * (1.0 - float((advance / p.j_alpha) ** p.j_beta))
-        return self.rho_kg_m3 * n * n * p.diameter_m**4 * kt * (1.0 - p.thrust_deduction)
+        """F_p = ρ n² D⁴ K_T(J) (1 − t) (:meth:`~autopilot.config.vertical_plane.PropellerParams.
+        thrust_n`)."""
+        return self.params.propeller.thrust_n(setpoint, u_m_s, self.rho_kg_m3)
 
     def surge_acceleration(self, u_m_s: float, thrust_n: float) -> float:
         """u̇ = (F_p + X_uu |u| u) / (m_x − X_u̇)."""
@@ -119,12 +111,4 @@ class Plane:
 
     def max_speed_m_s(self) -> float:
         """The steady speed at the largest set-point."""
-        low, high = 0.0, 10.0
-        top = self.params.propeller.max_setpoint
-        for _ in range(STEADY_SEARCH_STEPS):
-            mid = 0.5 * (low + high)
-            if self.propeller_thrust(top, mid) > self.drag_n(mid):
-                low = mid
-            else:
-                high = mid
-        return low
+        return self.params.max_speed_m_s(self.rho_kg_m3)
