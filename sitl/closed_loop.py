@@ -132,6 +132,16 @@ def vehicle_context(
     return assembly.assemble(design, settings, surface_hpa, controller, label)
 
 
+@dataclass(frozen=True)
+class Step:
+    """One control sample of a run: its run-log row, the vehicle's true state it read, and the
+    command it sent."""
+
+    row: Sample
+    truth: VehicleState
+    command: ActuatorCommand | None
+
+
 def closed_loop(
     config: VehicleConfig,
     mission: tuple[MissionItem, ...],
@@ -147,7 +157,42 @@ def closed_loop(
     faults: FaultSet | None = None,
     until_surface: bool = False,
 ) -> Iterator[Sample]:
-    """Yield one run-log sample per control sample until the run ends (module docstring).
+    """Yield one run-log sample per control sample until the run ends (module docstring);
+    the arguments are :func:`closed_loop_steps`'."""
+    for step in closed_loop_steps(
+        config,
+        mission,
+        tuning,
+        limits,
+        solver,
+        max_duration_s,
+        clock,
+        outcome,
+        controller,
+        label,
+        design,
+        faults,
+        until_surface,
+    ):
+        yield step.row
+
+
+def closed_loop_steps(
+    config: VehicleConfig,
+    mission: tuple[MissionItem, ...],
+    tuning: Tuning | None = None,
+    limits: Limits | None = None,
+    solver: SolverSettings | None = None,
+    max_duration_s: float = DEFAULT_MAX_DURATION_S,
+    clock: Callable[[], float] | None = None,
+    outcome: list[RunOutcome] | None = None,
+    controller: cs.SampleController | None = None,
+    label: str | None = None,
+    design: VehicleConfig | None = None,
+    faults: FaultSet | None = None,
+    until_surface: bool = False,
+) -> Iterator[Step]:
+    """Yield each control sample's :class:`Step` until the run ends (module docstring).
 
     ``clock`` (for example ``time.perf_counter``) times each control sample into ``step_us``;
     without it the run is fully deterministic. ``outcome``, if given, receives a RunOutcome.
@@ -192,9 +237,10 @@ def closed_loop(
         if sample is not None:
             loop, effects = cs.control_sample(ctx, loop, sample)
             if effects.row is not None and clock is not None:
-                yield replace(effects.row, step_us=(clock() - started) * 1e6)
+                row = replace(effects.row, step_us=(clock() - started) * 1e6)
+                yield Step(row, body, effects.command)
             elif effects.row is not None:
-                yield effects.row
+                yield Step(effects.row, body, effects.command)
             said += [e.text for e in effects.events if isinstance(e, Say)]
             loop = _operator(loop, said)
             command = _esc(

@@ -1,18 +1,14 @@
-"""The offline flight loop: a controller of the whole envelope (thrusters, sternplanes and the
-propeller's speed loop) flying legs of depth and speed against the simulated vehicle.
+"""The flights of the envelope: legs of depth and speed flown as a mission by the one control
+sample (:mod:`sitl.closed_loop`), and measured against the envelope's goals.
 
-Per control sample k (t = k·h): sensors (the SITL's noise) → depth and pitch → the controller's
-step with the leg's depth and speed demand → thrust by eq. (3), the sternplane angle and the
-propeller set-point → ``Delphin2.step(h)``. Deterministic for a given config and seed.
-
-It is the loop of the envelope's controllers, :class:`~autopilot.core.control.envelope.
-controller.EnvelopeController` and the old software's scheme of :mod:`autopilot_tools.
-handover`, until missions carry a speed: it flies no mission sequencer and no failsafes, which
-the service's control sample (:mod:`sitl.closed_loop`) adds to the hover controllers.
-
-A leg holds a depth and a speed demand for ``hold_s``; with ``settle`` it ends only once the
-vehicle has stayed within ``band_m`` of the depth that long (the vehicle's own at-speed test:
-"hold 1.0 m until within ±0.2 m for 50 s"). :func:`judge` measures a run.
+A leg is a mission set-point: a speed change where the speed changes, then its depth, held for
+``hold_s`` once within ``band_m`` (the mission's hold; the vehicle's own at-speed test: "hold
+1.0 m until within ±0.2 m for 50 s"). :func:`fly` flies the legs in the offline closed loop,
+with the service's control sample, failsafes and the board's wire; the controller is the
+envelope MPC (:class:`~autopilot.core.control.envelope.controller.EnvelopeController`) or one
+of its kind (the old software's scheme of :mod:`autopilot_tools.handover`), flown as a tuning
+(:class:`~autopilot.core.control.envelope.tuned.EnvelopeTuning`). :func:`judge` measures a run.
+Deterministic for a given config and seed.
 """
 
 from __future__ import annotations
@@ -20,17 +16,17 @@ from __future__ import annotations
 import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, replace
-from typing import Any, Protocol
+from typing import Any, Protocol, cast
 
 import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
 from autopilot.core.control.envelope.controller import EnvelopeController, EnvelopeStep
-from autopilot.core.control.thrusters import ThrustMap
-from autopilot.core.vehicle.sensing import depth_from_pressure
-from sitl.sensors import Sensors
-from sitl.vehicle import Command, Delphin2
+from autopilot.core.control.envelope.tuned import EnvelopeTuning
+from autopilot.core.control.qp import SOLVED
+from autopilot.mavlink.mission_items import MissionItem, change_speed, setpoints, waypoint
+from sitl.closed_loop import closed_loop_steps
 
 Vector = NDArray[np.float64]
 DEFAULT_BAND_M = 0.2
@@ -42,7 +38,9 @@ LIMIT_TOL = 1e-9
 
 @dataclass(frozen=True)
 class Leg:
-    """Hold ``depth_m`` at ``speed_m_s`` for ``hold_s`` (with ``settle``: inside the band)."""
+    """Hold ``depth_m`` at ``speed_m_s`` for ``hold_s`` within ``band_m``: a mission set-point,
+    whose hold counts inside its band. ``settle`` names the legs whose hold is meant to start
+    only there (every hold does, as the mission flies it)."""
 
     depth_m: float
     speed_m_s: float
@@ -100,6 +98,19 @@ class FlightRow:
     plan_ok: bool
 
 
+def mission_of(legs: Sequence[Leg]) -> tuple[MissionItem, ...]:
+    """The legs as mission items: a speed change before each leg whose speed differs from the
+    one before it (0 before the first), then its set-point."""
+    items: list[MissionItem] = []
+    speed = 0.0
+    for leg in legs:
+        if leg.speed_m_s != speed:
+            items.append(change_speed(len(items), leg.speed_m_s))
+            speed = leg.speed_m_s
+        items.append(waypoint(len(items), leg.depth_m, leg.hold_s, leg.band_m))
+    return tuple(items)
+
+
 def fly(
     config: VehicleConfig,
     legs: Sequence[Leg],
@@ -107,62 +118,40 @@ def fly(
     seed: int | None = None,
     max_duration_s: float = MAX_DURATION_S,
 ) -> Iterator[FlightRow]:
-    """Yield one row per control sample until the last leg ends (module docstring)."""
+    """Yield one row per control sample of the mission, until the last leg ends (module
+    docstring); ``seed`` is the sensors' noise generator's (default: the config's)."""
     if config.vertical_plane is None:
         raise ValueError("the flight loop needs the config's vertical_plane")
-    controller = controller if controller is not None else EnvelopeController(config)
-    sim = config.simulator
-    vehicle = Delphin2(config.vehicle, config.thrusters, sim, plane=config.vertical_plane)
-    sensors = Sensors(sim.sensors, config.vehicle.rho_kg_m3, seed)
-    thrust_map = ThrustMap.from_config(config.thrusters, config.vehicle.rho_kg_m3)
-    h = config.controller.sample_time_s
-    body = vehicle.initial_state()
-    state: Any = None
-    leg, leg_start_s, inside_since_s = 0, 0.0, math.nan
-    k = 0
-    while k < round(max_duration_s / h) and leg < len(legs):
-        t_s = k * h
-        reading = sensors.read(body)
-        depth = depth_from_pressure(
-            reading.press_abs_hpa,
-            sim.sensors.surface_pressure_hpa,
-            config.vehicle.rho_kg_m3,
-            sim.sensors.gravity_m_s2,
-        )
-        y = np.array([depth, reading.pitch_rad])
-        if state is None:
-            state = controller.start(y)
-        current = legs[leg]
-        reference = np.array([current.depth_m, 0.0])
-        result, state = controller.step(state, y, reference, current.speed_m_s)
-        thrust = (float(result.u[0]), float(result.u[1]))
-        rpm = (thrust_map.rpm_scalar(thrust[0]), thrust_map.rpm_scalar(thrust[1]))
-        fin, setpoint = float(result.u[2]), result.propeller_setpoint
-        command = Command(rpm, t_s, propeller_setpoint=setpoint, sternplane_deg=fin)
+    if seed is not None:
+        sensors = replace(config.simulator.sensors, seed=seed)
+        config = replace(config, simulator=replace(config.simulator, sensors=sensors))
+    flying = controller if controller is not None else EnvelopeController(config)
+    mission = mission_of(legs)
+    leg_of = {sp.seq: i for i, sp in enumerate(setpoints(mission))}
+    tuning = EnvelopeTuning(config, cast(EnvelopeController, flying))
+    steps = closed_loop_steps(
+        config, mission, controller=tuning, label=type(flying).__name__,
+        max_duration_s=max_duration_s,
+    )  # fmt: skip
+    for step in steps:
+        row, command = step.row, step.command
+        if row.mission_seq < 0 or command is None:
+            continue
+        truth = step.truth
         yield FlightRow(
-            t_s,
-            leg,
-            body.body.depth_m,
-            body.body.pitch_rad,
-            body.surge_m_s,
-            current.depth_m,
-            current.speed_m_s,
-            thrust,
-            fin,
-            setpoint,
-            result.speed_m_s,
-            result.plan.ok,
+            row.t_s,
+            leg_of[row.mission_seq],
+            truth.body.depth_m,
+            truth.body.pitch_rad,
+            truth.surge_m_s,
+            row.depth_ref_m,
+            row.speed_ref_m_s,
+            command.thrust_n,
+            command.sternplane_deg,
+            command.propeller_setpoint,
+            row.surge_m_s,
+            row.solver_status == SOLVED,
         )
-        body = vehicle.step(body, command, h)
-        k += 1
-        inside = abs(body.body.depth_m - current.depth_m) <= current.band_m
-        if not inside:
-            inside_since_s = math.nan
-        elif math.isnan(inside_since_s):
-            inside_since_s = k * h
-        held_from = inside_since_s if current.settle else leg_start_s
-        if not math.isnan(held_from) and k * h - held_from >= current.hold_s - 1e-9:
-            leg, leg_start_s, inside_since_s = leg + 1, k * h, math.nan
 
 
 @dataclass(frozen=True)

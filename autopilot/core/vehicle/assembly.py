@@ -53,7 +53,7 @@ def controller(config: VehicleConfig, settings: Resolved) -> Controller | Envelo
     """The MPC of a set of settings: its tuning's formulation, limits and solver."""
     if settings.tuning.formulation == "envelope":
         fallback = settings.failsafe.solver_fallback_samples
-        return EnvelopeTuning(config, settings.tuning, settings.limits, fallback)
+        return EnvelopeTuning.of(config, settings.tuning, settings.limits, fallback)
     return Controller(
         config,
         tuning=settings.tuning,

@@ -33,11 +33,20 @@ Vector = NDArray[np.float64]
 
 
 class EnvelopeTuning:
-    """The envelope MPC of one tuning and set of limits, as the control sample flies it."""
+    """An envelope MPC (or one of its kind, such as the old software's hand-over scheme of
+    ``autopilot_tools/handover.py``) as the control sample flies it."""
 
-    def __init__(
-        self, config: VehicleConfig, tuning: Tuning, limits: Limits, max_fallback: int = 5
-    ) -> None:
+    def __init__(self, config: VehicleConfig, envelope: EnvelopeController) -> None:
+        self.envelope = envelope
+        self.thrust_map = ThrustMap.from_config(config.thrusters, config.vehicle.rho_kg_m3)
+        self.h = config.controller.sample_time_s
+
+    @classmethod
+    def of(
+        cls, config: VehicleConfig, tuning: Tuning, limits: Limits, max_fallback: int = 5
+    ) -> EnvelopeTuning:
+        """The envelope MPC of ``tuning``: its N_p, N_c, r_w, r_o and output weights, the rest
+        of its settings the config's ``controller.envelope``."""
         base = config.controller.envelope
         if base is None or config.vertical_plane is None:
             raise ModelError("the envelope MPC needs controller.envelope and vertical_plane")
@@ -49,9 +58,7 @@ class EnvelopeTuning:
             r_o=tuning.r_o,
             output_weights=tuning.output_weights,
         )
-        self.envelope = EnvelopeController(config, settings, limits, max_fallback)
-        self.thrust_map = ThrustMap.from_config(config.thrusters, config.vehicle.rho_kg_m3)
-        self.h = config.controller.sample_time_s
+        return cls(config, EnvelopeController(config, settings, limits, max_fallback))
 
     def start(self, y0: Vector, u0_n: Vector | None = None) -> EnvelopeState:
         """x̂(0) = [0; y(0)], u(−1) the thrust already applied (0 at rest), the sternplanes at
