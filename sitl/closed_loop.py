@@ -140,6 +140,8 @@ class Step:
     row: Sample
     truth: VehicleState
     command: ActuatorCommand | None
+    complete: bool
+    """The mission completed with this sample."""
 
 
 def closed_loop(
@@ -238,9 +240,9 @@ def closed_loop_steps(
             loop, effects = cs.control_sample(ctx, loop, sample)
             if effects.row is not None and clock is not None:
                 row = replace(effects.row, step_us=(clock() - started) * 1e6)
-                yield Step(row, body, effects.command)
+                yield Step(row, body, effects.command, loop.flight.progress.complete)
             elif effects.row is not None:
-                yield Step(effects.row, body, effects.command)
+                yield Step(effects.row, body, effects.command, loop.flight.progress.complete)
             said += [e.text for e in effects.events if isinstance(e, Say)]
             loop = _operator(loop, said)
             command = _esc(

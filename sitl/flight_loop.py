@@ -96,6 +96,10 @@ class FlightRow:
     propeller_setpoint: float
     speed_estimate_m_s: float
     plan_ok: bool
+    mode: str = "AUTO"
+    """The vehicle's mode (the run log's): SURFACE once a failsafe has latched."""
+    complete: bool = False
+    """The mission has completed with this sample (the last leg's hold is done)."""
 
 
 def mission_of(legs: Sequence[Leg]) -> tuple[MissionItem, ...]:
@@ -151,6 +155,8 @@ def fly(
             command.propeller_setpoint,
             row.surge_m_s,
             row.solver_status == SOLVED,
+            row.mode,
+            step.complete,
         )
 
 
@@ -159,6 +165,7 @@ class Verdict:
     """A run measured against the envelope's goals."""
 
     complete: bool
+    """The mission completed with no failsafe (every leg's hold done, never in SURFACE)."""
     duration_s: float
     rms_error_m: float
     """RMS of the depth error over the samples after each leg's depth was first reached."""
@@ -231,7 +238,7 @@ def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow])
             )
         beyond += int(outside)
         prev = row
-    done = bool(rows) and rows[-1].leg == len(legs) - 1
+    done = bool(rows) and rows[-1].complete and all(row.mode != "SURFACE" for row in rows)
     array = np.array(errors) if errors else np.array([math.nan])
     return Verdict(
         complete=done,

@@ -86,6 +86,11 @@ class Streams(Part):
             max_thrust_n=max(self.config.limits.u_max_n),
             sensors_healthy=vehicle.sensors_healthy,
             surge_m_s=telemetry.finite_or(st.surge_m_s, 0.0),
+            propeller_share=(
+                st.propeller_setpoint / plane.propeller.max_setpoint
+                if (plane := self.config.vertical_plane) is not None and vehicle.context.plane
+                else None
+            ),
             logging_ok=self.logs.problem is None,
             prearm_ok=flight.armed or not vehicle.prearm(),
         )

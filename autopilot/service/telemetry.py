@@ -39,7 +39,8 @@ class Snapshot:
     surge_m_s: float = 0.0
     """The surge speed estimate (:attr:`autopilot.core.vehicle.sample.LoopState.surge_m_s`)."""
     propeller_share: float | None = None
-    """The propeller's thrust as a share of its maximum, 0…1; None: the vehicle has none."""
+    """The propeller's set-point as a share of its largest (what controls[2] carries), 0…1;
+    None: the vehicle has none."""
     logging_ok: bool = True
     prearm_ok: bool = True
     """The pre-arm checks pass now (MAV_CMD_RUN_PREARM_CHECKS would find nothing)."""

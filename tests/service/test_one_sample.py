@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from autopilot.config import VehicleConfig
+from autopilot.config import VehicleConfig, load_config
 from autopilot.core.control.thrusters import ActuatorCommand
 from autopilot.core.vehicle import sample as cs
 from autopilot.core.vehicle.board import BoardSample
@@ -33,6 +33,8 @@ SAMPLES = 900
 """90 s: the dive to 1 m with its overshoot, its 60 s hold and the dive to 3 m."""
 RUN_TIMEOUT_S = 120.0
 NOT_COMPARED = ("step_us", "solve_us", "buoyancy_surplus_n")
+MOVING_M_S = 0.5
+"""The transit's first 90 s reach this speed once its speed change comes."""
 
 
 class Operator:
@@ -91,16 +93,17 @@ def mission() -> tuple[MissionItem, ...]:
     return load_mission(ROOT / "configs" / "missions" / "tank_test.yaml")
 
 
-def test_the_service_and_the_offline_loop_log_identical_rows(
+def _same_rows(
     config: VehicleConfig, tmp_path: Path, mission: tuple[MissionItem, ...]
-) -> None:
+) -> list[Sample]:
     known = replace(
         config,
         service=replace(
             config.service, surface_pressure_hpa=config.simulator.sensors.surface_pressure_hpa
         ),
     )
-    MissionStore(tmp_path / "state").replace(mission, known.failsafe.max_depth_m)
+    store = MissionStore(tmp_path / "state", known.vehicle.max_speed_m_s)
+    store.replace(mission, known.failsafe.max_depth_m)
     asyncio.run(_fly_service(known, tmp_path, SAMPLES))
     (run_log,) = (tmp_path / "logs").glob("run-*.csv")
     service = list(read_run_log(run_log))[:SAMPLES]
@@ -108,10 +111,27 @@ def test_the_service_and_the_offline_loop_log_identical_rows(
     offline = list(closed_loop(known, mission, max_duration_s=SAMPLES * h))
     assert len(service) == len(offline) == SAMPLES
     assert service[0].mode == "DISARMED" and service[1].mode == "AUTO"
-    assert {s.mission_seq for s in offline} >= {0, 1}, "the run reaches the second set-point"
     for ours, theirs in zip(service, offline, strict=True):
         # NaN (no set-point in the first row) compares equal to NaN here, as it should.
         assert [str(v) for v in _compared(ours)] == [str(v) for v in _compared(theirs)], (
             f"t = {theirs.t_s} s differs"
         )
     assert all(math.isfinite(s.step_us) for s in service), "the service times each sample"
+    return offline
+
+
+def test_the_service_and_the_offline_loop_log_identical_rows(
+    config: VehicleConfig, tmp_path: Path, mission: tuple[MissionItem, ...]
+) -> None:
+    offline = _same_rows(config, tmp_path, mission)
+    assert {s.mission_seq for s in offline} >= {0, 1}, "the run reaches the second set-point"
+
+
+def test_the_envelope_at_speed_logs_identical_rows_in_the_service_and_offline(
+    tmp_path: Path,
+) -> None:
+    flying = load_config(ROOT / "configs" / "delphin2_flight.yaml")
+    transit = load_mission(ROOT / "configs" / "missions" / "transit.yaml")
+    offline = _same_rows(flying, tmp_path, transit)
+    assert max(s.surge_m_s for s in offline) > MOVING_M_S, "the run gets under way"
+    assert any(s.fin_angle_rad != 0.0 for s in offline), "and works the sternplanes"

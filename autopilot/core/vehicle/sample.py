@@ -148,6 +148,8 @@ class LoopState:
     """The dive supervisor's timers and findings (:mod:`autopilot.core.vehicle.supervisor`)."""
     rpm_cmd: tuple[float, float] = NO_THRUST
     """The speeds commanded at the last sample, which the ESCs' reports are judged against."""
+    propeller_setpoint: float = 0.0
+    """The propeller's set-point commanded at the last sample (0: stopped, or none)."""
     check: predive.ThrusterCheck | None = None
     """The pre-dive thruster check: under way, or its result (None: never run)."""
 
@@ -622,6 +624,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         watches=watches,
         rpm_cmd=command.rpm,
         check=check,
+        propeller_setpoint=command.propeller_setpoint,
     )
     return done, Effects(command, tuple(events), row)
 
