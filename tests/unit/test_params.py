@@ -421,3 +421,21 @@ def test_a_new_field_declared_with_param_becomes_a_parameter_of_its_kind() -> No
             x: float = dataclasses.field(metadata=param("MPC_A_VERY_LONG_NAME", "x"))
 
         field_params("tuning", TooLong)
+
+
+def test_the_envelope_formulation_is_refused_on_a_vehicle_without_the_vertical_plane(
+    config: VehicleConfig,
+) -> None:
+    hover_tunings = {n: t for n, t in config.controller.tunings.items() if n != "envelope"}
+    hover = dataclasses.replace(
+        config,
+        vertical_plane=None,
+        controller=dataclasses.replace(config.controller, tunings=hover_tunings),
+    )
+    table = ParamTable(hover)
+    _, reason = table.propose(table.defaults(), "MPC_FORM", 2.0)
+    assert reason == "MPC_FORM: formulation envelope needs controller.envelope and vertical_plane"
+    values, reason = TABLE.propose(TABLE.defaults(), "MPC_FORM", 2.0)
+    assert reason is None, "the shipped vehicle has both"
+    resolved, _ = TABLE.build(values)
+    assert resolved is not None and resolved.tuning.formulation == "envelope"
