@@ -19,7 +19,9 @@ sample (``sitl/closed_loop.py``), and so every campaign. Per sample, in this ord
    DISTURBANCE failsafe when the thrust sits on a limit losing ground, whoever set it;
 6. the thrust: the step's u(k) (16), the manoeuvre's, or :func:`safe_thrust` when the
    controller does not fly or is degraded, with the observer told what was applied, and its
-   actuator command by eq. (3), computed once (:meth:`ThrustMap.actuate`);
+   actuator command by eq. (3), computed once (:meth:`ThrustMap.actuate`); a controller of the
+   vertical plane (the envelope MPC, which the set-point's speed is passed to) adds the
+   propeller's set-point and the sternplanes' angle, stopped and centred with any other thrust;
 7. the run-log row.
 
 Nothing here reads a clock, a socket or a file: time is the board's ``time_boot_ms``, state is
