@@ -8,7 +8,9 @@ with the service's control sample, failsafes and the board's wire; the controlle
 envelope MPC (:class:`~autopilot.core.control.envelope.controller.EnvelopeController`) or one
 of its kind (the old software's scheme of :mod:`autopilot_tools.handover`), flown as a tuning
 (:class:`~autopilot.core.control.envelope.tuned.EnvelopeTuning`). :func:`judge` measures a run.
-Deterministic for a given config and seed.
+A run ends with its mission, or at the first sample after a failsafe latched (the rows
+that follow would be the emergency ascent's, not the controller's). Deterministic for a given
+config and seed.
 """
 
 from __future__ import annotations
@@ -158,6 +160,8 @@ def fly(
             row.mode,
             step.complete,
         )
+        if row.mode == "SURFACE":  # a failsafe latched: the controller flies no more
+            return
 
 
 @dataclass(frozen=True)
