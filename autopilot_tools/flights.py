@@ -1,5 +1,6 @@
 """Fly the envelope's cases (the transit, the vehicle's at-speed test) with the envelope MPC and
-the old software's hand-over scheme, over seeds, in the offline flight loop; print the figures.
+the old software's hand-over scheme, over seeds, each as a mission through the vehicle's control
+sample in the offline closed loop (:mod:`sitl.flight_loop`); print the figures.
 
     python -m autopilot_tools.flights --seeds 1-5 --noise 0.01
 """
