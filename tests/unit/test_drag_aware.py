@@ -289,8 +289,8 @@ def test_the_filter_learns_a_heavier_vehicle_with_less_drag(
     states: list[ControllerState] = []
     step = controller.step
 
-    def keep(state: ControllerState, y: np.ndarray, r: np.ndarray):  # type: ignore[no-untyped-def]
-        result, following = step(state, y, r)
+    def keep(state: ControllerState, y: np.ndarray, r: np.ndarray, speed: float = 0.0):  # type: ignore[no-untyped-def]
+        result, following = step(state, y, r, speed)
         states.append(following)
         return result, following
 
