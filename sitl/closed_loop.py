@@ -46,7 +46,7 @@ import numpy as np
 
 from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, SolverSettings, Tuning
-from autopilot.core.control.thrusters import ActuatorCommand
+from autopilot.core.control.thrusters import ActuatorCommand, plane_controls
 from autopilot.core.vehicle import assembly
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
@@ -132,6 +132,18 @@ def vehicle_context(
     return assembly.assemble(design, settings, surface_hpa, controller, label)
 
 
+@dataclass(frozen=True)
+class Step:
+    """One control sample of a run: its run-log row, the vehicle's true state it read, and the
+    command it sent."""
+
+    row: Sample
+    truth: VehicleState
+    command: ActuatorCommand | None
+    complete: bool
+    """The mission completed with this sample."""
+
+
 def closed_loop(
     config: VehicleConfig,
     mission: tuple[MissionItem, ...],
@@ -147,7 +159,42 @@ def closed_loop(
     faults: FaultSet | None = None,
     until_surface: bool = False,
 ) -> Iterator[Sample]:
-    """Yield one run-log sample per control sample until the run ends (module docstring).
+    """Yield one run-log sample per control sample until the run ends (module docstring);
+    the arguments are :func:`closed_loop_steps`'."""
+    for step in closed_loop_steps(
+        config,
+        mission,
+        tuning,
+        limits,
+        solver,
+        max_duration_s,
+        clock,
+        outcome,
+        controller,
+        label,
+        design,
+        faults,
+        until_surface,
+    ):
+        yield step.row
+
+
+def closed_loop_steps(
+    config: VehicleConfig,
+    mission: tuple[MissionItem, ...],
+    tuning: Tuning | None = None,
+    limits: Limits | None = None,
+    solver: SolverSettings | None = None,
+    max_duration_s: float = DEFAULT_MAX_DURATION_S,
+    clock: Callable[[], float] | None = None,
+    outcome: list[RunOutcome] | None = None,
+    controller: cs.SampleController | None = None,
+    label: str | None = None,
+    design: VehicleConfig | None = None,
+    faults: FaultSet | None = None,
+    until_surface: bool = False,
+) -> Iterator[Step]:
+    """Yield each control sample's :class:`Step` until the run ends (module docstring).
 
     ``clock`` (for example ``time.perf_counter``) times each control sample into ``step_us``;
     without it the run is fully deterministic. ``outcome``, if given, receives a RunOutcome.
@@ -178,6 +225,8 @@ def closed_loop(
     loop = cs.start(fl.Flight(plan=plan), ctx.surface, None)
     said: list[str] = []
     tail = _Tail(design.failsafe.surface_depth_m, until_surface)
+    plane = config.vertical_plane
+    max_setpoint = plane.propeller.max_setpoint if plane is not None else 0.0
     k = 0
     while k < round(max_duration_s / h) and not loop.flight.progress.complete:
         t_s = k * h
@@ -190,12 +239,15 @@ def closed_loop(
         if sample is not None:
             loop, effects = cs.control_sample(ctx, loop, sample)
             if effects.row is not None and clock is not None:
-                yield replace(effects.row, step_us=(clock() - started) * 1e6)
+                row = replace(effects.row, step_us=(clock() - started) * 1e6)
+                yield Step(row, body, effects.command, loop.flight.progress.complete)
             elif effects.row is not None:
-                yield effects.row
+                yield Step(effects.row, body, effects.command, loop.flight.progress.complete)
             said += [e.text for e in effects.events if isinstance(e, Say)]
             loop = _operator(loop, said)
-            command = _esc(effects.command, command, ctx.controller.thrust_map.max_rpm, t_s)
+            command = _esc(
+                effects.command, command, ctx.controller.thrust_map.max_rpm, t_s, max_setpoint
+            )
         read, body = body, vehicle.step(body, command, h)
         k += 1
         if loop.flight.failsafes.latched and tail.ended(t_s, read):
@@ -232,13 +284,19 @@ class _Tail:
         return not (self.until_surface and math.isnan(self.surfaced_t_s))
 
 
-def _esc(sent: ActuatorCommand | None, last: Command, max_rpm: float, t_s: float) -> Command:
-    """The command the ESCs hold after this sample: the sample's, as the link carries it."""
+def _esc(
+    sent: ActuatorCommand | None, last: Command, max_rpm: float, t_s: float, max_setpoint: float
+) -> Command:
+    """The command the ESCs, the propeller and the sternplanes hold after this sample: the
+    sample's, as the link carries it (SET_ACTUATOR_CONTROL_TARGET, the SITL board's decoding)."""
     if sent is None:
         return last
     front, rear = wire(sent.controls[0]), wire(sent.controls[1])
+    propeller, fins = (wire(c) for c in plane_controls(sent, max_setpoint))
     release = 1.0 if sent.drop_weight else 0.0
-    received = command_from_controls(front, rear, max_rpm, t_s, release)
+    received = command_from_controls(
+        front, rear, max_rpm, t_s, release, propeller, fins, max_setpoint
+    )
     return received.after(last) if received is not None else last
 
 

@@ -50,6 +50,31 @@ class VehicleConfig:
 
     def validate(self) -> None:
         self.check_settings(self.limits, self.failsafe)
+        for name, tuning in self.controller.tunings.items():
+            self.check_tuning(tuning, f"controller.tunings.{name}.formulation")
+        speed = self.vehicle.max_speed_m_s
+        if speed > 0.0 and self.vertical_plane is None:
+            raise Invalid(
+                "vehicle.max_speed_m_s",
+                f"{speed:g} m/s needs the vehicle at speed (vertical_plane)",
+            )
+        if self.vertical_plane is not None:
+            top = self.vertical_plane.max_speed_m_s(self.vehicle.rho_kg_m3)
+            if speed > top:
+                raise Invalid(
+                    "vehicle.max_speed_m_s",
+                    f"{speed:g} m/s is faster than the propeller holds at its largest set-point "
+                    f"({top:.3f} m/s, vertical_plane.propeller.max_setpoint "
+                    f"{self.vertical_plane.propeller.max_setpoint:g})",
+                )
+
+    def check_tuning(self, tuning: Tuning, key: str = "formulation") -> None:
+        """A tuning's formulation against what the config has: the envelope MPC needs its
+        settings (``controller.envelope``) and the vehicle at speed (``vertical_plane``)."""
+        if tuning.formulation != "envelope":
+            return
+        if self.controller.envelope is None or self.vertical_plane is None:
+            raise Invalid(key, "formulation envelope needs controller.envelope and vertical_plane")
 
     def max_thrust_n(self) -> float:
         """What one thruster gives at ``max_rpm`` by eq. (3)."""

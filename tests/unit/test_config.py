@@ -484,6 +484,52 @@ def test_the_vertical_plane_is_optional_and_a_file_without_it_is_hover_only(
     assert (plane.sternplanes.min_deg, plane.sternplanes.max_deg) == (-29.0, 30.0)
     start = GOOD.index("\nvertical_plane:")
     end = GOOD.index("\n\n", start + 1)
-    without = load_config(_write(tmp_path, GOOD[:start] + GOOD[end:]))
+    with pytest.raises(ConfigError, match=r"controller\.tunings\.envelope\.formulation: .*needs"):
+        load_config(_write(tmp_path, GOOD[:start] + GOOD[end:]))
+    first = GOOD.index("\n    envelope:                # beyond the paper")
+    last = GOOD.index("\n", GOOD.index("output_weights", first))
+    hover = GOOD[:first] + GOOD[last:start] + GOOD[end:]
+    without = load_config(_write(tmp_path, hover))
     assert without.vertical_plane is None
-    assert dataclasses.replace(without, vertical_plane=plane) == load_config(CONFIG_PATH)
+    tunings = load_config(CONFIG_PATH).controller.tunings
+    assert dataclasses.replace(
+        without,
+        vertical_plane=plane,
+        controller=dataclasses.replace(without.controller, tunings=tunings),
+    ) == load_config(CONFIG_PATH)
+
+
+def test_the_flight_config_is_the_shipped_one_with_the_envelope_active_and_speed_allowed() -> None:
+    flight_path = CONFIG_PATH.with_name("delphin2_flight.yaml")
+    hover = load_config(CONFIG_PATH)
+    flight = load_config(flight_path)
+    assert flight.controller.tuning == "envelope"
+    assert flight.active_tuning().formulation == "envelope"
+    assert flight.vehicle.max_speed_m_s == 1.0
+    assert hover.vehicle.max_speed_m_s == 0.0, "the shipped vehicle hovers only"
+    same = dataclasses.replace(
+        flight,
+        vehicle=hover.vehicle,
+        controller=dataclasses.replace(flight.controller, tuning=hover.controller.tuning),
+    )
+    assert same == hover, "delphin2_flight.yaml differs from delphin2.yaml in two values only"
+
+
+@pytest.mark.parametrize(
+    ("speed", "plane", "words"),
+    [
+        ("1.1", True, r"1\.1 m/s is faster than the propeller holds .*\(1\.054 m/s"),
+        ("0.5", False, r"0\.5 m/s needs the vehicle at speed \(vertical_plane\)"),
+    ],
+)
+def test_a_top_speed_the_vehicle_cannot_hold_is_refused_with_its_key(
+    tmp_path: Path, speed: str, plane: bool, words: str
+) -> None:
+    text = GOOD.replace("  max_speed_m_s: 0.0 ", f"  max_speed_m_s: {speed} ", 1)
+    if not plane:
+        first = text.index("\n    envelope:                # beyond the paper")
+        last = text.index("\n", text.index("output_weights", first))
+        start = text.index("\nvertical_plane:")
+        text = text[:first] + text[last:start] + text[text.index("\n\n", start + 1) :]
+    with pytest.raises(ConfigError, match=r":\d+: vehicle\.max_speed_m_s: " + words):
+        load_config(_write(tmp_path, text))
