@@ -168,6 +168,8 @@ class Autopilot:
         """Open links and logs, serve until ``stop`` is set, then stop the thrusters and close."""
         links = [self.board.link, *self.ground.links]
         self.logs.open()
+        if self.logs.log_dir is not None:  # before any board data: never armed unlogged
+            self.vehicle.logging(self.logs.problem)
         if self.logs.tlog is not None:
             for link in links:
                 link.tlog = self.logs.tlog
@@ -199,6 +201,7 @@ class Autopilot:
         self.logs.flush()
         if self.logs.problem is not None and before is None:
             self.ground.say(Severity.ERROR, f"logging stopped: {self.logs.problem}")
+            self.vehicle.logging(self.logs.problem)
         if self.logs.reopened is not None:
             self.ground.say(Severity.WARNING, self.logs.reopened)
             self.logs.reopened = None

@@ -146,6 +146,8 @@ class Vehicle:
         self._context = context
         if self._state.ctrl is not None:
             self._state = replace(self._state, ctrl=context.controller.handover(self._state.ctrl))
+        if self._logs.log_dir is not None:  # FS_LOG_ENABLE may have changed: judged now
+            self.logging(self._logs.problem)
         if not done.done():
             done.set_result(None)
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 import gc
 import time
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -45,6 +46,10 @@ class TimedEnvelope:
         self.wall_us: list[float] = []
         self.cpu_us: list[float] = []
         self.steps: list[EnvelopeStep] = []
+
+    def __getattr__(self, name: str) -> Any:
+        """Everything but ``step`` is the controller's own (its model, its plane)."""
+        return getattr(self.inner, name)
 
     def start(self, y0: Vector, speed_m_s: float = 0.0) -> EnvelopeState:
         return self.inner.start(y0, speed_m_s)
@@ -89,10 +94,11 @@ def envelope_rows(config: VehicleConfig, steps: int, progress: Callable[[str], N
             pass
         gc.collect()
         timed = TimedEnvelope(EnvelopeController(config))
-        for _ in fly(config, legs, timed, max_duration_s=steps * h):
-            pass
-        plans = [s.plan for s in timed.steps]
-        wall = np.array(timed.wall_us)
+        for _ in fly(config, legs, timed, max_duration_s=(steps + 2) * h):
+            pass  # a sample or two beyond, since a run's first sample starts the observer
+        plans = [s.plan for s in timed.steps[:steps]]
+        wall = np.array(timed.wall_us[:steps])
+        cpu = timed.cpu_us[:steps]
         rows.append(
             Row(
                 kind="controller_step",
@@ -110,8 +116,8 @@ def envelope_rows(config: VehicleConfig, steps: int, progress: Callable[[str], N
                 extra={
                     "formulation": ENVELOPE,
                     "speed_demand_m_s": speed,
-                    "cpu_median_us": float(np.median(timed.cpu_us)),
-                    "cpu_p99_us": float(np.percentile(timed.cpu_us, 99)),
+                    "cpu_median_us": float(np.median(cpu)),
+                    "cpu_p99_us": float(np.percentile(cpu, 99)),
                     "budget_us": config.controller.solver.time_limit_s * 1e6,
                 },
             )

@@ -46,11 +46,20 @@ def test_an_unwritable_log_directory_keeps_the_vehicle_at_the_surface_unless_tol
                 lambda m: not m.onboard_control_sensors_health & mavlink2.MAV_SYS_STATUS_LOGGING,
             )
             assert status is not None, "SYS_STATUS shows logging unhealthy"
+            calibrated = gcs.wait(
+                "STATUSTEXT", 30.0, lambda m: m.text.startswith("surface pressure")
+            )
+            assert calibrated is not None, "ready but for the logs"
             refused = gcs.ask(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
-            assert refused.result != mavlink2.MAV_RESULT_ACCEPTED, "no dive unlogged"
+            assert refused.result == mavlink2.MAV_RESULT_DENIED, "no dive unlogged"
             assert any("logging" in t for t in gcs.statustexts), gcs.statustexts
             assert gcs.set_param("FS_LOG_ENABLE", 0.0) == 0.0  # disabled
             assert gcs.set_mode(0) == mavlink2.MAV_RESULT_ACCEPTED  # clears the latched fault
+            prearm = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+            passed = gcs.wait(
+                "SYS_STATUS", 30.0, lambda m: m.onboard_control_sensors_health & prearm
+            )
+            assert passed is not None, "the pre-arm checks pass once told"
             assert gcs.arm(True) == mavlink2.MAV_RESULT_ACCEPTED
             assert gcs.set_mode(2) == mavlink2.MAV_RESULT_ACCEPTED
             assert (
