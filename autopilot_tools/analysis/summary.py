@@ -104,6 +104,11 @@ def segments(samples: Iterable[Sample]) -> list[list[Sample]]:
     return runs
 
 
+def _metres(value_m: float) -> str:
+    """A depth to the centimetre, never "-0.00" (a start a millimetre above the surface)."""
+    return f"{value_m:.2f}" if round(value_m, 2) != 0.0 else "0.00"
+
+
 def overshoot_m(depth_m: Sequence[float], setpoint_m: float, from_m: float, band_m: float) -> float:
     """Largest excursion beyond the set-point in the direction of travel: ≥ 0, NaN if no step."""
     if abs(setpoint_m - from_m) <= band_m:
@@ -233,7 +238,7 @@ def format_summary(
         lines.append(f"tuning {tuning}{detail}")
     lines.append(HEADER)
     for s in summary:
-        step = f"{s.from_m:.2f} → {s.setpoint_m:.2f}"
+        step = f"{_metres(s.from_m)} → {_metres(s.setpoint_m)}"
         error = (
             f"{_num(s.hold_error_m * 1e3, 6, 1, sign=True)} /"
             f"{_num(s.hold_error_true_m * 1e3, 6, 1, sign=True)}"
@@ -254,7 +259,7 @@ def format_comparison(runs: Mapping[str, Sequence[SegmentSummary]]) -> str:
     lines = [f"{'step m':>11} {'':>18}" + "".join(f"{n:>14}" for n in names)]
     for i in range(steps):
         first = next(v[i] for v in runs.values() if len(v) > i)
-        step = f"{first.from_m:.2f} → {first.setpoint_m:.2f}"
+        step = f"{_metres(first.from_m)} → {_metres(first.setpoint_m)}"
         for label, field in (("overshoot m", "overshoot_m"), ("in band after s", "settle_s")):
             cells = "".join(
                 _num(getattr(v[i], field), 14, 3 if field == "overshoot_m" else 1)
