@@ -8,8 +8,8 @@ Panels over time, sharing the time axis:
 2. pitch (degrees, positive nose-up) with its set-point;
 3. thrust u of the front and rear thrusters (N) with the amplitude limits (17) dashed;
 4. the moves Δu (N per sample) with the rate limits (18) dashed;
-5. the forward speed through the water: its set-point (``speed_ref_m_s``) and the surge speed
-   estimate (``surge_m_s``; 0 throughout on a vehicle that hovers);
+5. when the vehicle moved or was asked to, the forward speed through the water: its set-point
+   (``speed_ref_m_s``) and the surge speed estimate (``surge_m_s``); a hovering run has none;
 6. only when the run log has them (:data:`FIN_COLUMN`, :data:`PROPELLER_COLUMN`): the
    sternplanes' angle (degrees) and the propeller's thrust (N, right axis).
 
@@ -75,19 +75,25 @@ def _tracking(
 def figure(
     samples: Sequence[Sample], limits: Limits | None = None, title: str | None = None
 ) -> Figure:
-    """The four panels of Figs. 4–6 for one run and the speed's (and the fins' and propeller's
-    when logged); ``limits`` adds the dashed limit lines."""
+    """The four panels of Figs. 4–6 for one run, the speed's when the vehicle moved or was asked
+    to, and the fins' and propeller's when logged; ``limits`` adds the dashed limit lines."""
     if not samples:
         raise ValueError("a run log with no samples has nothing to plot")
     t = _column(samples, "t_s")
     fins, propeller = _optional(samples, FIN_COLUMN), _optional(samples, PROPELLER_COLUMN)
-    count = 5 if fins is None and propeller is None else 6
+    moving = any(
+        np.nanmax(np.abs(_column(samples, name)), initial=0.0) > 0.0
+        for name in ("speed_ref_m_s", "surge_m_s")
+    )  # a hovering run's speed panel would be a flat zero
+    extra = int(moving or fins is not None or propeller is not None)
+    extra += int(fins is not None or propeller is not None)
+    count = 4 + extra
     width, height = FIGURE_SIZE_IN
     size = (width, height + PANEL_HEIGHT_IN * (count - 4))
     fig = Figure(figsize=size, dpi=DPI, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(count, 1, sharex=True)
-    depth_ax, pitch_ax, u_ax, du_ax, speed_ax = axes[:5]
+    depth_ax, pitch_ax, u_ax, du_ax = axes[:4]
 
     _tracking(
         depth_ax,
@@ -122,7 +128,8 @@ def figure(
         du_ax.set_ylim(min(limits.du_min_n) - 0.5, max(limits.du_max_n) + 1.0)
     u_ax.legend(loc="upper right", fontsize="small", ncols=3)
     du_ax.legend(loc="upper right", fontsize="small", ncols=3)
-    _speed(speed_ax, t, samples)
+    if count >= 5:
+        _speed(axes[4], t, samples)
     if count == 6:
         _actuators(axes[5], t, fins, propeller)
     axes[-1].set_xlabel("time (s)")
