@@ -57,19 +57,7 @@ def drag_aware_goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
             "drag_aware_first_move_error_n": row.max_error_n,
         }
         for key, words, target in DRAG_AWARE_GOALS:
-            value = values[key]
-            lines.append(
-                {
-                    "tuning": row.tuning_name,
-                    "np": row.tuning.np,
-                    "name": key,
-                    "value": value,
-                    "target": target,
-                    "direction": "<=",
-                    "met": "yes" if value <= target else "no",
-                    "what": words.replace(" ", "_"),
-                }
-            )
+            lines.append(_at_most(row, key, words, values[key], target))
     return lines
 
 
@@ -125,16 +113,19 @@ def envelope_goal_lines(rows: Sequence[Row]) -> list[dict[str, object]]:
             continue
         value = float(np.percentile(row.wall_us, 99))
         target = float(row.extra["budget_us"])  # type: ignore[arg-type]
-        lines.append(
-            {
-                "tuning": row.tuning_name,
-                "np": row.tuning.np,
-                "name": key,
-                "value": value,
-                "target": target,
-                "direction": "<=",
-                "met": "yes" if value <= target else "no",
-                "what": words.replace(" ", "_"),
-            }
-        )
+        lines.append(_at_most(row, key, words, value, target))
     return lines
+
+
+def _at_most(row: Row, key: str, words: str, value: float, target: float) -> dict[str, object]:
+    """One goal line: ``value`` for ``row`` against an upper bound ``target``."""
+    return {
+        "tuning": row.tuning_name,
+        "np": row.tuning.np,
+        "name": key,
+        "value": value,
+        "target": target,
+        "direction": "<=",
+        "met": "yes" if value <= target else "no",
+        "what": words.replace(" ", "_"),
+    }
