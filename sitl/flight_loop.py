@@ -136,9 +136,12 @@ def fly(
     leg_of = {sp.seq: i for i, sp in enumerate(setpoints(mission))}
     tuning = EnvelopeTuning(config, cast(EnvelopeController, flying))
     steps = closed_loop_steps(
-        config, mission, controller=tuning, label=type(flying).__name__,
+        config,
+        mission,
+        controller=tuning,
+        label=type(flying).__name__,
         max_duration_s=max_duration_s,
-    )  # fmt: skip
+    )
     for step in steps:
         row, command = step.row, step.command
         if row.mission_seq < 0 or command is None:
@@ -227,8 +230,10 @@ def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow])
         values = (*row.thrust_n, row.sternplane_deg, row.propeller_setpoint)
         lows = (*lim.u_min_n, fins.min_deg, 0.0)
         highs = (*lim.u_max_n, fins.max_deg, prop.max_setpoint)
-        outside = any(v < lo - LIMIT_TOL or v > hi + LIMIT_TOL
-                      for v, lo, hi in zip(values, lows, highs, strict=True))  # fmt: skip
+        outside = any(
+            v < lo - LIMIT_TOL or v > hi + LIMIT_TOL
+            for v, lo, hi in zip(values, lows, highs, strict=True)
+        )
         if prev is not None:
             before = (*prev.thrust_n, prev.sternplane_deg, prev.propeller_setpoint)
             rates = (

@@ -101,8 +101,9 @@ class SternplaneParams:
 
     def validate(self) -> None:
         if not self.min_deg < 0.0 < self.max_deg:
-            raise Invalid("min_deg", f"need min_deg < 0 < max_deg, got {self.min_deg:g}, "
-                          f"{self.max_deg:g}")  # fmt: skip
+            raise Invalid(
+                "min_deg", f"need min_deg < 0 < max_deg, got {self.min_deg:g}, {self.max_deg:g}"
+            )
 
 
 @dataclass(frozen=True)

@@ -205,10 +205,12 @@ def is_flight_campaign(path: str | Path) -> bool:
     if not isinstance(node, yaml.MappingNode):
         return False
     return any(
-        isinstance(key, yaml.ScalarNode) and key.value == "kind" and
-        isinstance(value, yaml.ScalarNode) and value.value == KIND
+        isinstance(key, yaml.ScalarNode)
+        and key.value == "kind"
+        and isinstance(value, yaml.ScalarNode)
+        and value.value == KIND
         for key, value in node.value
-    )  # fmt: skip
+    )
 
 
 def mismatched(plane: VerticalPlaneParams, factors: Mapping[str, float]) -> VerticalPlaneParams:
@@ -233,10 +235,15 @@ def mismatched(plane: VerticalPlaneParams, factors: Mapping[str, float]) -> Vert
 
 def legs_at(spec: FlightCampaignFile, speed_m_s: float) -> tuple[Leg, ...]:
     return tuple(
-        Leg(leg.depth_m, speed_m_s if leg.cruise else leg.speed_m_s, leg.hold_s, leg.settle,
-            leg.band_m)
+        Leg(
+            leg.depth_m,
+            speed_m_s if leg.cruise else leg.speed_m_s,
+            leg.hold_s,
+            leg.settle,
+            leg.band_m,
+        )
         for leg in spec.legs
-    )  # fmt: skip
+    )
 
 
 def load_flight_campaign(path: str | Path) -> FlightCampaign:
@@ -277,9 +284,19 @@ def load_flight_campaign(path: str | Path) -> FlightCampaign:
                         }
                     )
                     runs.append(
-                        FlightRun(key, controller, speed, name, seed, design, plant, legs,
-                                  spec.max_duration_s, cruise)
-                    )  # fmt: skip
+                        FlightRun(
+                            key,
+                            controller,
+                            speed,
+                            name,
+                            seed,
+                            design,
+                            plant,
+                            legs,
+                            spec.max_duration_s,
+                            cruise,
+                        )
+                    )
     return FlightCampaign(file, spec, tuple(runs))
 
 

@@ -63,8 +63,9 @@ def summary(campaign: FlightCampaign, rows: Mapping[str, Mapping[str, Any]]) -> 
     ]
     for controller in spec.controllers:
         for speed in spec.speeds_m_s:
-            group = [r for run, r in flown if run.controller == controller
-                     and run.speed_m_s == speed]  # fmt: skip
+            group = [
+                r for run, r in flown if run.controller == controller and run.speed_m_s == speed
+            ]
             lines.append(f"| {controller} | {speed:g} " + cells(group))
     lines += [
         "",
@@ -75,12 +76,17 @@ def summary(campaign: FlightCampaign, rows: Mapping[str, Mapping[str, Any]]) -> 
     lines.append(rule)
     for controller in spec.controllers:
         for name, factors in spec.mismatch.items():
-            group = [r for run, r in flown if run.controller == controller
-                     and run.mismatch == name and run.speed_m_s > 0.0]  # fmt: skip
+            group = [
+                r
+                for run, r in flown
+                if run.controller == controller and run.mismatch == name and run.speed_m_s > 0.0
+            ]
             scales = ", ".join(f"{k} ×{v:g}" for k, v in factors.changed().items()) or "nominal"
             lines.append(f"| {controller} | {name} ({scales}) " + cells(group))
     errors = [(run, r) for run, r in flown if r["status"] == STATUS_ERROR]
     for run, r in errors:
-        lines.append(f"- error: {run.controller} {run.speed_m_s:g} m/s {run.mismatch} seed "
-                     f"{run.seed}: {r['error']}")  # fmt: skip
+        lines.append(
+            f"- error: {run.controller} {run.speed_m_s:g} m/s {run.mismatch} seed "
+            f"{run.seed}: {r['error']}"
+        )
     return "\n".join(lines) + "\n"

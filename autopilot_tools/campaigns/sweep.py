@@ -347,9 +347,12 @@ def _sweep_flights(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     try:
         rows, flown = run_flights(
-            campaign, out, local_engine(workers, flight.execute_flight), args.resume,
+            campaign,
+            out,
+            local_engine(workers, flight.execute_flight),
+            args.resume,
             args.retry_failed,
-        )  # fmt: skip
+        )
     except KeyboardInterrupt:
         print(
             f"\nautopilot-sitl sweep: interrupted; finished runs are in {out / RESULTS_NAME}, "

@@ -68,17 +68,43 @@ def beyond(config: VehicleConfig, rows: Sequence[FlightRow]) -> list[tuple[float
     prev: FlightRow | None = None
     for row in rows:
         inputs = (
-            ("front", row.thrust_n[0], lim.u_min_n[0], lim.u_max_n[0],
-             lim.du_min_n[0], lim.du_max_n[0], prev.thrust_n[0] if prev else None),
-            ("rear", row.thrust_n[1], lim.u_min_n[1], lim.u_max_n[1],
-             lim.du_min_n[1], lim.du_max_n[1], prev.thrust_n[1] if prev else None),
-            ("sternplanes", row.sternplane_deg, fins.min_deg, fins.max_deg,
-             -fins.rate_deg_per_s * h, fins.rate_deg_per_s * h,
-             prev.sternplane_deg if prev else None),
-            ("propeller", row.propeller_setpoint, 0.0, prop.max_setpoint,
-             -prop.rate_setpoint_per_s * h, prop.rate_setpoint_per_s * h,
-             prev.propeller_setpoint if prev else None),
-        )  # fmt: skip
+            (
+                "front",
+                row.thrust_n[0],
+                lim.u_min_n[0],
+                lim.u_max_n[0],
+                lim.du_min_n[0],
+                lim.du_max_n[0],
+                prev.thrust_n[0] if prev else None,
+            ),
+            (
+                "rear",
+                row.thrust_n[1],
+                lim.u_min_n[1],
+                lim.u_max_n[1],
+                lim.du_min_n[1],
+                lim.du_max_n[1],
+                prev.thrust_n[1] if prev else None,
+            ),
+            (
+                "sternplanes",
+                row.sternplane_deg,
+                fins.min_deg,
+                fins.max_deg,
+                -fins.rate_deg_per_s * h,
+                fins.rate_deg_per_s * h,
+                prev.sternplane_deg if prev else None,
+            ),
+            (
+                "propeller",
+                row.propeller_setpoint,
+                0.0,
+                prop.max_setpoint,
+                -prop.rate_setpoint_per_s * h,
+                prop.rate_setpoint_per_s * h,
+                prev.propeller_setpoint if prev else None,
+            ),
+        )
         for name, value, low, high, down, up, before in inputs:
             if not low - BOUND_TOL <= value <= high + BOUND_TOL:
                 found.append((row.t_s, name, value))
