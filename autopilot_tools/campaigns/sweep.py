@@ -35,7 +35,7 @@ from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
 from autopilot import cli
 from autopilot.errors import ConfigError
@@ -331,6 +331,28 @@ def run_flights(
     return done, len(todo)
 
 
+T = TypeVar("T")
+
+
+def _interruptible(out: Path, run: Callable[[], T]) -> T | int:
+    """``run``'s result, or the exit status when it is interrupted (Ctrl-C, or SIGTERM from kill
+    or systemd, which clean up alike: pool shut down, rows kept) or fails."""
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        return run()
+    except KeyboardInterrupt:
+        print(
+            f"\nautopilot-sitl sweep: interrupted; finished runs are in {out / RESULTS_NAME}, "
+            "run again with --resume to continue",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+    except (CampaignError, OSError) as exc:
+        return _fail(exc)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _sweep_flights(args: argparse.Namespace) -> int:
     """``sweep`` of a flight campaign (:mod:`autopilot_tools.campaigns.flight`)."""
     try:
@@ -343,27 +365,14 @@ def _sweep_flights(args: argparse.Namespace) -> int:
         return _fail(f"--workers must be at least 1, got {args.workers}")
     out = Path(args.out) if args.out else DEFAULT_OUT_ROOT / Path(args.campaign).stem
     workers = args.workers or os.cpu_count() or 1
-    previous = signal.signal(signal.SIGTERM, _interrupt)
     started = time.perf_counter()
-    try:
-        rows, flown = run_flights(
-            campaign,
-            out,
-            local_engine(workers, flight.execute_flight),
-            args.resume,
-            args.retry_failed,
-        )
-    except KeyboardInterrupt:
-        print(
-            f"\nautopilot-sitl sweep: interrupted; finished runs are in {out / RESULTS_NAME}, "
-            "run again with --resume to continue",
-            file=sys.stderr,
-        )
-        return EXIT_INTERRUPTED
-    except (CampaignError, OSError) as exc:
-        return _fail(exc)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    engine = local_engine(workers, flight.execute_flight)
+    flights = _interruptible(
+        out, lambda: run_flights(campaign, out, engine, args.resume, args.retry_failed)
+    )
+    if isinstance(flights, int):
+        return flights
+    rows, flown = flights
     wall = time.perf_counter() - started
     worker_s = sum(float(r["elapsed_s"] or 0.0) for r in rows.values())
     text = flight_report.summary(campaign, rows) + (
@@ -403,21 +412,11 @@ def sweep(args: argparse.Namespace) -> int:
     else:
         workers = args.workers or os.cpu_count() or 1
         engine, name = local_engine(workers), f"{workers} local worker processes"
-    # A sweep stopped by kill or systemd cleans up like Ctrl-C: pool shut down, rows kept.
-    previous = signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        result = run_campaign(campaign, out, engine, name, args.resume, args.retry_failed)
-    except KeyboardInterrupt:
-        print(
-            f"\nautopilot-sitl sweep: interrupted; finished runs are in {out / RESULTS_NAME}, "
-            "run again with --resume to continue",
-            file=sys.stderr,
-        )
-        return EXIT_INTERRUPTED
-    except (CampaignError, OSError) as exc:
-        return _fail(exc)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
+    result = _interruptible(
+        out, lambda: run_campaign(campaign, out, engine, name, args.resume, args.retry_failed)
+    )
+    if isinstance(result, int):
+        return result
     from autopilot_tools.campaigns.figures import write_report  # noqa: PLC0415 - matplotlib is the plot extra
 
     text, written = write_report(campaign, result, out, machine())
