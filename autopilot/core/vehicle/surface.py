@@ -83,8 +83,6 @@ def observe(
         return replace(ref, window=window), ()
     mean = sum(window) / len(window)
     per_m = settings.hpa_per_m()
-    if drift_hpa(window) > settings.steady_within_m * per_m:
-        return replace(ref, window=window), ()  # still moving: wait for the vehicle to settle
     stored = ref.stored_hpa
     if stored is not None and mean > stored + settings.recalibrate_within_m * per_m:
         depth = (mean - stored) / per_m
@@ -93,6 +91,8 @@ def observe(
             f"{stored:.2f} hPa; depth is measured from the stored surface"
         )
         return SurfaceRef(stored, "stored", stored), (Say(Severity.WARNING, text),)
+    if drift_hpa(window) > settings.steady_within_m * per_m:
+        return replace(ref, window=window), ()  # still moving: wait for the vehicle to settle
     low, high = settings.atmospheric_hpa
     if low <= mean <= high:
         text = f"surface pressure {mean:.2f} hPa"
