@@ -159,20 +159,10 @@ class Tuning:
 @dataclass(frozen=True)
 class EnvelopeSettings:
     """The envelope MPC, from hover to flight with the sternplanes and a speed loop on the
-    propeller (docs/model.md, "From hover to flight"; ``autopilot/core/control/envelope/``).
-    A tuning of ``formulation: envelope`` flies it through the control sample, with its own
-    N_p, N_c, r_w, r_o and output weights in place of these."""
+    propeller (docs/model.md, "From hover to flight"; ``autopilot/core/control/envelope/``):
+    what it needs beyond a tuning. Its N_p, N_c, r_w, r_o and output weights are those of the
+    tuning of ``formulation: envelope`` it flies (:meth:`ControllerParams.envelope_tuning`)."""
 
-    np: int = field(metadata={"ge": 1, "le": MAX_HORIZON})
-    """Prediction horizon N_p, samples."""
-    nc: int = field(metadata={"ge": 1, "le": MAX_CONTROL_HORIZON})
-    """Control horizon N_c, samples."""
-    r_w: float = field(metadata={"gt": 0.0, "le": MAX_WEIGHT})
-    """Move weight per N of thrust, as (14)."""
-    r_o: float = field(metadata={"gt": 0.0, "le": MAX_OBSERVER_WEIGHT})
-    """The observer's (19) measurement weight."""
-    output_weights: Pair = field(metadata={"gt": 0.0, "le": MAX_WEIGHT})
-    """Weights on the (depth, pitch) errors."""
     fin_move_weight: float = field(metadata=plausible(0.0, 1e4, low_open=True))
     """The sternplanes' move weight per degree, as a multiple of r_w."""
     fin_centre_weight: float = field(metadata=plausible(0.0, 1e4))
@@ -189,12 +179,6 @@ class EnvelopeSettings:
     """The speed loop's proportional gain, propeller set-points per m/s of speed error."""
     speed_integral_gain: float = field(metadata=plausible(0.0, 1e3))
     """The speed loop's integral gain, set-points per m/s per second."""
-
-    def validate(self) -> None:
-        if self.nc > self.np:
-            raise Invalid(
-                "nc", f"control horizon Nc={self.nc} exceeds prediction horizon Np={self.np}"
-            )
 
 
 QP_BACKENDS = ("osqp", "daqp")
@@ -243,7 +227,15 @@ class ControllerParams:
     """Observer state weight: Q_ob = q_ob·I (the paper's Q_ob = I)."""
     solver: SolverSettings
     envelope: EnvelopeSettings | None = None
-    """The envelope MPC's settings; None: a hover-only vehicle has none."""
+    """The envelope MPC's settings beyond its tuning; None: a hover-only vehicle has none."""
+
+    def envelope_tuning(self) -> Tuning | None:
+        """The tuning the envelope MPC flies by default: the active one if it is of formulation
+        envelope, else the first of that formulation in ``tunings`` (None: there is none)."""
+        active = self.tunings.get(self.tuning)
+        if active is not None and active.formulation == "envelope":
+            return active
+        return next((t for t in self.tunings.values() if t.formulation == "envelope"), None)
 
     def validate(self) -> None:
         if self.tuning not in self.tunings:

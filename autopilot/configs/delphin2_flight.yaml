@@ -80,19 +80,14 @@ controller:
         iterations: 1            # one rollout and solve per sample (2 flew no better)
     envelope:                # beyond the paper: hover to flight, the envelope MPC (docs/model.md,
       formulation: envelope  # "From hover to flight"); its other settings: controller.envelope below
-      np: 60                 # assumed: as the aggressive tuning (Table 2)
+      np: 90                 # assumed: 9 s, the braking of a 1 m dive from the surface in view
       nc: 8                  # assumed: as Table 2
       r_w: 0.5               # assumed: as the aggressive tuning, per N of thrust
       r_o: 50.0              # assumed: as the tank tests' observer (text section 4)
-      output_weights: [1.0, 20.0]  # assumed: pitch weighed up to keep it within +-5 degrees at speed
+      output_weights: [1.0, 60.0]  # assumed: pitch weighed up to keep it within +-5 degrees at speed
   envelope:                  # beyond the paper: hover to flight with the sternplanes (docs/model.md,
-                             # "From hover to flight"); the settings of a tuning of formulation
-                             # envelope beyond Table 2's (np ... output_weights here: sitl/flight_loop.py's)
-    np: 60                   # assumed: as the aggressive tuning (Table 2)
-    nc: 8                    # assumed: as Table 2
-    r_w: 0.5                 # assumed: as the aggressive tuning, per N of thrust
-    r_o: 50.0                # assumed: as the tank tests' observer (text section 4)
-    output_weights: [1.0, 20.0]  # assumed: pitch weighed up to keep it within +-5 degrees at speed
+                             # "From hover to flight"); the envelope MPC's settings beyond its
+                             # tuning's (tunings.envelope: Np, Nc, r_w, r_o and output weights)
     fin_move_weight: 1.0     # assumed: a degree of sternplane weighs as a newton of thrust
     fin_centre_weight: 0.01  # assumed: a light pull of the sternplanes to centre
     trim_kept_thrust_n: 4.0  # assumed: 2 N a thruster, above the 0.7 N floor, stays with the thrusters

@@ -29,7 +29,7 @@ from autopilot_tools.bench.rows import Row
 from sitl.flight_loop import Leg, fly
 
 ENVELOPE = "envelope"
-"""The name ``--tuning`` takes for the envelope MPC (the config's ``controller.envelope``)."""
+"""The name ``--tuning`` takes for the envelope MPC (the config's tuning of that formulation)."""
 SPEEDS_M_S = (0.0, 0.5, 1.0)
 """Speed demands the step is timed at: hover, the thrusters' and the fins' shared middle, flight."""
 DEPTHS_M = (1.0, 2.0)
@@ -80,10 +80,11 @@ def depth_steps(speed_m_s: float, samples: int, h: float) -> tuple[Leg, ...]:
 
 def envelope_rows(config: VehicleConfig, steps: int, progress: Callable[[str], None]) -> list[Row]:
     """One row per speed of :data:`SPEEDS_M_S`, each ``steps`` timed controller steps."""
-    settings = config.controller.envelope
-    if settings is None or config.vertical_plane is None:
+    tuning = config.controller.envelope_tuning()
+    if config.controller.envelope is None or config.vertical_plane is None or tuning is None:
         raise ValueError(
-            "the envelope rows need the config's controller.envelope and vertical_plane"
+            "the envelope rows need the config's controller.envelope, vertical_plane and a "
+            "tuning of formulation envelope"
         )
     h = config.controller.sample_time_s
     rows = []
@@ -102,7 +103,7 @@ def envelope_rows(config: VehicleConfig, steps: int, progress: Callable[[str], N
         rows.append(
             Row(
                 kind="controller_step",
-                tuning=settings,
+                tuning=tuning,
                 tuning_name=f"{ENVELOPE} {speed:g} m/s",
                 solver="daqp",
                 timed="EnvelopeController.step",

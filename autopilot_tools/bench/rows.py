@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.config.control import EnvelopeSettings, Tuning
+from autopilot.config.control import Tuning
 
 
 @dataclass(frozen=True)
@@ -17,7 +17,7 @@ class Row:
     """One line of the table and one BENCH line."""
 
     kind: str
-    tuning: Tuning | EnvelopeSettings
+    tuning: Tuning
     tuning_name: str
     solver: str
     timed: str

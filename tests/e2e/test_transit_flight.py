@@ -3,7 +3,7 @@
 The lockstep SITL and the daemon as separate processes, the flight config (the envelope tuning
 active, 1.0 m/s allowed), the transit mission uploaded with the mission protocol: hover at 1 m,
 1.0 m/s at 1 m, 2 m at speed, stop and hover at 1 m. The run log is judged against the
-envelope's goals from the first speed change on, in the simulator's truth.
+envelope's goals, each set-point once first reached, in the simulator's truth.
 """
 
 from __future__ import annotations
@@ -58,20 +58,22 @@ def test_the_transit_flies_from_hover_to_flight_and_back_within_the_goals(tmp_pa
     assert max(hud_speeds) >= SPEED_REACHED_M_S, "VFR_HUD reports the speed"
     assert flown[-1].speed_ref_m_s == 0.0 and flown[-1].surge_m_s < 0.1, "and back to rest"
 
-    # Depth: each set-point from the first speed change on, once first within the band (from its
-    # start for one at the depth before it, whose band the vehicle is already in).
+    # Depth: each set-point once first within the band (from its start for one at the depth
+    # before it, whose band the vehicle is already in), the first dive from the surface included;
+    # pitch from the first reach on.
     plan = setpoints(items)
     before = {b.seq: a.depth_m for a, b in itertools.pairwise(plan)}
     reached: set[int] = set()
     errors, pitches = [], []
-    for s in (s for s in flown if s.mission_seq >= plan[1].seq):
+    for s in flown:
         error = s.true_depth_m - s.depth_ref_m
-        if abs(error) <= BAND_M or before[s.mission_seq] == s.depth_ref_m:
+        if abs(error) <= BAND_M or before.get(s.mission_seq) == s.depth_ref_m:
             reached.add(s.mission_seq)
         if s.mission_seq in reached:
             errors.append(error)
-        pitches.append(abs(s.true_pitch_rad))
-    assert reached == {sp.seq for sp in plan[1:]}
+        if reached:
+            pitches.append(abs(s.true_pitch_rad))
+    assert reached == {sp.seq for sp in plan}
     assert max(abs(e) for e in errors) <= BAND_M, "within the band once reached"
     assert math.degrees(max(pitches)) <= PITCH_MAX_DEG
 

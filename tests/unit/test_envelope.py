@@ -81,13 +81,13 @@ def test_with_no_limit_active_the_plan_is_the_unconstrained_optimum(
     r = np.array([1.01, 0.0])
     plan = controller.problem.solve(model, x, r, u_prev)
     assert plan.ok and plan.moves is not None
-    s = controller.settings
-    F, Phi = prediction(model, s.np, s.nc)
-    q = np.tile(s.output_weights, s.np)
-    weights = np.tile([s.r_w, s.r_w, s.r_w * s.fin_move_weight], s.nc)
-    fin = np.kron(np.tril(np.ones((s.nc, s.nc))), np.eye(3))[FIN::3]
+    s, t = controller.settings, controller.tuning
+    F, Phi = prediction(model, t.np, t.nc)
+    q = np.tile(t.output_weights, t.np)
+    weights = np.tile([t.r_w, t.r_w, t.r_w * s.fin_move_weight], t.nc)
+    fin = np.kron(np.tril(np.ones((t.nc, t.nc))), np.eye(3))[FIN::3]
     H = 2.0 * ((Phi.T * q) @ Phi + np.diag(weights) + s.fin_centre_weight * fin.T @ fin)
-    f = 2.0 * (Phi.T * q) @ (F @ x - np.tile(r, s.np))
+    f = 2.0 * (Phi.T * q) @ (F @ x - np.tile(r, t.np))
     expected = np.linalg.solve(H, -f)
     assert np.abs(expected).max() < 1.0, "the case must leave every limit inactive"
     assert np.allclose(plan.moves.ravel(), expected, rtol=0.0, atol=QP_TOL)
@@ -168,7 +168,10 @@ def test_the_pitch_trim_is_zero_at_rest_grows_smoothly_and_keeps_the_thrust_it_s
     assert all(t <= 0.0 for t in trims), "nose down: the hull's lift pushes down"
     settings = controller.settings
     assert settings is not None
-    free = EnvelopeController(config, replace(settings, trim_weight=0.0))
+    untrimmed = replace(settings, trim_weight=0.0)
+    free = EnvelopeController(
+        replace(config, controller=replace(config.controller, envelope=untrimmed))
+    )
     speed = 1.0
     lift = plane.drag_n(speed) + plane.hull_force_n * speed**2
     theta = free.trim_rad(speed, plane.drag_n(speed))

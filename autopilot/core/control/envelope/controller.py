@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from autopilot.config import VehicleConfig
-from autopilot.config.control import EnvelopeSettings, Limits
+from autopilot.config.control import Limits, Tuning
 from autopilot.core.control.envelope.model import N_INPUTS, scheduled_model
 from autopilot.core.control.envelope.problem import Bounds, EnvelopeProblem
 from autopilot.core.control.envelope.speed import SpeedLoop, SpeedState
@@ -73,24 +73,31 @@ class EnvelopeStep:
 
 class EnvelopeController:
     """The envelope MPC of one vehicle config (its ``controller.envelope`` and
-    ``vertical_plane``)."""
+    ``vertical_plane``) flying ``tuning``'s N_p, N_c, r_w, r_o and output weights (default: the
+    config's tuning of formulation envelope, :meth:`~autopilot.config.control.ControllerParams.
+    envelope_tuning`)."""
 
     def __init__(
         self,
         config: VehicleConfig,
-        settings: EnvelopeSettings | None = None,
+        tuning: Tuning | None = None,
         limits: Limits | None = None,
         max_fallback: int = 5,
     ) -> None:
-        settings = settings if settings is not None else config.controller.envelope
+        settings = config.controller.envelope
         if settings is None or config.vertical_plane is None:
             raise ModelError("the envelope MPC needs controller.envelope and vertical_plane")
+        tuning = tuning if tuning is not None else config.controller.envelope_tuning()
+        if tuning is None:
+            raise ModelError("the envelope MPC needs a tuning of formulation envelope")
         self.config = config
         self.settings = settings
+        self.tuning = tuning
         self.limits = limits if limits is not None else config.limits
         self.h = config.controller.sample_time_s
         self.plane = Plane.of(config.vehicle, config.vertical_plane)
         self.problem = EnvelopeProblem(
+            tuning,
             settings,
             self.limits,
             config.vertical_plane.sternplanes,
@@ -108,7 +115,7 @@ class EnvelopeController:
         """The observer gain (19) of the model at a steady speed (thrust balancing the drag)."""
         thrust = self.plane.drag_n(u_m_s)
         model = scheduled_model(self.config.vehicle, self.plane, u_m_s, thrust, self.h)
-        return observer_gain(model, self.q_ob, self.settings.r_o)
+        return observer_gain(model, self.q_ob, self.tuning.r_o)
 
     def model_at(self, u_m_s: float, propeller_n: float) -> tuple[StateSpace, Vector]:
         """The scheduled augmented model at this speed and thrust, and the observer gain (19)

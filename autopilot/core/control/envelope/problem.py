@@ -22,7 +22,7 @@ import daqp
 import numpy as np
 from numpy.typing import NDArray
 
-from autopilot.config.control import EnvelopeSettings, Limits
+from autopilot.config.control import EnvelopeSettings, Limits, Tuning
 from autopilot.config.vertical_plane import SternplaneParams
 from autopilot.core.control.envelope.model import FIN, N_INPUTS
 from autopilot.core.control.model import StateSpace
@@ -63,18 +63,19 @@ class Bounds:
 
 
 class EnvelopeProblem:
-    """The QP of the module docstring for one set of settings and limits."""
+    """The QP of the module docstring for one tuning (N_p, N_c, r_w, output weights), the
+    sternplanes' weights of ``settings`` and the limits."""
 
     def __init__(
         self,
+        tuning: Tuning,
         settings: EnvelopeSettings,
         limits: Limits,
         fins: SternplaneParams,
         dt_s: float,
         max_iter: int,
     ) -> None:
-        self.settings = settings
-        m, nc, np_ = N_INPUTS, settings.nc, settings.np
+        m, nc, np_ = N_INPUTS, tuning.nc, tuning.np
         self.u_min = np.array([*limits.u_min_n, fins.min_deg])
         self.u_max = np.array([*limits.u_max_n, fins.max_deg])
         fin_rate = fins.rate_deg_per_s * dt_s
@@ -82,8 +83,8 @@ class EnvelopeProblem:
         self.du_max = np.array([*limits.du_max_n, fin_rate])
         self.bounds = Bounds(self.u_min, self.u_max, self.du_min, self.du_max)
         """The config's limits: what every sample plans within unless told otherwise."""
-        self._q = np.tile(np.asarray(settings.output_weights, dtype=float), np_)
-        weights = np.array([settings.r_w, settings.r_w, settings.r_w * settings.fin_move_weight])
+        self._q = np.tile(np.asarray(tuning.output_weights, dtype=float), np_)
+        weights = np.array([tuning.r_w, tuning.r_w, tuning.r_w * settings.fin_move_weight])
         self._move_weight = np.diag(np.tile(weights, nc))
         self._cumulative = np.kron(np.tril(np.ones((nc, nc))), np.eye(m))
         fin_rows = self._cumulative[FIN::m]

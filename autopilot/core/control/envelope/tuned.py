@@ -27,7 +27,6 @@ from autopilot.core.control.envelope.controller import EnvelopeController, Envel
 from autopilot.core.control.envelope.speed import SpeedState
 from autopilot.core.control.formulation import ControllerState
 from autopilot.core.control.thrusters import PlaneCommand, ThrustMap
-from autopilot.errors import ModelError
 
 Vector = NDArray[np.float64]
 
@@ -45,20 +44,9 @@ class EnvelopeTuning:
     def of(
         cls, config: VehicleConfig, tuning: Tuning, limits: Limits, max_fallback: int = 5
     ) -> EnvelopeTuning:
-        """The envelope MPC of ``tuning``: its N_p, N_c, r_w, r_o and output weights, the rest
-        of its settings the config's ``controller.envelope``."""
-        base = config.controller.envelope
-        if base is None or config.vertical_plane is None:
-            raise ModelError("the envelope MPC needs controller.envelope and vertical_plane")
-        settings = replace(
-            base,
-            np=tuning.np,
-            nc=tuning.nc,
-            r_w=tuning.r_w,
-            r_o=tuning.r_o,
-            output_weights=tuning.output_weights,
-        )
-        return cls(config, EnvelopeController(config, settings, limits, max_fallback))
+        """The envelope MPC flying ``tuning`` (its N_p, N_c, r_w, r_o and output weights), the
+        rest of its settings the config's ``controller.envelope``."""
+        return cls(config, EnvelopeController(config, tuning, limits, max_fallback))
 
     def start(self, y0: Vector, u0_n: Vector | None = None) -> EnvelopeState:
         """x̂(0) = [0; y(0)], u(−1) the thrust already applied (0 at rest), the sternplanes at
