@@ -335,7 +335,15 @@ class Delphin2:
         self.faults = faults
         self.thrust_map = ThrustMap.from_config(thrusters, vehicle.rho_kg_m3)
         self.body = BodyCoefficients.of(vehicle)
-        self.power = PowerModel(thrusters, sim.thruster, sim.battery, sim.hull, vehicle.rho_kg_m3)
+        self.power = PowerModel(
+            thrusters,
+            sim.thruster,
+            sim.battery,
+            sim.hull,
+            vehicle.rho_kg_m3,
+            plane.propeller if plane is not None else None,
+            sim.propeller,
+        )
         weight = sim.drop_weight
         self.drop_weight_n = (
             weight.mass_kg
@@ -445,18 +453,21 @@ class Delphin2:
         speeds = self.rotor_speeds(state.rpm, command, t_s, dt_s)
         thrust, body = self.thrust_map.thrust_scalar, self.body
         surge, fin, setpoint = state.surge_m_s, state.sternplane_deg, state.propeller_setpoint
+        propeller_w = 0.0
         if self.plane is None:
             for rpm in speeds:
                 y = self._bounded(rk4_step(body, y, thrust(rpm[0]), thrust(rpm[1]), surplus, dt))
         else:
-            y, surge, fin, setpoint = self._plane_substeps(state, command, y, speeds, surplus, dt)
+            y, surge, fin, setpoint, propeller_w = self._plane_substeps(
+                state, command, y, speeds, surplus, dt
+            )
         sag_v = 0.0
         if on >= faults.battery_sag_s:
             elapsed_s = t_s + dt_s - faults.battery_sag_s
             sag_v = min(sizes.battery_sag_v_per_s * elapsed_s, sizes.battery_sag_max_v)
         heat_w = sizes.overheat_w if on >= faults.overheat_s else 0.0
         power = state.power if state.power is not None else self.power.initial()
-        power = self.power.step(power, speeds, dt_s, sag_v, heat_w)
+        power = self.power.step(power, speeds, dt_s, sag_v, heat_w, propeller_w)
         return VehicleState(
             t_s + dt_s,
             RigidBody(*y),
@@ -488,10 +499,11 @@ class Delphin2:
         speeds: list[tuple[float, float]],
         surplus: float,
         dt: float,
-    ) -> tuple[tuple[float, float, float, float], float, float, float]:
+    ) -> tuple[tuple[float, float, float, float], float, float, float, float]:
         """The substeps of one sample with the vertical plane: the servos move, the propeller
         turns at its set-point (clipped to the board's range; stale, it stops as the ESCs do),
-        then one RK4 step of (z, w, θ, q, u)."""
+        then one RK4 step of (z, w, θ, q, u). Returns the body, u, δ, the set-point and the
+        propeller's mean electrical power over the substeps (W), each at its thrust."""
         plane = self.plane
         if plane is None:
             raise ValueError("a hover-only vehicle has no vertical plane to step")
@@ -501,14 +513,16 @@ class Delphin2:
         u, fin = state.surge_m_s, state.sternplane_deg
         setpoint = state.propeller_setpoint
         t = state.t_s
+        propeller_w = 0.0
         for rpm in speeds:
             stale = t - command.received_s > timeout
             setpoint = 0.0 if stale else min(max(command.propeller_setpoint, 0.0), top)
             fin = self.sternplane(plane.params.sternplanes, fin, command.sternplane_deg, dt)
             propeller_n = plane.propeller_thrust(setpoint, u)
+            propeller_w += self.power.propeller_w(setpoint, u)
             full = plane_rk4_step(
                 body, plane, (*y, u), thrust(rpm[0]), thrust(rpm[1]), surplus, propeller_n, fin, dt
             )
             y, u = self._bounded(full[:4]), full[4]
             t += dt
-        return y, u, fin, setpoint
+        return y, u, fin, setpoint, propeller_w / len(speeds)

@@ -1,6 +1,6 @@
-"""The simulator's configuration: the thrusters' dynamics and electrical load, the battery, the
-hull's heat, the drop-weight, the sensors' noise, the tank, the buoyancy steps and the sizes of
-the faults ``--fault`` injects."""
+"""The simulator's configuration: the thrusters' dynamics and electrical load, the propeller's
+electrical load, the battery, the hull's heat, the drop-weight, the sensors' noise, the tank, the
+buoyancy steps and the sizes of the faults ``--fault`` injects."""
 
 from __future__ import annotations
 
@@ -42,6 +42,17 @@ class SimThrusterParams:
 
 
 @dataclass(frozen=True)
+class SimPropellerParams:
+    """The electrical load of the rear propeller (``vertical_plane.propeller``; a vehicle without
+    one draws nothing): its ideal power by momentum theory over one overall efficiency
+    (:mod:`sitl.power`)."""
+
+    efficiency: float = field(metadata=FRACTION)
+    """The ideal (actuator-disk) power over the electrical power drawn from the battery: the
+    propeller's figure of merit times its motor's and ESC's efficiency."""
+
+
+@dataclass(frozen=True)
 class SimSensorParams:
     """Simulated sensors: what the board reports and how noisy it is (noise is assumed)."""
 
@@ -80,7 +91,8 @@ class SimBatteryParams:
     initial_charge: float = field(metadata=FRACTION)
     """The fraction of the capacity left at the start."""
     hotel_load_w: float = field(metadata=plausible(0.0, 1e5))
-    """What everything but the thrusters draws (computer, sensors, board), all the time."""
+    """What everything but the thrusters and the propeller draws (computer, sensors, board), all
+    the time."""
 
     def validate(self) -> None:
         if self.empty_v >= self.full_v:
@@ -100,8 +112,9 @@ class SimHullParams:
     """Hull interior to water: the steady rise above the water per watt of heat inside."""
     heat_capacity_j_per_k: float = field(metadata=POSITIVE)
     esc_heat_fraction: float = field(metadata={"ge": 0.0, "le": 1.0})
-    """The part of the thrusters' electrical power lost as heat inside the hull (the ESCs'
-    losses); the hotel load and the battery's I²R losses are heat inside the hull too."""
+    """The part of the thrusters' and the propeller's electrical power lost as heat inside the
+    hull (the ESCs' losses); the hotel load and the battery's I²R losses are heat inside the
+    hull too."""
 
 
 @dataclass(frozen=True)
@@ -166,6 +179,7 @@ class SimulatorParams:
     initial_depth_m: float = field(metadata=NON_NEGATIVE)
     initial_pitch_rad: float
     thruster: SimThrusterParams
+    propeller: SimPropellerParams
     sensors: SimSensorParams
     battery: SimBatteryParams
     hull: SimHullParams

@@ -70,14 +70,24 @@ class PropellerParams:
             return 0.0
         return max(0.0, self.rps_per_setpoint * setpoint - self.rps_offset)
 
-    def thrust_n(self, setpoint: float, u_m_s: float, rho_kg_m3: float) -> float:
-        """F_p = ρ n² D⁴ K_T(J) (1 − t), K_T = K_T0 (1 − (J/α)^β), J = u (1 − w_t)/(n D)."""
+    def advance_speed_m_s(self, u_m_s: float) -> float:
+        """V_a = u (1 − w_t): the speed of the water reaching the propeller (0 going astern)."""
+        return max(0.0, u_m_s) * (1.0 - self.wake_fraction)
+
+    def own_thrust_n(self, setpoint: float, u_m_s: float, rho_kg_m3: float) -> float:
+        """T = ρ n² D⁴ K_T(J), K_T = K_T0 (1 − (J/α)^β), J = V_a/(n D): the propeller's own
+        thrust, before the hull takes its thrust deduction (negative when the water overruns it,
+        J > α)."""
         n = self.rps(setpoint)
         if n <= 0.0:
             return 0.0
-        advance = max(0.0, u_m_s) * (1.0 - self.wake_fraction) / (n * self.diameter_m)
+        advance = self.advance_speed_m_s(u_m_s) / (n * self.diameter_m)
         kt = self.kt0 * (1.0 - float((advance / self.j_alpha) ** self.j_beta))
-        return rho_kg_m3 * n * n * self.diameter_m**4 * kt * (1.0 - self.thrust_deduction)
+        return rho_kg_m3 * n * n * self.diameter_m**4 * kt
+
+    def thrust_n(self, setpoint: float, u_m_s: float, rho_kg_m3: float) -> float:
+        """F_p = T (1 − t): what drives the hull (:meth:`own_thrust_n`)."""
+        return self.own_thrust_n(setpoint, u_m_s, rho_kg_m3) * (1.0 - self.thrust_deduction)
 
     def validate(self) -> None:
         if self.dead_band_setpoint >= self.max_setpoint:

@@ -149,6 +149,10 @@ simulator:                   # the SITL vehicle (sitl/); the paper gives none of
                              # way (DelphinROSv3 thruster_arduino.py; it zeroes those under 145 rpm)
     torque_coefficient: 0.06 # assumed: K_Q about an eighth of K_T, as small propellers at bollard
     motor_efficiency: 0.6    # assumed: a small brushless motor and its ESC
+  propeller:                 # the rear propeller's electrical load (vertical_plane.propeller; sitl/power.py)
+    efficiency: 0.42         # assumed: ideal (actuator-disk) over electrical power, a figure of merit of 0.7
+                             # (a small propeller's open-water efficiency against the ideal one) times the
+                             # thrusters' motor_efficiency 0.6 for its motor and ESC
   sensors:
     rate_hz: 10.0            # text section 2: one sample per 0.1 s
     surface_pressure_hpa: 1013.25  # assumed: standard atmosphere

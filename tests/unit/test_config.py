@@ -99,6 +99,13 @@ BAD_CASES = [
         "vertical_plane.propeller.thrust_deduction",
         "less than 1.0",
     ),
+    (
+        "a propeller that turns power into nothing",
+        "    efficiency: 0.42 ",
+        "    efficiency: 0.0 ",
+        "simulator.propeller.efficiency",
+        "greater than 0.0",
+    ),
     # (description, replace this, with this, key named in the error, words in the reason)
     ("unknown key", "  k_q: 0.0131 ", "  k_qq: 0.0131 ", "vehicle.k_qq", "unknown key"),
     (

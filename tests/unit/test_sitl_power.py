@@ -1,4 +1,5 @@
-"""The SITL's electrics, hull, drop-weight and faults of the physics against closed forms.
+"""The SITL's electrics (the thrusters' and the propeller's), hull, drop-weight and faults of the
+physics against closed forms.
 
 In-process and pure (:class:`sitl.vehicle.Delphin2`, :mod:`sitl.power`): every expected value is
 derived here from the config's parameters, not read off a previous run. Frame: z positive
@@ -14,8 +15,10 @@ import pytest
 
 from autopilot.config import VehicleConfig
 from autopilot.config.simulator import SimulatorParams
+from autopilot.config.vertical_plane import VerticalPlaneParams
+from autopilot.core.control.plane import Plane
 from sitl.faults import Fault, FaultSet
-from sitl.power import KELVIN_OFFSET, SECONDS_PER_HOUR
+from sitl.power import KELVIN_OFFSET, SECONDS_PER_HOUR, ideal_propeller_w
 from sitl.vehicle import (
     NO_COMMAND,
     NO_FAULTS,
@@ -37,6 +40,11 @@ RPM_TOL = 1e-6
 TRAJECTORY_TOL = 1e-12
 """Two runs of the same RK4 substeps, grouped into samples differently."""
 FAULT_AT_S = 2.0
+STEADY_TOL = 1e-9
+"""At the steady set-point the thrust equals the drag to the bisection's 2⁻⁶⁰ of its range, and
+the speed stays where it starts: float rounding only."""
+HAND_TOL = 1e-6
+"""A power worked out by hand to seven figures."""
 
 
 def _sim(config: VehicleConfig, **changes: object) -> SimulatorParams:
@@ -44,15 +52,36 @@ def _sim(config: VehicleConfig, **changes: object) -> SimulatorParams:
 
 
 def _vehicle(
-    config: VehicleConfig, sim: SimulatorParams | None = None, faults: VehicleFaults = NO_FAULTS
+    config: VehicleConfig,
+    sim: SimulatorParams | None = None,
+    faults: VehicleFaults = NO_FAULTS,
+    plane: VerticalPlaneParams | None = None,
 ) -> Delphin2:
-    return Delphin2(config.vehicle, config.thrusters, sim or config.simulator, faults)
+    return Delphin2(config.vehicle, config.thrusters, sim or config.simulator, faults, plane)
 
 
-def _state(vehicle: Delphin2, rpm: tuple[float, float] = (0.0, 0.0)) -> VehicleState:
+def _state(
+    vehicle: Delphin2,
+    rpm: tuple[float, float] = (0.0, 0.0),
+    surge_m_s: float = 0.0,
+    setpoint: float = 0.0,
+) -> VehicleState:
     body = RigidBody(MID_DEPTH_M, 0.0, 0.0, 0.0)
     surplus = vehicle.vehicle.buoyancy_surplus_n
-    return VehicleState(0.0, body, rpm, surplus, power=vehicle.power.initial())
+    return VehicleState(
+        0.0,
+        body,
+        rpm,
+        surplus,
+        power=vehicle.power.initial(),
+        surge_m_s=surge_m_s,
+        propeller_setpoint=setpoint,
+    )
+
+
+def _plane(config: VehicleConfig) -> VerticalPlaneParams:
+    assert config.vertical_plane is not None, "the shipped config has the vehicle at speed"
+    return config.vertical_plane
 
 
 def _fly(
@@ -331,3 +360,102 @@ def test_the_physics_keeps_its_step_whatever_the_sample_time(config: VehicleConf
         assert s.t_s == pytest.approx(twin.t_s)
         assert s.body.depth_m == pytest.approx(twin.body.depth_m, abs=TRAJECTORY_TOL)
         assert s.body.pitch_rad == pytest.approx(twin.body.pitch_rad, abs=TRAJECTORY_TOL)
+
+
+def _disk_area_m2(plane: VerticalPlaneParams) -> float:
+    return math.pi * plane.propeller.diameter_m**2 / 4.0
+
+
+def test_the_propellers_ideal_power_is_momentum_theorys_for_an_actuator_disk(
+    config: VehicleConfig,
+) -> None:
+    rho, area = config.vehicle.rho_kg_m3, _disk_area_m2(_plane(config))
+    # At rest (bollard) v_i = √(T / (2ρA)), so P = T^(3/2) / √(2ρA).
+    thrust = 40.0
+    bollard = thrust**1.5 / math.sqrt(2.0 * rho * area)
+    assert ideal_propeller_w(thrust, 0.0, rho, area) == pytest.approx(bollard, rel=REL_TOL)
+    # With T = 3/2 ρ A V_a², √(V_a² + 2T/(ρA)) = 2 V_a: v_i = V_a / 2 and P = 3/2 T V_a.
+    advance = 0.64
+    thrust = 1.5 * rho * area * advance**2
+    half = ideal_propeller_w(thrust, advance, rho, area)
+    assert half == pytest.approx(1.5 * thrust * advance, rel=REL_TOL)
+    # The Delphin2 at a steady 1.0 m/s, by hand: T = 29.98 N / (1 − 0.5) = 59.96 N at
+    # V_a = 1.0 (1 − 0.36) = 0.64 m/s through A = π 0.305² / 4 = 0.07306166 m²:
+    # 2T/(ρA) = 1.641353, √(0.4096 + 1.641353) = 1.432115, P = 59.96 (0.64 + 1.432115) / 2.
+    assert ideal_propeller_w(59.96, 0.64, rho, area) == pytest.approx(62.12201, rel=HAND_TOL)
+    assert ideal_propeller_w(0.0, advance, rho, area) == 0.0
+    assert ideal_propeller_w(-5.0, advance, rho, area) == 0.0, "overrun: it gives nothing back"
+
+
+def test_a_stopped_or_overrun_propeller_draws_nothing(config: VehicleConfig) -> None:
+    plane = _plane(config)
+    power = _vehicle(config, plane=plane).power
+    p = plane.propeller
+    for u in (0.0, 0.5, 1.0):
+        assert power.propeller_w(0.0, u) == 0.0
+        assert power.propeller_w(p.dead_band_setpoint - 1.0, u) == 0.0
+    fast_u = 2.0
+    assert p.own_thrust_n(p.dead_band_setpoint, fast_u, config.vehicle.rho_kg_m3) < 0.0
+    assert power.propeller_w(p.dead_band_setpoint, fast_u) == 0.0
+    assert _vehicle(config).power.propeller_w(p.max_setpoint, 1.0) == 0.0, "no propeller fitted"
+
+
+def test_a_hovering_vehicle_with_a_propeller_draws_as_one_without_float_for_float(
+    config: VehicleConfig,
+) -> None:
+    command = (1500.0, 900.0)
+    with_plane = _vehicle(config, plane=_plane(config))
+    without = _vehicle(config)
+    hover = _fly(with_plane, _state(with_plane), command, 30.0)
+    bare = _fly(without, _state(without), command, 30.0)
+    assert [s.power for s in hover] == [s.power for s in bare]
+    assert all(s.power is not None and s.power.propeller_current_a == 0.0 for s in hover)
+
+
+@pytest.mark.parametrize("speed_m_s", [0.8, 1.0])
+def test_at_a_steady_speed_the_pack_carries_the_propellers_ideal_power_over_its_efficiency(
+    config: VehicleConfig, speed_m_s: float
+) -> None:
+    """In steady flight the propeller's thrust on the hull, T (1 − t), is the drag −X_uu u²; the
+    pack carries P_i(T, u (1 − w_t)) / η on top of the hover's load, and its ESC's share heats
+    the hull."""
+    plane = _plane(config)
+    p, sim = plane.propeller, config.simulator
+    b, hull = sim.battery, sim.hull
+    vehicle = _vehicle(config, plane=plane)
+    setpoint = Plane.of(config.vehicle, plane).steady_setpoint(speed_m_s)
+    flight = Command((0.0, 0.0), 0.0, propeller_setpoint=setpoint)
+    cruise = _fly(vehicle, _state(vehicle, surge_m_s=speed_m_s, setpoint=setpoint), flight, 1.0)
+    hover = _fly(vehicle, _state(vehicle), (0.0, 0.0), 1.0)
+    thrust = plane.surge.drag_kg_m * speed_m_s**2 / (1.0 - p.thrust_deduction)
+    advance = speed_m_s * (1.0 - p.wake_fraction)
+    rho, area = config.vehicle.rho_kg_m3, _disk_area_m2(plane)
+    induced = 0.5 * (-advance + math.sqrt(advance**2 + 2.0 * thrust / (rho * area)))
+    electrical_w = thrust * (advance + induced) / sim.propeller.efficiency
+    for s in cruise[1:]:
+        assert s.surge_m_s == pytest.approx(speed_m_s, rel=STEADY_TOL)
+        assert s.power is not None
+        load_w = s.power.voltage_v * s.power.current_a
+        assert load_w == pytest.approx(b.hotel_load_w + electrical_w, rel=STEADY_TOL)
+        prop_w = s.power.propeller_current_a * s.power.voltage_v
+        assert prop_w == pytest.approx(electrical_w, rel=STEADY_TOL)
+
+    def current_a(load_w: float) -> float:
+        """I = P / V from the full pack, V = (E + √(E² − 4 R P)) / 2."""
+        e, r = _open_v(config), b.internal_resistance_ohm
+        return load_w / (0.5 * (e + math.sqrt(e * e - 4.0 * r * load_w)))
+
+    flying, resting, start = cruise[1].power, hover[1].power, cruise[0].power
+    assert flying is not None and resting is not None and start is not None
+    extra_a = current_a(b.hotel_load_w + electrical_w) - current_a(b.hotel_load_w)
+    assert flying.current_a - resting.current_a == pytest.approx(extra_a, rel=STEADY_TOL)
+    assert extra_a > 2.0, "at speed the propeller draws more than the whole hover"
+    heat_w = (
+        b.hotel_load_w
+        + hull.esc_heat_fraction * electrical_w
+        + b.internal_resistance_ohm * flying.current_a**2
+    )
+    steady = hull.water_temperature_c + hull.thermal_resistance_k_per_w * heat_w
+    decay = math.exp(-H_S / (hull.thermal_resistance_k_per_w * hull.heat_capacity_j_per_k))
+    expected_c = steady + (start.hull_temp_c - steady) * decay
+    assert flying.hull_temp_c == pytest.approx(expected_c, rel=STEADY_TOL)
