@@ -96,7 +96,10 @@ class PowerModel:
         self.rho_kg_m3 = rho_kg_m3
         self.propeller = propeller
         self.propeller_efficiency = sim_propeller.efficiency
-        self._disk_area_m2 = math.pi * propeller.diameter_m**2 / 4.0 if propeller else 0.0
+        self._disk_area_m2 = (
+            math.pi * propeller.diameter_m**2 / 4.0 if propeller is not None else 0.0
+        )
+        """A = πD²/4, the propeller's disk."""
         torque_per_rps2 = rho_kg_m3 * sim_thruster.torque_coefficient * thrusters.diameter_m**5
         self._w_per_rpm3 = 2.0 * math.pi * torque_per_rps2 / sim_thruster.motor_efficiency / 60.0**3
         """2π ρ K_Q D⁵ / η over (rev/min per rev/s)³: the electrical power is this times rpm³."""

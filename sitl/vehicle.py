@@ -503,7 +503,7 @@ class Delphin2:
         """The substeps of one sample with the vertical plane: the servos move, the propeller
         turns at its set-point (clipped to the board's range; stale, it stops as the ESCs do),
         then one RK4 step of (z, w, θ, q, u). Returns the body, u, δ, the set-point and the
-        propeller's mean electrical power over the substeps (W), each at its thrust."""
+        propeller's electrical power (W): the mean of the substeps', each at the thrust it flies."""
         plane = self.plane
         if plane is None:
             raise ValueError("a hover-only vehicle has no vertical plane to step")
