@@ -9,8 +9,10 @@ envelope MPC (:class:`~autopilot.core.control.envelope.controller.EnvelopeContro
 of its kind (the old software's scheme of :mod:`autopilot_tools.handover`), flown as a tuning
 (:class:`~autopilot.core.control.envelope.tuned.EnvelopeTuning`). :func:`judge` measures a run.
 A run ends with its mission, or at the first sample after a failsafe latched (the rows
-that follow would be the emergency ascent's, not the controller's). Deterministic for a given
-config and seed.
+that follow would be the emergency ascent's, not the controller's) — or, ``until_surface``,
+once the vehicle is back at the surface, so that the commands through the latch and the ascent
+are judged too. Deterministic for a given config, seed and faults (the SITL's,
+:mod:`sitl.faults`).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from autopilot.core.control.envelope.tuned import EnvelopeTuning
 from autopilot.core.control.qp import SOLVED
 from autopilot.mavlink.mission_items import MissionItem, change_speed, setpoints, waypoint
 from sitl.closed_loop import closed_loop_steps
+from sitl.faults import FaultSet
 
 Vector = NDArray[np.float64]
 DEFAULT_BAND_M = 0.2
@@ -99,7 +102,8 @@ class FlightRow:
     speed_estimate_m_s: float
     plan_ok: bool
     mode: str = "AUTO"
-    """The vehicle's mode (the run log's): SURFACE once a failsafe has latched."""
+    """The vehicle's mode (the run log's): SURFACE once a failsafe has latched (the set-point
+    and speed demand then NaN: the vehicle flies its own ascent)."""
     complete: bool = False
     """The mission has completed with this sample (the last leg's hold is done)."""
 
@@ -123,9 +127,14 @@ def fly(
     controller: FlightController | None = None,
     seed: int | None = None,
     max_duration_s: float = MAX_DURATION_S,
+    faults: FaultSet | None = None,
+    until_surface: bool = False,
 ) -> Iterator[FlightRow]:
     """Yield one row per control sample of the mission, until the last leg ends (module
-    docstring); ``seed`` is the sensors' noise generator's (default: the config's)."""
+    docstring); ``seed`` is the sensors' noise generator's (default: the config's), ``faults``
+    the SITL's. ``until_surface``: a run whose failsafe latched goes on until the vehicle is at
+    the surface in truth (:func:`~sitl.closed_loop.closed_loop_steps`'), its rows carrying the
+    leg flown when the failsafe latched."""
     if config.vertical_plane is None:
         raise ValueError("the flight loop needs the config's vertical_plane")
     if seed is not None:
@@ -141,15 +150,22 @@ def fly(
         controller=tuning,
         label=type(flying).__name__,
         max_duration_s=max_duration_s,
+        faults=faults,
+        until_surface=until_surface,
     )
+    leg: int | None = None
     for step in steps:
         row, command = step.row, step.command
-        if row.mission_seq < 0 or command is None:
+        if row.mission_seq >= 0:
+            leg = leg_of[row.mission_seq]
+        elif not (until_surface and row.mode == "SURFACE" and leg is not None):
+            continue  # before the mission, or the ascent of a run judged up to its latch
+        if command is None:
             continue
         truth = step.truth
         yield FlightRow(
             row.t_s,
-            leg_of[row.mission_seq],
+            leg,
             truth.body.depth_m,
             truth.body.pitch_rad,
             truth.surge_m_s,
@@ -163,7 +179,7 @@ def fly(
             row.mode,
             step.complete,
         )
-        if row.mode == "SURFACE":  # a failsafe latched: the controller flies no more
+        if row.mode == "SURFACE" and not until_surface:  # the controller flies no more
             return
 
 
@@ -181,7 +197,7 @@ class Verdict:
     peak_pitch_deg: float
     """The largest |pitch| over the samples after the first depth was first reached."""
     beyond_limits: int
-    """Samples with any command beyond its amplitude or rate limit."""
+    """Samples with any command beyond its amplitude or rate limit (:func:`beyond_limits`)."""
     failed_solves: int
     leg_peaks_m: tuple[float, ...] = ()
     """The largest depth error of each leg once reached (nan: never reached); for a leg that
@@ -195,13 +211,11 @@ class Verdict:
 def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow]) -> Verdict:
     """Depth error from the sample each leg's depth was first within its band (or, for a leg
     of the same depth as the one before, from the leg's start); pitch from the first reach on;
-    each command against the config's limits (thrust (17)–(18), the sternplanes' range and rate,
-    the propeller's range and rate)."""
-    plane = config.vertical_plane
-    if plane is None:
+    each command against the config's limits (:func:`beyond_limits`). The depth, pitch and
+    solves are the controller's: the rows with a set-point, not the ascent's after a failsafe."""
+    if config.vertical_plane is None:
         raise ValueError("judging a flight needs the config's vertical_plane")
-    lim, h = config.limits, config.controller.sample_time_s
-    fins, prop = plane.sternplanes, plane.propeller
+    h = config.controller.sample_time_s
     errors: list[float] = []
     peaks = [math.nan] * len(legs)
     overshoots = [0.0] * len(legs)
@@ -209,9 +223,8 @@ def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow])
     starts: dict[int, float] = {}
     pitches: list[float] = []
     reached: set[int] = set()
-    beyond = 0
-    prev: FlightRow | None = None
-    for row in rows:
+    flown = [row for row in rows if not math.isnan(row.depth_setpoint_m)]
+    for row in flown:
         leg = legs[row.leg]
         error = row.depth_m - row.depth_setpoint_m
         start = starts.setdefault(row.leg, error)
@@ -227,26 +240,6 @@ def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow])
             peaks[row.leg] = abs(error) if math.isnan(peak) else max(peak, abs(error))
         if reached:
             pitches.append(abs(row.pitch_rad))
-        values = (*row.thrust_n, row.sternplane_deg, row.propeller_setpoint)
-        lows = (*lim.u_min_n, fins.min_deg, 0.0)
-        highs = (*lim.u_max_n, fins.max_deg, prop.max_setpoint)
-        outside = any(
-            v < lo - LIMIT_TOL or v > hi + LIMIT_TOL
-            for v, lo, hi in zip(values, lows, highs, strict=True)
-        )
-        if prev is not None:
-            before = (*prev.thrust_n, prev.sternplane_deg, prev.propeller_setpoint)
-            rates = (
-                *zip(lim.du_min_n, lim.du_max_n, strict=True),
-                (-fins.rate_deg_per_s * h, fins.rate_deg_per_s * h),
-                (-prop.rate_setpoint_per_s * h, prop.rate_setpoint_per_s * h),
-            )
-            outside |= any(
-                not lo - LIMIT_TOL <= v - b <= hi + LIMIT_TOL
-                for v, b, (lo, hi) in zip(values, before, rates, strict=True)
-            )
-        beyond += int(outside)
-        prev = row
     done = bool(rows) and rows[-1].complete and all(row.mode != "SURFACE" for row in rows)
     array = np.array(errors) if errors else np.array([math.nan])
     return Verdict(
@@ -255,12 +248,49 @@ def judge(config: VehicleConfig, legs: Sequence[Leg], rows: Sequence[FlightRow])
         rms_error_m=float(np.sqrt(np.mean(array**2))),
         peak_error_m=float(np.max(np.abs(array))),
         peak_pitch_deg=math.degrees(max(pitches)) if pitches else math.nan,
-        beyond_limits=beyond,
-        failed_solves=sum(not row.plan_ok for row in rows),
+        beyond_limits=beyond_limits(config, rows),
+        failed_solves=sum(not row.plan_ok for row in flown),
         leg_peaks_m=tuple(peaks),
         leg_overshoots_m=tuple(overshoots),
         excursions=excursions,
     )
+
+
+def beyond_limits(config: VehicleConfig, rows: Sequence[FlightRow]) -> int:
+    """The samples with a command beyond its amplitude or rate limit: the thrust's (17)–(18),
+    the sternplanes' range and rate, the propeller's range and rate. A row without a set-point
+    (the emergency ascent after a failsafe) is held to every limit but the thrust's range (17):
+    the ascent reverses the thrust below u_min by design (:mod:`autopilot.core.vehicle.ascent`)."""
+    plane = config.vertical_plane
+    if plane is None:
+        raise ValueError("judging a flight needs the config's vertical_plane")
+    lim, h = config.limits, config.controller.sample_time_s
+    fins, prop = plane.sternplanes, plane.propeller
+    lows = (*lim.u_min_n, fins.min_deg, 0.0)
+    highs = (*lim.u_max_n, fins.max_deg, prop.max_setpoint)
+    rates = (
+        *zip(lim.du_min_n, lim.du_max_n, strict=True),
+        (-fins.rate_deg_per_s * h, fins.rate_deg_per_s * h),
+        (-prop.rate_setpoint_per_s * h, prop.rate_setpoint_per_s * h),
+    )
+    beyond = 0
+    prev: FlightRow | None = None
+    for row in rows:
+        values = (*row.thrust_n, row.sternplane_deg, row.propeller_setpoint)
+        first = 0 if not math.isnan(row.depth_setpoint_m) else len(row.thrust_n)
+        outside = any(
+            values[i] < lows[i] - LIMIT_TOL or values[i] > highs[i] + LIMIT_TOL
+            for i in range(first, len(values))
+        )
+        if prev is not None:
+            before = (*prev.thrust_n, prev.sternplane_deg, prev.propeller_setpoint)
+            outside |= any(
+                not lo - LIMIT_TOL <= v - b <= hi + LIMIT_TOL
+                for v, b, (lo, hi) in zip(values, before, rates, strict=True)
+            )
+        beyond += int(outside)
+        prev = row
+    return beyond
 
 
 def with_noise(config: VehicleConfig, depth_noise_m: float) -> VehicleConfig:
