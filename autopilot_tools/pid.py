@@ -46,7 +46,7 @@ from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits
 from autopilot.core.control.controller import StepResult
 from autopilot.core.control.mpc import Plan
-from autopilot.core.control.thrusters import ThrustMap
+from autopilot.core.control.thrusters import PlaneCommand, ThrustMap
 from autopilot.errors import ModelError
 
 Vector = NDArray[np.float64]
@@ -192,8 +192,15 @@ class PidController:
         result = StepResult(plan, du, u, False, False)
         return result, PidState(u, integral, y.copy(), rate)
 
-    def applied(self, state: PidState, u_n: Vector, y: Vector) -> PidState:
-        """The caller applied ``u_n`` itself (safe command): carry it and the measurement on."""
+    def resting(self, state: PidState, last: PlaneCommand) -> None:
+        """No propeller or sternplanes to bring to rest: the PID only hovers."""
+        return None
+
+    def applied(
+        self, state: PidState, u_n: Vector, y: Vector, plane: PlaneCommand | None = None
+    ) -> PidState:
+        """The caller applied ``u_n`` itself (safe command): carry it and the measurement on;
+        ``plane`` is :meth:`resting`'s (none)."""
         y = np.asarray(y, dtype=float)
         raw_rate = (y - state.previous_y) / self.h_s
         rate = self._alpha * state.rate + (1.0 - self._alpha) * raw_rate

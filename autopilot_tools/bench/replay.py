@@ -29,6 +29,7 @@ from autopilot.core.control.controller import Controller, StepResult
 from autopilot.core.control.formulation import ControllerState
 from autopilot.core.control.observer import Observer
 from autopilot.core.control.qp import QpProblem
+from autopilot.core.control.thrusters import PlaneCommand
 from autopilot.errors import SolverError
 from autopilot.mavlink.mission_items import MissionItem, waypoint
 from autopilot.runlog import Sample
@@ -142,8 +143,13 @@ class TimedController:
         self.step_us.append((self.clock() - started) * 1e6)
         return result
 
-    def applied(self, state: ControllerState, u_n: Vector, y: Vector) -> ControllerState:
-        return self.inner.applied(state, u_n, y)
+    def resting(self, state: ControllerState, last: PlaneCommand) -> PlaneCommand | None:
+        return self.inner.resting(state, last)
+
+    def applied(
+        self, state: ControllerState, u_n: Vector, y: Vector, plane: PlaneCommand | None = None
+    ) -> ControllerState:
+        return self.inner.applied(state, u_n, y, plane)
 
     def handover(self, state: ControllerState) -> ControllerState:
         return self.inner.handover(state)

@@ -394,3 +394,48 @@ def test_the_envelope_tuning_at_speed_commands_the_propeller_and_reports_its_spe
     rows = [eff.row for eff in effects if eff.row is not None]
     assert rows[-1].speed_ref_m_s == 1.0 and 0.0 < rows[-1].surge_m_s < 1.0
     assert rows[-1].propeller_thrust_n > 0.0 and st.surge_m_s > 0.0
+
+
+def test_bad_data_at_speed_brings_propeller_and_sternplanes_to_rest_at_their_rates(
+    config: VehicleConfig,
+) -> None:
+    """The envelope at speed diving with the sternplanes deflected, then the depth NaN: the
+    sensor failsafe's samples, and the wall-clock tick's in place of samples that stop, move
+    the propeller's set-point toward 0 and the sternplanes toward centre by one sample's rate
+    each, and log what they command."""
+    plane = config.vertical_plane
+    assert plane is not None
+    h = H_MS / 1000
+    fin_step = plane.sternplanes.rate_deg_per_s * h
+    setpoint_step = plane.propeller.rate_setpoint_per_s * h
+    settings = assembly.resolved(config, config.controller.tunings["envelope"])
+    ctx = assembly.assemble(config, settings, SURFACE_HPA)
+    st = cs.start(fl.Flight(plan=(Setpoint(0, 2.0, 600.0, 0.2, speed_m_s=1.0),)), ctx.surface, None)
+    st, _ = cs.control_sample(ctx, st, _board(config, 0, 1.0))
+    flight = fl.arm(st.flight, True, force=False, not_ready=cs.not_ready(st)).flight
+    st = replace(st, flight=fl.mission_start(flight, 0).flight)
+    st, good = _run(ctx, st, [_board(config, k, 1.0) for k in range(1, 80)])
+    last = good[-1].command
+    assert last is not None and abs(last.sternplane_deg) > 2 * fin_step
+    assert last.propeller_setpoint > 2 * setpoint_step
+    _, bad = _run(ctx, st, [_board(config, k, 1.0, press_hpa=math.nan) for k in range(80, 90)])
+    silent = []
+    tick = st
+    for i in range(len(bad)):
+        tick, effects = watch.board_silent(ctx, tick, 0.6 + 0.1 * i, "depth data")
+        silent.append(effects.command)
+    fin, setpoint = last.sternplane_deg, last.propeller_setpoint
+    for eff, alone in zip(bad, silent, strict=True):
+        fin -= min(max(fin, -fin_step), fin_step)
+        setpoint -= min(setpoint, setpoint_step)
+        command, row = eff.command, eff.row
+        assert command is not None and row is not None and alone is not None
+        assert command.sternplane_deg == pytest.approx(fin, abs=SLEW_TOL_N)
+        assert command.propeller_setpoint == pytest.approx(setpoint, abs=SLEW_TOL_N)
+        assert row.fin_angle_rad == math.radians(command.sternplane_deg)
+        assert row.propeller_thrust_n == command.propeller_thrust_n
+        assert (alone.sternplane_deg, alone.propeller_setpoint) == (
+            command.sternplane_deg,
+            command.propeller_setpoint,
+        ), "the tick and the sample: one command"
+    assert fin == 0.0 and 0.0 < setpoint < last.propeller_setpoint

@@ -1,5 +1,6 @@
 """The envelope MPC: its model at rest is the paper's, at speed the vertical plane's terms; its
-QP against the closed form; its limits; the speed loop; and a flight through every transition.
+QP against the closed form; its limits; the speed loop; a flight through every transition; and
+a failsafe at speed, the propeller and sternplanes brought to rest within their limits.
 
 Frame: z positive down, θ positive nose-up, u positive ahead; δ positive lifts the stern.
 """
@@ -19,7 +20,8 @@ from autopilot.core.control.envelope.problem import prediction
 from autopilot.core.control.model import design_model, linear_model
 from autopilot.core.control.mpc import prediction_matrices
 from autopilot.core.control.plane import Plane
-from sitl.flight_loop import AT_SPEED, Leg, fly, judge
+from sitl.faults import Fault, FaultSet
+from sitl.flight_loop import AT_SPEED, FlightRow, Leg, beyond_limits, fly, judge
 
 MATRIX_TOL = 1e-12
 SPEED_TOL_M_S = 0.02
@@ -153,6 +155,64 @@ def test_judge_counts_a_command_beyond_a_limit(config: VehicleConfig) -> None:
     assert judge(config, legs, rows).beyond_limits == 0
     bad = [replace(rows[0], sternplane_deg=fins.max_deg + 1.0), *rows[1:]]
     assert judge(config, legs, bad).beyond_limits == 2  # beyond the range, then the rate back
+
+
+DIVE_AT_SPEED = (Leg(1.0, 0.0, 20.0, settle=True), Leg(1.0, 1.0, 40.0), Leg(2.0, 1.0, 90.0))
+"""Hover at 1 m, 1.0 m/s, then down to 2 m at that speed."""
+LEAK_AT_S = 77.0
+"""In the middle of the 1 → 2 m change at 1 m/s, the sternplanes deflected beyond one sample's
+move: the leak detector trips and the SURFACE failsafe latches at once."""
+AT_SPEED_TOL_M_S = 0.05
+
+
+@pytest.fixture(scope="module")
+def leak_at_speed(config: VehicleConfig) -> list[FlightRow]:
+    """The flight, a leak latching its failsafe at speed, on until the vehicle is at the
+    surface in truth."""
+    leak = FaultSet((Fault("leak", LEAK_AT_S),))
+    return list(fly(config, DIVE_AT_SPEED, seed=1, faults=leak, until_surface=True))
+
+
+def test_a_failsafe_at_speed_brings_propeller_and_sternplanes_to_rest_within_every_limit(
+    config: VehicleConfig, leak_at_speed: list[FlightRow]
+) -> None:
+    """Every command of the flight, through the latch and the ascent, within its amplitude and
+    rate limits; the propeller and the sternplanes at rest as soon as their rates let them;
+    and the vehicle at the surface."""
+    plane = config.vertical_plane
+    assert plane is not None
+    h = config.controller.sample_time_s
+    fin_step = plane.sternplanes.rate_deg_per_s * h
+    setpoint_step = plane.propeller.rate_setpoint_per_s * h
+    rows = leak_at_speed
+    latch = next(i for i, row in enumerate(rows) if row.mode == "SURFACE")
+    before, after = rows[latch - 1], rows[latch:]
+    assert before.mode == "AUTO" and before.surge_m_s == pytest.approx(1.0, abs=AT_SPEED_TOL_M_S)
+    # Stopping and centring in one sample would be beyond both rates.
+    assert abs(before.sternplane_deg) > fin_step and before.propeller_setpoint > setpoint_step
+    assert all(math.isnan(row.depth_setpoint_m) for row in after), "the vehicle's own ascent"
+    assert beyond_limits(config, rows) == 0
+    centred = next(i for i, row in enumerate(after) if row.sternplane_deg == 0.0)
+    stopped = next(i for i, row in enumerate(after) if row.propeller_setpoint == 0.0)
+    assert centred == math.ceil(abs(before.sternplane_deg) / fin_step) - 1
+    assert stopped == math.ceil(before.propeller_setpoint / setpoint_step - MATRIX_TOL) - 1
+    assert all(row.sternplane_deg == row.propeller_setpoint == 0.0 for row in after[stopped:])
+    assert rows[-1].depth_m <= config.failsafe.surface_depth_m, "at the surface in truth"
+
+
+def test_judge_holds_the_ascent_to_every_limit_but_the_thrust_range(
+    config: VehicleConfig, leak_at_speed: list[FlightRow]
+) -> None:
+    """The measure can fail after a latch: a sternplane or propeller jump is counted there, the
+    ascent's reverse thrust (below u_min by design) is not."""
+    rows = leak_at_speed
+    latch = next(i for i, row in enumerate(rows) if row.mode == "SURFACE")
+    assert min(min(row.thrust_n) for row in rows[latch:]) < min(config.limits.u_min_n)
+    at_once = [replace(row, sternplane_deg=0.0, propeller_setpoint=0.0) for row in rows[latch:]]
+    assert beyond_limits(config, [*rows[:latch], *at_once]) == 1, "stopped, centred at once"
+    verdict = judge(config, DIVE_AT_SPEED, rows)
+    assert not verdict.complete and verdict.failed_solves == 0, "the ascent is no failed solve"
+    assert verdict.beyond_limits == 0 and math.isfinite(verdict.rms_error_m)
 
 
 def test_the_pitch_trim_is_zero_at_rest_grows_smoothly_and_keeps_the_thrust_it_should(

@@ -189,8 +189,15 @@ class Controller:
             return float(state.kalman.estimate[0]), float(state.kalman.estimate[2])
         return float(state.estimate[4]), float(state.estimate[5])
 
-    def applied(self, state: ControllerState, u_n: Vector, y: Vector) -> ControllerState:
-        """Advance the observer when the caller applied ``u_n`` itself (safe command, manual)."""
+    def resting(self, state: ControllerState, last: PlaneCommand) -> PlaneCommand | None:
+        """No propeller or sternplanes to bring to rest: this controller only hovers."""
+        return None
+
+    def applied(
+        self, state: ControllerState, u_n: Vector, y: Vector, plane: PlaneCommand | None = None
+    ) -> ControllerState:
+        """Advance the observer when the caller applied ``u_n`` itself (safe command, manual);
+        ``plane`` is :meth:`resting`'s (none)."""
         u = np.asarray(u_n, dtype=float).copy()
         if isinstance(self._core, DragAwareFormulation):
             kalman = self._core.applied(state, u, y)

@@ -21,7 +21,8 @@ sample (``sitl/closed_loop.py``), and so every campaign. Per sample, in this ord
    controller does not fly or is degraded, with the observer told what was applied, and its
    actuator command by eq. (3), computed once (:meth:`ThrustMap.actuate`); a controller of the
    vertical plane (the envelope MPC, which the set-point's speed is passed to) adds the
-   propeller's set-point and the sternplanes' angle, stopped and centred with any other thrust;
+   propeller's set-point and the sternplanes' angle, and with any other thrust brings them to
+   rest (set-point 0, centre) from the last ones sent at most at their rates (:func:`resting`);
 7. the run-log row.
 
 Nothing here reads a clock, a socket or a file: time is the board's ``time_boot_ms``, state is
@@ -82,7 +83,11 @@ class SampleController(Protocol):
         self, state: Any, y: Vector, reference: Vector, speed_m_s: float = 0.0
     ) -> tuple[StepResult, Any]: ...
 
-    def applied(self, state: Any, u_n: Vector, y: Vector) -> Any: ...
+    def resting(self, state: Any, last: PlaneCommand) -> PlaneCommand | None: ...
+
+    def applied(
+        self, state: Any, u_n: Vector, y: Vector, plane: PlaneCommand | None = None
+    ) -> Any: ...
 
     def handover(self, state: Any) -> Any: ...
 
@@ -152,6 +157,8 @@ class LoopState:
     """The speeds commanded at the last sample, which the ESCs' reports are judged against."""
     propeller_setpoint: float = 0.0
     """The propeller's set-point commanded at the last sample (0: stopped, or none)."""
+    sternplane_deg: float = 0.0
+    """The sternplanes' angle commanded at the last sample (0: centre, or none)."""
     check: predive.ThrusterCheck | None = None
     """The pre-dive thruster check: under way, or its result (None: never run)."""
 
@@ -193,7 +200,8 @@ class Flown:
     manoeuvre: ex.Manoeuvre | None
     events: tuple[Event, ...]
     plane: PlaneCommand | None = None
-    """The propeller's and sternplanes' commands of the step that flew (None: stopped, centred)."""
+    """The propeller's and sternplanes' commands: the step's, or on their way to rest
+    (:func:`resting`); None for a controller that only hovers."""
 
 
 def start(flight: Flight, settings: sf.SurfaceSettings, stored_hpa: float | None) -> LoopState:
@@ -212,6 +220,15 @@ def safe_thrust(
         r = ctx.resolved
         return asc.thrust(flight.ascent, r.limits, r.failsafe, u_prev, failed)
     return NO_THRUST
+
+
+def resting(ctx: Context, st: LoopState, ctrl: Any) -> PlaneCommand | None:
+    """The propeller's and sternplanes' command of a sample that applies a thrust of its own
+    (the safe command, an identification step, no set-point): the last ones sent, one sample
+    nearer rest at most at their rates (the controller's
+    :meth:`~SampleController.resting`); None for a controller that only hovers."""
+    last = PlaneCommand(st.propeller_setpoint, st.sternplane_deg)
+    return ctx.controller.resting(ctrl, last)
 
 
 def actuate(
@@ -404,17 +421,19 @@ def _fly(
     saturation = st.saturation
     if reference is None:
         u = safe_thrust(ctx, flight, failed, st.u_n) if flight.armed else idle_n
-        ctrl = controller.applied(ctrl, np.array(u), y)
-        return Flown(flight, ctrl, u, None, None, saturation, None, tuple(events))
+        plane = resting(ctx, st, ctrl)
+        ctrl = controller.applied(ctrl, np.array(u), y, plane)
+        return Flown(flight, ctrl, u, None, None, saturation, None, tuple(events), plane)
     progress = flight.progress
     stepped, manoeuvre = _stepped(ctx, st, progress, reference, t_s, depth)
     if stepped is not None:
         u = stepped
-        ctrl = controller.applied(ctrl, np.array(u), y)
+        plane = resting(ctx, st, ctrl)
+        ctrl = controller.applied(ctrl, np.array(u), y, plane)
     else:
         target = np.array([reference.depth_m, reference.pitch_rad])
         result, ctrl = controller.step(ctrl, y, target, reference.speed_m_s)
-        u = pair(result.u_n)
+        u, plane = pair(result.u_n), result.plane
         solver = f"QP {result.plan.status}, no plan left" if result.degraded else None
         flight, said = apply_fault(ctx, flight, Fault.SOLVER, solver, depth)
         events += said
@@ -423,11 +442,10 @@ def _fly(
     saturation, losing = _saturated(ctx, saturation, t_s, u, reference, depth)
     flight, said = apply_fault(ctx, flight, Fault.DISTURBANCE, losing, depth)
     events += said
-    plane = result.plane if result is not None else None
     if result is not None and result.degraded:  # already slewing toward (17): the safe one
         u = safe_thrust(ctx, flight, failed, st.u_n)
-        ctrl = controller.applied(ctrl, np.array(u), y)
-        plane = None
+        plane = resting(ctx, st, ctrl)
+        ctrl = controller.applied(ctrl, np.array(u), y, plane)
     return Flown(flight, ctrl, u, reference, result, saturation, manoeuvre, tuple(events), plane)
 
 
@@ -548,7 +566,9 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
     events += said
     if problem is not None:
         # No MPC and no observer update on bad data; restart the observer when it is back.
-        command = actuate(ctx, flight, safe_thrust(ctx, flight, watches.failed, st.u_n))
+        command = actuate(
+            ctx, flight, safe_thrust(ctx, flight, watches.failed, st.u_n), resting(ctx, st, ctrl)
+        )
         row = log_row(
             ctx, bs, flight, m.depth_m, None, command, None, "sensor_fault", None, st.surge_m_s
         )
@@ -571,6 +591,8 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
             manoeuvre=st.manoeuvre,
             watches=sv.restarted(watches),
             rpm_cmd=command.rpm,
+            propeller_setpoint=command.propeller_setpoint,
+            sternplane_deg=command.sternplane_deg,
         )
         return faulty, Effects(command, tuple(events), row)
     predicted = controller.predicted(ctrl)
@@ -627,6 +649,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
         rpm_cmd=command.rpm,
         check=check,
         propeller_setpoint=command.propeller_setpoint,
+        sternplane_deg=command.sternplane_deg,
     )
     return done, Effects(command, tuple(events), row)
 

@@ -19,6 +19,7 @@ from autopilot.core.vehicle.sample import (
     LoopState,
     actuate,
     apply_fault,
+    resting,
     safe_thrust,
 )
 
@@ -27,13 +28,23 @@ def board_silent(
     ctx: Context, st: LoopState, silent_s: float, missing: str = "board data"
 ) -> tuple[LoopState, Effects]:
     """No control sample for ``silent_s`` (wall time) once controlling, because ``missing``
-    stopped coming (the depth, or all board data): the SENSOR failsafe, and the safe thrust,
+    stopped coming (the depth, or all board data): the SENSOR failsafe, and the safe thrust
+    with the propeller and the sternplanes on their way to rest (one sample's move per call),
     which the caller sends in place of the samples that do not come."""
     flight, events = apply_fault(
         ctx, st.flight, Fault.SENSOR, f"no {missing} for {silent_s:.1f} s", st.depth_m
     )
-    command = actuate(ctx, flight, safe_thrust(ctx, flight, st.watches.failed, st.u_n))
-    return replace(st, flight=flight, u_n=command.thrust_n, stale=True), Effects(command, events)
+    thrust = safe_thrust(ctx, flight, st.watches.failed, st.u_n)
+    command = actuate(ctx, flight, thrust, resting(ctx, st, st.ctrl))
+    after = replace(
+        st,
+        flight=flight,
+        u_n=command.thrust_n,
+        stale=True,
+        propeller_setpoint=command.propeller_setpoint,
+        sternplane_deg=command.sternplane_deg,
+    )
+    return after, Effects(command, events)
 
 
 def ground_station(

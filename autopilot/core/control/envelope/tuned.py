@@ -9,8 +9,10 @@ returns the thrust as the hover formulations do and, in :attr:`StepResult.plane`
 propeller's set-point, the sternplanes' angle and the propeller's expected thrust.
 
 When the caller applies a thrust of its own (the safe command, an identification step, no
-set-point), the propeller stops and the sternplanes are commanded to centre, the observer (19)
-told so on the model at the estimated speed.
+set-point), the propeller and the sternplanes come to rest from what the sample before sent, at
+most at their rates (:meth:`EnvelopeTuning.resting`): the set-point toward 0 as the speed loop
+moves it at a demand of 0, the sternplanes toward centre at the rate the QP plans within; the
+observer (19) and the speed estimate are told what was applied.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from autopilot.config import VehicleConfig
 from autopilot.config.control import Limits, Tuning
 from autopilot.core.control.controller import StepResult
 from autopilot.core.control.envelope.controller import EnvelopeController, EnvelopeState
+from autopilot.core.control.envelope.model import FIN
 from autopilot.core.control.envelope.speed import SpeedState
 from autopilot.core.control.formulation import ControllerState
 from autopilot.core.control.thrusters import PlaneCommand, ThrustMap
@@ -69,17 +72,39 @@ class EnvelopeTuning:
         result = StepResult(step.plan, du, step.u[:2].copy(), step.fallback, step.degraded, command)
         return result, after
 
-    def applied(self, state: EnvelopeState, u_n: Vector, y: Vector) -> EnvelopeState:
-        """The caller applied thrust ``u_n`` itself: the propeller stopped, the sternplanes at
-        centre; the observer (19) and the speed estimate advance with them."""
+    def resting(self, state: EnvelopeState, last: PlaneCommand) -> PlaneCommand:
+        """The command of a sample whose thrust the caller applies: ``last``, what the sample
+        before sent, one sample nearer rest. The propeller's set-point moves toward 0 as the
+        speed loop moves it at a demand of 0, the sternplanes toward centre within the QP's
+        bound on their move (both the config's rates); the propeller's expected thrust is that
+        of the new set-point at the estimated speed."""
         env = self.envelope
         speed = state.speed.estimate_m_s
+        setpoint = env.speed_loop.command(SpeedState(speed, last.propeller_setpoint), speed, 0.0)
+        bounds = env.problem.bounds
+        fin = last.sternplane_deg
+        fin += min(max(-fin, float(bounds.du_min[FIN])), float(bounds.du_max[FIN]))
+        thrust = env.plane.propeller_thrust(setpoint.setpoint, speed)
+        return PlaneCommand(setpoint.setpoint, fin, thrust)
+
+    def applied(
+        self, state: EnvelopeState, u_n: Vector, y: Vector, plane: PlaneCommand | None = None
+    ) -> EnvelopeState:
+        """The caller applied thrust ``u_n`` itself, and ``plane`` (:meth:`resting`; None: the
+        propeller stopped, the sternplanes at centre); the observer (19) and the speed estimate
+        advance with them."""
+        env = self.envelope
+        plane = plane if plane is not None else PlaneCommand()
+        speed = state.speed.estimate_m_s
         model, gain = env.model_at(speed, env.plane.propeller_thrust(state.speed.setpoint, speed))
-        u = np.array([float(u_n[0]), float(u_n[1]), 0.0])
+        u = np.array([float(u_n[0]), float(u_n[1]), plane.sternplane_deg])
         innovation = np.asarray(y, dtype=float) - model.C @ state.estimate
         estimate = model.A @ state.estimate + model.B @ (u - state.u) + gain @ innovation
-        predicted = env.speed_loop.predict(speed, 0.0)
-        return EnvelopeState(estimate, u, SpeedState(predicted, 0.0), None, 0, state.speed_demands)
+        setpoint = plane.propeller_setpoint
+        predicted = env.speed_loop.predict(speed, setpoint)
+        return EnvelopeState(
+            estimate, u, SpeedState(predicted, setpoint), None, 0, state.speed_demands
+        )
 
     def handover(self, state: EnvelopeState | ControllerState) -> EnvelopeState:
         """The state after a tuning or limit change; from a hover formulation, its estimate (the
