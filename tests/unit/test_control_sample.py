@@ -439,3 +439,28 @@ def test_bad_data_at_speed_brings_propeller_and_sternplanes_to_rest_at_their_rat
             command.propeller_setpoint,
         ), "the tick and the sample: one command"
     assert fin == 0.0 and 0.0 < setpoint < last.propeller_setpoint
+
+
+def test_a_disarm_at_speed_stops_the_propeller_and_centres_the_sternplanes_at_once(
+    config: VehicleConfig,
+) -> None:
+    """Disarmed, nothing turns: the propeller's set-point goes to 0 and the sternplanes to centre
+    in the disarm's own sample, as the thrusters stop (the ramp to rest is for an armed vehicle
+    whose sample applies a thrust of its own)."""
+    settings = assembly.resolved(config, config.controller.tunings["envelope"])
+    ctx = assembly.assemble(config, settings, SURFACE_HPA)
+    st = cs.start(fl.Flight(plan=(Setpoint(0, 2.0, 600.0, 0.2, speed_m_s=1.0),)), ctx.surface, None)
+    st, _ = cs.control_sample(ctx, st, _board(config, 0, 1.0))
+    flight = fl.arm(st.flight, True, force=False, not_ready=cs.not_ready(st)).flight
+    st = replace(st, flight=fl.mission_start(flight, 0).flight)
+    st, good = _run(ctx, st, [_board(config, k, 1.0) for k in range(1, 80)])
+    last = good[-1].command
+    assert last is not None and last.propeller_setpoint > 0.0 and last.sternplane_deg != 0.0
+    disarmed = fl.arm(st.flight, False, force=True, not_ready=cs.not_ready(st)).flight
+    assert not disarmed.armed
+    st = replace(st, flight=disarmed)
+    _, after = _run(ctx, st, [_board(config, k, 1.0) for k in range(80, 83)])
+    for eff in after:
+        assert eff.command is not None
+        assert eff.command.propeller_setpoint == 0.0 and eff.command.sternplane_deg == 0.0
+        assert eff.command.thrust_n == (0.0, 0.0)

@@ -222,13 +222,25 @@ def safe_thrust(
     return NO_THRUST
 
 
-def resting(ctx: Context, st: LoopState, ctrl: Any) -> PlaneCommand | None:
+def resting(ctx: Context, flight: Flight, st: LoopState, ctrl: Any) -> PlaneCommand | None:
     """The propeller's and sternplanes' command of a sample that applies a thrust of its own
-    (the safe command, an identification step, no set-point): the last ones sent, one sample
-    nearer rest at most at their rates (the controller's
-    :meth:`~SampleController.resting`); None for a controller that only hovers."""
+    (the safe command, an identification step, no set-point): armed, the last ones sent, one
+    sample nearer rest at most at their rates (the controller's
+    :meth:`~SampleController.resting`); disarmed, stopped and centred at once, as the thrusters
+    stop; None for a controller that only hovers."""
+    if not flight.armed:
+        return None
     last = PlaneCommand(st.propeller_setpoint, st.sternplane_deg)
     return ctx.controller.resting(ctrl, last)
+
+
+def safe_command(
+    ctx: Context, flight: Flight, st: LoopState, ctrl: Any, failed: frozenset[int]
+) -> ActuatorCommand:
+    """The command of a sample with no controller step: the safe thrust (:func:`safe_thrust`)
+    and the propeller and sternplanes on their way to rest (:func:`resting`)."""
+    thrust = safe_thrust(ctx, flight, failed, st.u_n)
+    return actuate(ctx, flight, thrust, resting(ctx, flight, st, ctrl))
 
 
 def actuate(
@@ -421,14 +433,14 @@ def _fly(
     saturation = st.saturation
     if reference is None:
         u = safe_thrust(ctx, flight, failed, st.u_n) if flight.armed else idle_n
-        plane = resting(ctx, st, ctrl)
+        plane = resting(ctx, flight, st, ctrl)
         ctrl = controller.applied(ctrl, np.array(u), y, plane)
         return Flown(flight, ctrl, u, None, None, saturation, None, tuple(events), plane)
     progress = flight.progress
     stepped, manoeuvre = _stepped(ctx, st, progress, reference, t_s, depth)
     if stepped is not None:
         u = stepped
-        plane = resting(ctx, st, ctrl)
+        plane = resting(ctx, flight, st, ctrl)
         ctrl = controller.applied(ctrl, np.array(u), y, plane)
     else:
         target = np.array([reference.depth_m, reference.pitch_rad])
@@ -444,7 +456,7 @@ def _fly(
     events += said
     if result is not None and result.degraded:  # already slewing toward (17): the safe one
         u = safe_thrust(ctx, flight, failed, st.u_n)
-        plane = resting(ctx, st, ctrl)
+        plane = resting(ctx, flight, st, ctrl)
         ctrl = controller.applied(ctrl, np.array(u), y, plane)
     return Flown(flight, ctrl, u, reference, result, saturation, manoeuvre, tuple(events), plane)
 
@@ -566,9 +578,7 @@ def control_sample(ctx: Context, st: LoopState, bs: BoardSample) -> tuple[LoopSt
     events += said
     if problem is not None:
         # No MPC and no observer update on bad data; restart the observer when it is back.
-        command = actuate(
-            ctx, flight, safe_thrust(ctx, flight, watches.failed, st.u_n), resting(ctx, st, ctrl)
-        )
+        command = safe_command(ctx, flight, st, ctrl, watches.failed)
         row = log_row(
             ctx, bs, flight, m.depth_m, None, command, None, "sensor_fault", None, st.surge_m_s
         )

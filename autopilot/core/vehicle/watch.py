@@ -17,10 +17,8 @@ from autopilot.core.vehicle.sample import (
     Context,
     Effects,
     LoopState,
-    actuate,
     apply_fault,
-    resting,
-    safe_thrust,
+    safe_command,
 )
 
 
@@ -34,8 +32,7 @@ def board_silent(
     flight, events = apply_fault(
         ctx, st.flight, Fault.SENSOR, f"no {missing} for {silent_s:.1f} s", st.depth_m
     )
-    thrust = safe_thrust(ctx, flight, st.watches.failed, st.u_n)
-    command = actuate(ctx, flight, thrust, resting(ctx, st, st.ctrl))
+    command = safe_command(ctx, flight, st, st.ctrl, st.watches.failed)
     after = replace(
         st,
         flight=flight,
