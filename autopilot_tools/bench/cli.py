@@ -7,10 +7,10 @@ machine-readable line per figure::
     BENCH controller_step np=100 … solver=osqp median_us=… p99_us=… max_first_move_error_n=…
     BENCH qp_replay np=100 … solver=do-mpc+ipopt median_us=… ratio_vs_ours=…
     BENCH goal np=100 name=step_median_us value=… target=50 direction=<= met=yes
-    BENCH controller_step np=148 … tuning=drag_aware solver=daqp formulation=drag_aware p99_us=…
-    BENCH goal tuning=drag_aware np=148 name=drag_aware_step_p99_us value=… target=150 met=…
-    BENCH controller_step np=60 … tuning=envelope_0.5_m/s solver=daqp formulation=envelope p99_us=…
-    BENCH goal tuning=envelope_0.5_m/s np=60 name=envelope_step_p99_us value=… target=2e+04 met=…
+    BENCH controller_step np=140 … tuning=drag_aware solver=daqp formulation=drag_aware p99_us=…
+    BENCH goal tuning=drag_aware np=140 name=drag_aware_step_p99_us value=… target=150 met=…
+    BENCH controller_step np=90 … tuning=envelope_0.5_m/s solver=daqp formulation=envelope p99_us=…
+    BENCH goal tuning=envelope_0.5_m/s np=90 name=envelope_step_p99_us value=… target=2e+04 met=…
 
 ``--markdown docs/benchmarks.md`` writes the same figures as a page, with the machine, its load,
 the date, the code and a calibration above them (:mod:`autopilot_tools.bench.page`).
@@ -40,7 +40,7 @@ from datetime import datetime
 from pathlib import Path
 
 from autopilot import cli
-from autopilot.config import load_config
+from autopilot.config import VehicleConfig, load_config
 from autopilot.errors import ConfigError
 from autopilot.resources import DEFAULT_CONFIG
 from autopilot_tools.bench import machine as bench_machine
@@ -104,6 +104,18 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def benched(config: VehicleConfig, requested: Sequence[str] | None) -> tuple[str, ...] | str:
+    """The rows to time, in order: each tuning asked for (default: the config's), the tunings of
+    formulation envelope as one :data:`ENVELOPE` (its rows are the envelope MPC's, at speeds);
+    or the first name that is neither."""
+    tunings = config.controller.tunings
+    flown = {n: ENVELOPE if t.formulation == "envelope" else n for n, t in tunings.items()}
+    names = tuple(dict.fromkeys(flown.get(n, n) for n in (requested or tunings)))
+    envelope = bool(config.controller.envelope and config.vertical_plane)
+    unknown = [n for n in names if n not in flown.values() or (n == ENVELOPE and not envelope)]
+    return unknown[0] if unknown else names
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -111,11 +123,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"autopilot-bench: {exc}", file=sys.stderr)
         return 2
-    envelope = (ENVELOPE,) if config.controller.envelope and config.vertical_plane else ()
-    names = tuple(args.tuning or (*config.controller.tunings, *envelope))
-    unknown = [n for n in names if n not in config.controller.tunings and n not in envelope]
-    if unknown:
-        print(f"autopilot-bench: unknown tuning {unknown[0]!r}", file=sys.stderr)
+    names = benched(config, args.tuning)
+    if isinstance(names, str):
+        print(f"autopilot-bench: unknown tuning {names!r}", file=sys.stderr)
         return 2
     wanted = tuple(p for p in args.peers.split(",") if p)
     bad = [p for p in wanted if p not in PEERS]

@@ -97,6 +97,11 @@ def envelope_rows(config: VehicleConfig, steps: int, progress: Callable[[str], N
         timed = TimedEnvelope(EnvelopeController(config))
         for _ in fly(config, legs, timed, max_duration_s=(steps + 2) * h):
             pass  # a sample or two beyond, since a run's first sample starts the observer
+        if len(timed.steps) < steps:
+            raise RuntimeError(
+                f"the envelope's flight at {speed:g} m/s ended after {len(timed.steps)} of "
+                f"{steps} samples (a failsafe latched): its step is not timed on a short run"
+            )
         plans = [s.plan for s in timed.steps[:steps]]
         wall = np.array(timed.wall_us[:steps])
         cpu = timed.cpu_us[:steps]

@@ -5,15 +5,18 @@ from __future__ import annotations
 import math
 import re
 import shlex
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from autopilot.config import load_config
 from autopilot.config.control import Tuning
 from autopilot.core.control.drag_aware import kernels
 from autopilot_tools.bench import cli as bench
 from autopilot_tools.bench import machine
+from autopilot_tools.bench.envelope import ENVELOPE
 from autopilot_tools.bench.goals import goal_lines
 from autopilot_tools.bench.rows import Row
 from tests.support import CONFIG_PATH
@@ -179,6 +182,17 @@ def test_bad_arguments_stop_the_bench(argv: list[str]) -> None:
     assert bench.main(argv) == 2
 
 
+def test_the_envelope_tunings_are_benched_once_as_the_envelope() -> None:
+    config = load_config(CONFIG_PATH)
+    tunings = config.controller.tunings
+    hover = [n for n, t in tunings.items() if t.formulation != "envelope"]
+    assert any(t.formulation == "envelope" for t in tunings.values())
+    assert bench.benched(config, None) == (*hover, ENVELOPE)
+    assert bench.benched(config, [ENVELOPE, hover[0], ENVELOPE]) == (ENVELOPE, hover[0])
+    assert bench.benched(config, [hover[0], "nonesuch"]) == "nonesuch"
+    assert bench.benched(replace(config, vertical_plane=None), [ENVELOPE]) == ENVELOPE
+
+
 def _row(solver: str, kind: str, median_us: float, ratio: float, error_n: float) -> Row:
     tuning = Tuning(np=100, nc=8, r_w=8.0, r_o=50.0, output_weights=(1.0, 1.0))
     wall = np.full(10, median_us)
@@ -218,7 +232,10 @@ def test_the_envelope_gets_a_step_and_a_goal_line_at_each_speed(
     goals = [f for kind, f in lines if kind == "goal"]
     assert [g["name"] for g in goals] == ["envelope_step_p99_us"] * 3
     assert {g["target"] for g in goals} == {"2e+04"}, "the config's 0.02 s solve budget"
+    tuning = load_config(CONFIG_PATH).controller.envelope_tuning()
+    assert tuning is not None
     text = page.read_text()
     for f, g in zip(steps, goals, strict=True):
-        assert f"| {f['tuning']} | 60 | 8 | 0.5 | daqp | EnvelopeController.step | 40 |" in text
-        assert f"| Np = 60 ({g['tuning'].replace('_', ' ')}) | {g['value']} |" in text
+        row = f"| {f['tuning']} | {tuning.np} | {tuning.nc} | {tuning.r_w:g} | daqp |"
+        assert f"{row} EnvelopeController.step | 40 |" in text
+        assert f"| Np = {tuning.np} ({g['tuning'].replace('_', ' ')}) | {g['value']} |" in text
