@@ -67,7 +67,16 @@ AT_SPEED = (
     Leg(1.0, 0.0, 60.0),
 )
 """The Delphin2's own at-speed test: 1.0 m within ±0.2 m for 50 s, 0.8 m/s for 80 s, stop."""
-CASES = {"transit": TRANSIT, "at_speed": AT_SPEED}
+CLIMB = (
+    Leg(1.0, 0.0, 30.0, settle=True),
+    Leg(1.0, 0.8, 60.0),
+    Leg(2.0, 0.8, 60.0),
+    Leg(1.0, 0.8, 60.0),
+    Leg(1.0, 0.0, 30.0),
+)
+"""Down a metre and back up at the at-speed test's 0.8 m/s: the climb is the buoyancy's and the
+pitch's, the thrusters pushing down only."""
+CASES = {"transit": TRANSIT, "at_speed": AT_SPEED, "climb": CLIMB}
 
 
 class FlightController(Protocol):

@@ -175,6 +175,16 @@ class EnvelopeSettings:
     trim_weight: float = field(metadata=plausible(0.0, 1e9))
     """ρ of the trim: how dear a radian of trim is against a newton of thrust, squared; it keeps
     the trim small where the hull's lift is small (at low speed)."""
+    climb_pitch_deg: float = field(metadata=plausible(0.0, 15.0))
+    """The nose-up pitch the set-point gets, at most, while the vehicle is deeper than its
+    depth set-point at speed (:meth:`~autopilot.core.control.envelope.controller.
+    EnvelopeController.climb_rad`): the thrusters cannot push up, and at speed the hull's lift
+    damps a rise made level, so the vehicle climbs by its pitch."""
+    climb_error_m: float = field(metadata=plausible(0.0, 10.0, low_open=True))
+    """The depth error at which the climb pitch reaches tanh(1), 76 %, of its most."""
+    climb_speed_m_s: float = field(metadata=plausible(0.0, 5.0, low_open=True))
+    """The speed at which the climb pitch reaches half its most (the share grows as u²: none at
+    rest, where the vehicle rises on its buoyancy and the hull has no lift)."""
     speed_gain: float = field(metadata=plausible(0.0, 1e3))
     """The speed loop's proportional gain, propeller set-points per m/s of speed error."""
     speed_integral_gain: float = field(metadata=plausible(0.0, 1e3))

@@ -92,6 +92,9 @@ controller:
     fin_centre_weight: 0.01  # assumed: a light pull of the sternplanes to centre
     trim_kept_thrust_n: 4.0  # assumed: 2 N a thruster, above the 0.7 N floor, stays with the thrusters
     trim_weight: 1000.0      # assumed: trims of 0.5, 1.6 and 0.7 degrees at 0.2, 0.5 and 1.0 m/s
+    climb_pitch_deg: 4.0     # assumed: climbing at speed, within the 5 degrees pitch goal with 1 to spare
+    climb_error_m: 0.3       # assumed: the climb pitch eases off inside the last 0.3 m of a climb
+    climb_speed_m_s: 0.3     # assumed: half the climb pitch at 0.3 m/s, none at rest
     speed_gain: 5.0          # assumed: propeller set-points per m/s of speed error
     speed_integral_gain: 0.5 # assumed: set-points per m/s per second
   solver:                    # the QP solver; see autopilot/core/control/mpc.py and qp_daqp.py

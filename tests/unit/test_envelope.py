@@ -17,11 +17,22 @@ from autopilot.config import VehicleConfig
 from autopilot.core.control.envelope.controller import EnvelopeController
 from autopilot.core.control.envelope.model import FIN, plane_model, scheduled_model
 from autopilot.core.control.envelope.problem import prediction
+from autopilot.core.control.envelope.tuned import EnvelopeTuning
 from autopilot.core.control.model import design_model, linear_model
 from autopilot.core.control.mpc import prediction_matrices
 from autopilot.core.control.plane import Plane
+from sitl.closed_loop import RunOutcome, closed_loop_steps
 from sitl.faults import Fault, FaultSet
-from sitl.flight_loop import AT_SPEED, FlightRow, Leg, beyond_limits, fly, judge
+from sitl.flight_loop import (
+    AT_SPEED,
+    CLIMB,
+    FlightRow,
+    Leg,
+    beyond_limits,
+    fly,
+    judge,
+    mission_of,
+)
 
 MATRIX_TOL = 1e-12
 SPEED_TOL_M_S = 0.02
@@ -237,3 +248,61 @@ def test_the_pitch_trim_is_zero_at_rest_grows_smoothly_and_keeps_the_thrust_it_s
     theta = free.trim_rad(speed, plane.drag_n(speed))
     thrust = (v.buoyancy_surplus_n + lift * theta) / plane.efficiency(speed)
     assert thrust == pytest.approx(settings.trim_kept_thrust_n)
+
+
+def test_the_climb_pitch_is_zero_at_rest_and_diving_and_grows_smoothly_to_its_most(
+    config: VehicleConfig,
+) -> None:
+    controller = EnvelopeController(config)
+    settings = controller.settings
+    most = math.radians(settings.climb_pitch_deg)
+    assert most > 0.0
+    assert controller.climb_rad(1.0, 0.0) == 0.0, "at rest the vehicle rises on its buoyancy"
+    assert controller.climb_rad(-1.0, 1.0) == 0.0, "diving the thrusters push down"
+    assert controller.climb_rad(0.0, 1.0) == 0.0
+    errors = np.linspace(0.0, 3.0, 301)
+    speeds = np.linspace(0.0, controller.plane.max_speed_m_s(), 50)
+    grid = np.array([[controller.climb_rad(e, u) for e in errors] for u in speeds])
+    assert grid.max() < most and grid.min() >= 0.0
+    assert np.all(np.diff(grid, axis=0) >= 0.0) and np.all(np.diff(grid, axis=1) >= 0.0)
+    slope = most / settings.climb_error_m  # tanh's steepest, at e = 0
+    step = errors[1] - errors[0]
+    assert np.diff(grid, axis=1).max() <= slope * step + MATRIX_TOL, "no jump in the error"
+    half = controller.climb_rad(1e3, settings.climb_speed_m_s)
+    assert half == pytest.approx(most / 2)
+
+
+def _climb_outcome(config: VehicleConfig) -> RunOutcome:
+    """How the climb case, flown as a mission through the control sample, ended."""
+    outcome: list[RunOutcome] = []
+    tuning = EnvelopeTuning(config, EnvelopeController(config))
+    steps = closed_loop_steps(
+        config, mission_of(CLIMB), controller=tuning, label="climb", outcome=outcome
+    )
+    for _ in steps:
+        pass
+    return outcome[0]
+
+
+def test_a_climb_at_speed_pitches_up_and_completes_where_a_level_climb_latches_a_failsafe(
+    config: VehicleConfig,
+) -> None:
+    """Down 1 m and back up at 0.8 m/s with 1 cm depth noise: with the climb pitch the mission
+    completes, pitch within ±5° and every limit held; without it (climb_pitch_deg 0) the rise is
+    so slow that the DISTURBANCE watch latches (thrust on its floor, the error not shrinking)."""
+    sensors = replace(config.simulator.sensors, depth_noise_m=0.01, seed=1)
+    noisy = replace(config, simulator=replace(config.simulator, sensors=sensors))
+    rows = list(fly(noisy, CLIMB, seed=1))
+    verdict = judge(noisy, CLIMB, rows)
+    assert verdict.complete
+    assert verdict.excursions == 0, "out of the band once in it"
+    assert verdict.peak_pitch_deg <= 5.0
+    assert verdict.beyond_limits == 0 and verdict.failed_solves == 0
+    climbing = [r for r in rows if r.leg == 3 and r.depth_m > 1.2]
+    assert max(math.degrees(r.pitch_rad) for r in climbing) > 1.0, "nose up to climb"
+
+    settings = noisy.controller.envelope
+    assert settings is not None
+    level = replace(settings, climb_pitch_deg=0.0)
+    outcome = _climb_outcome(replace(noisy, controller=replace(noisy.controller, envelope=level)))
+    assert not outcome.complete and outcome.failsafe == "disturbance"

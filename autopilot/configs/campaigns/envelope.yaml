@@ -4,9 +4,10 @@
 #   autopilot-sitl sweep configs/campaigns/envelope.yaml
 #
 # Each run: hover at 1 m until 20 s in the band, accelerate to the run's speed at 1 m, step to
-# 2 m at that speed, stop and hover at 2 m. The propeller holds at most 1.05 m/s (SP 22), so a
-# demand of 1.2 m/s is flown at the propeller's top set-point (docs/campaigns.md). One factor at
-# a time at x0.7 and x1.3, all together low and high, and the nominal model.
+# 2 m and back to 1 m at that speed, stop and hover at 1 m. The propeller holds at most
+# 1.05 m/s (SP 22), so a demand of 1.2 m/s is flown at the propeller's top set-point
+# (docs/campaigns.md). One factor at a time at x0.7 and x1.3, all together low and high, and
+# the nominal model.
 kind: flight
 config: ../delphin2.yaml
 depth_noise_m: 0.01           # the goals' 1 cm
@@ -15,7 +16,8 @@ legs:
   - {depth_m: 1.0, hold_s: 20.0, settle: true}
   - {depth_m: 1.0, hold_s: 60.0, cruise: true}
   - {depth_m: 2.0, hold_s: 60.0, cruise: true}
-  - {depth_m: 2.0, hold_s: 40.0}
+  - {depth_m: 1.0, hold_s: 60.0, cruise: true}
+  - {depth_m: 1.0, hold_s: 40.0}
 speeds_m_s: [0.0, 0.3, 0.6, 0.9, 1.2]
 mismatch:
   nominal: {}

@@ -19,6 +19,7 @@ controller plans the thrust as section 3 does and holds the sternplanes.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -142,9 +143,11 @@ class EnvelopeController:
         propeller_n: float,
     ) -> Vector:
         """The (depth, pitch) set-point this sample plans toward: the mission's, its pitch
-        trimmed for the speed û and the propeller's thrust (:meth:`trim_rad`)."""
+        trimmed for the speed û and the propeller's thrust (:meth:`trim_rad`) and raised by the
+        climb pitch while x̂'s depth is below the set-point's (:meth:`climb_rad`)."""
         trim = self.trim_rad(speed_m_s, propeller_n)
-        return np.array([reference[0], reference[1] + trim])
+        climb = self.climb_rad(float(state.estimate[4]) - float(reference[0]), speed_m_s)
+        return np.array([reference[0], reference[1] + trim + climb])
 
     def trim_rad(self, speed_m_s: float, propeller_n: float) -> float:
         """The pitch at which the hull's lift carries the buoyancy the thrusters need not.
@@ -161,6 +164,27 @@ class EnvelopeController:
         lift = propeller_n + self.plane.hull_force_n * speed_m_s * abs(speed_m_s)
         spare = v.buoyancy_surplus_n - eta * s.trim_kept_thrust_n
         return -lift * spare / (lift * lift + eta * eta * s.trim_weight)
+
+    def climb_rad(self, error_m: float, speed_m_s: float) -> float:
+        """The nose-up pitch that climbs the vehicle toward a shallower set-point at speed.
+
+        The thrusters push down only (their floor is above 0), so a rise is the buoyancy's, and
+        at speed the hull's lift damps a rise made level (the k_αZ s₁ w of :mod:`.model`): at
+        0.5 m/s it is 2 cm/s, and the QP, which weighs pitch off its set-point at the output
+        weight, finds a climb angle dearer than the depth it buys over its horizon. Climbing,
+        the set-point's pitch gets
+
+            θ_c · tanh(e / e_c) · s₂ / (s₂ + u_c²)     for e = ẑ − z_ref > 0, else 0
+
+        (``controller.envelope.climb_pitch_deg``, ``climb_error_m``, ``climb_speed_m_s``): at
+        rest 0, so hover is the paper's; smooth in the error and in the speed, no threshold.
+        Diving needs none: the thrusters push down up to their ceiling."""
+        s = self.settings
+        if error_m <= 0.0 or s.climb_pitch_deg == 0.0:
+            return 0.0
+        s2 = speed_m_s * speed_m_s
+        share = s2 / (s2 + s.climb_speed_m_s * s.climb_speed_m_s)
+        return math.radians(s.climb_pitch_deg) * math.tanh(error_m / s.climb_error_m) * share
 
     def start(self, y0: Vector, speed_m_s: float = 0.0) -> EnvelopeState:
         """x̂(0) = [0; y(0)], inputs at rest, the speed as given."""
