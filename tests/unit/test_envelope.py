@@ -260,6 +260,7 @@ def test_the_climb_pitch_is_zero_at_rest_and_diving_and_grows_smoothly_to_its_mo
     assert controller.climb_rad(1.0, 0.0) == 0.0, "at rest the vehicle rises on its buoyancy"
     assert controller.climb_rad(-1.0, 1.0) == 0.0, "diving the thrusters push down"
     assert controller.climb_rad(0.0, 1.0) == 0.0
+    assert controller.climb_rad(1.0, -0.3) == 0.0, "astern the hull's lift turns over"
     errors = np.linspace(0.0, 3.0, 301)
     speeds = np.linspace(0.0, controller.plane.max_speed_m_s(), 50)
     grid = np.array([[controller.climb_rad(e, u) for e in errors] for u in speeds])

@@ -169,21 +169,22 @@ class EnvelopeController:
         """The nose-up pitch that climbs the vehicle toward a shallower set-point at speed.
 
         The thrusters push down only (their floor is above 0), so a rise is the buoyancy's, and
-        at speed the hull's lift damps a rise made level (the k_αZ s₁ w of :mod:`.model`): at
-        0.5 m/s it is 2 cm/s, and the QP, which weighs pitch off its set-point at the output
-        weight, finds a climb angle dearer than the depth it buys over its horizon. Climbing,
-        the set-point's pitch gets
+        at speed the hull's lift damps a rise made level (the k_αZ s₁ w of :mod:`.model`):
+        stepping up 1 m at 0.5 m/s the vehicle rose at about 2 cm/s, as the QP, which weighs
+        pitch off its set-point at the output weight, found a climb angle dearer than the depth
+        it buys over its horizon. Climbing, the set-point's pitch gets
 
-            θ_c · tanh(e / e_c) · s₂ / (s₂ + u_c²)     for e = ẑ − z_ref > 0, else 0
+            θ_c · tanh(e / e_c) · u² / (u² + u_c²)     for e = ẑ − z_ref > 0 and u > 0, else 0
 
         (``controller.envelope.climb_pitch_deg``, ``climb_error_m``, ``climb_speed_m_s``): at
         rest 0, so hover is the paper's; smooth in the error and in the speed, no threshold.
-        Diving needs none: the thrusters push down up to their ceiling."""
+        Diving needs none (the thrusters push down up to their ceiling), and astern the hull's
+        lift turns over, so there is none either."""
         s = self.settings
-        if error_m <= 0.0 or s.climb_pitch_deg == 0.0:
+        if error_m <= 0.0 or speed_m_s <= 0.0 or s.climb_pitch_deg == 0.0:
             return 0.0
-        s2 = speed_m_s * speed_m_s
-        share = s2 / (s2 + s.climb_speed_m_s * s.climb_speed_m_s)
+        u2 = speed_m_s * speed_m_s
+        share = u2 / (u2 + s.climb_speed_m_s * s.climb_speed_m_s)
         return math.radians(s.climb_pitch_deg) * math.tanh(error_m / s.climb_error_m) * share
 
     def start(self, y0: Vector, speed_m_s: float = 0.0) -> EnvelopeState:
