@@ -15,6 +15,7 @@ import pytest
 from autopilot.config import VehicleConfig
 from autopilot.core.control.controller import Controller
 from autopilot.core.control.limits import slew
+from autopilot.core.control.thrusters import ActuatorCommand
 from autopilot.core.vehicle import assembly, watch
 from autopilot.core.vehicle import flight as fl
 from autopilot.core.vehicle import sample as cs
@@ -396,6 +397,21 @@ def test_the_envelope_tuning_at_speed_commands_the_propeller_and_reports_its_spe
     assert rows[-1].propeller_thrust_n > 0.0 and st.surge_m_s > 0.0
 
 
+def _diving_at_speed(
+    config: VehicleConfig,
+) -> tuple[cs.Context, cs.LoopState, ActuatorCommand | None]:
+    """The envelope armed on a 2 m set-point at 1 m/s, 80 samples in: its context, its state and
+    the last command it sent."""
+    settings = assembly.resolved(config, config.controller.tunings["envelope"])
+    ctx = assembly.assemble(config, settings, SURFACE_HPA)
+    st = cs.start(fl.Flight(plan=(Setpoint(0, 2.0, 600.0, 0.2, speed_m_s=1.0),)), ctx.surface, None)
+    st, _ = cs.control_sample(ctx, st, _board(config, 0, 1.0))
+    flight = fl.arm(st.flight, True, force=False, not_ready=cs.not_ready(st)).flight
+    st = replace(st, flight=fl.mission_start(flight, 0).flight)
+    st, good = _run(ctx, st, [_board(config, k, 1.0) for k in range(1, 80)])
+    return ctx, st, good[-1].command
+
+
 def test_bad_data_at_speed_brings_propeller_and_sternplanes_to_rest_at_their_rates(
     config: VehicleConfig,
 ) -> None:
@@ -408,14 +424,7 @@ def test_bad_data_at_speed_brings_propeller_and_sternplanes_to_rest_at_their_rat
     h = H_MS / 1000
     fin_step = plane.sternplanes.rate_deg_per_s * h
     setpoint_step = plane.propeller.rate_setpoint_per_s * h
-    settings = assembly.resolved(config, config.controller.tunings["envelope"])
-    ctx = assembly.assemble(config, settings, SURFACE_HPA)
-    st = cs.start(fl.Flight(plan=(Setpoint(0, 2.0, 600.0, 0.2, speed_m_s=1.0),)), ctx.surface, None)
-    st, _ = cs.control_sample(ctx, st, _board(config, 0, 1.0))
-    flight = fl.arm(st.flight, True, force=False, not_ready=cs.not_ready(st)).flight
-    st = replace(st, flight=fl.mission_start(flight, 0).flight)
-    st, good = _run(ctx, st, [_board(config, k, 1.0) for k in range(1, 80)])
-    last = good[-1].command
+    ctx, st, last = _diving_at_speed(config)
     assert last is not None and abs(last.sternplane_deg) > 2 * fin_step
     assert last.propeller_setpoint > 2 * setpoint_step
     _, bad = _run(ctx, st, [_board(config, k, 1.0, press_hpa=math.nan) for k in range(80, 90)])
@@ -447,14 +456,7 @@ def test_a_disarm_at_speed_stops_the_propeller_and_centres_the_sternplanes_at_on
     """Disarmed, nothing turns: the propeller's set-point goes to 0 and the sternplanes to centre
     in the disarm's own sample, as the thrusters stop (the ramp to rest is for an armed vehicle
     whose sample applies a thrust of its own)."""
-    settings = assembly.resolved(config, config.controller.tunings["envelope"])
-    ctx = assembly.assemble(config, settings, SURFACE_HPA)
-    st = cs.start(fl.Flight(plan=(Setpoint(0, 2.0, 600.0, 0.2, speed_m_s=1.0),)), ctx.surface, None)
-    st, _ = cs.control_sample(ctx, st, _board(config, 0, 1.0))
-    flight = fl.arm(st.flight, True, force=False, not_ready=cs.not_ready(st)).flight
-    st = replace(st, flight=fl.mission_start(flight, 0).flight)
-    st, good = _run(ctx, st, [_board(config, k, 1.0) for k in range(1, 80)])
-    last = good[-1].command
+    ctx, st, last = _diving_at_speed(config)
     assert last is not None and last.propeller_setpoint > 0.0 and last.sternplane_deg != 0.0
     disarmed = fl.arm(st.flight, False, force=True, not_ready=cs.not_ready(st)).flight
     assert not disarmed.armed

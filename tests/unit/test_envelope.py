@@ -28,6 +28,7 @@ from sitl.flight_loop import (
     CLIMB,
     FlightRow,
     Leg,
+    Verdict,
     beyond_limits,
     fly,
     judge,
@@ -139,21 +140,34 @@ def test_the_speed_loop_reaches_its_demand_within_the_propellers_limits(
     assert largest <= prop.rate_setpoint_per_s * config.controller.sample_time_s + MATRIX_TOL
 
 
+def _noisy(config: VehicleConfig) -> VehicleConfig:
+    """The config with the goals' 1 cm of depth noise, seed 1."""
+    sensors = replace(config.simulator.sensors, depth_noise_m=0.01, seed=1)
+    return replace(config, simulator=replace(config.simulator, sensors=sensors))
+
+
+def _flown_within_the_goals(
+    config: VehicleConfig, legs: tuple[Leg, ...]
+) -> tuple[list[FlightRow], Verdict]:
+    """The legs flown by the envelope and held to the goals: complete, within ±0.2 m once
+    reached, pitch within ±5°, no command beyond a limit, no failed solve."""
+    rows = list(fly(config, legs, seed=1))
+    verdict = judge(config, legs, rows)
+    assert verdict.complete
+    assert verdict.excursions == 0, "out of the band once in it"
+    assert verdict.peak_pitch_deg <= 5.0
+    assert verdict.beyond_limits == 0 and verdict.failed_solves == 0
+    return rows, verdict
+
+
 def test_the_vehicles_at_speed_test_holds_depth_pitch_and_every_limit(
     config: VehicleConfig,
 ) -> None:
     """The Delphin2's own test (1 m, then 0.8 m/s for 80 s, then stop) in the offline flight
     loop with 1 cm depth noise: within ±0.2 m once reached, pitch within ±5°, no command beyond
     a limit, no failed solve."""
-    sensors = replace(config.simulator.sensors, depth_noise_m=0.01, seed=1)
-    noisy = replace(config, simulator=replace(config.simulator, sensors=sensors))
-    rows = list(fly(noisy, AT_SPEED, seed=1))
-    verdict = judge(noisy, AT_SPEED, rows)
-    assert verdict.complete
-    assert verdict.excursions == 0, "out of the band once in it"
+    rows, verdict = _flown_within_the_goals(_noisy(config), AT_SPEED)
     assert max(verdict.leg_peaks_m[1:]) <= AT_SPEED[0].band_m / 2, "at the speed changes"
-    assert verdict.peak_pitch_deg <= 5.0
-    assert verdict.beyond_limits == 0 and verdict.failed_solves == 0
     assert max(row.surge_m_s for row in rows) == pytest.approx(0.8, abs=SPEED_TOL_M_S)
 
 
@@ -291,14 +305,8 @@ def test_a_climb_at_speed_pitches_up_and_completes_where_a_level_climb_latches_a
     """Down 1 m and back up at 0.8 m/s with 1 cm depth noise: with the climb pitch the mission
     completes, pitch within ±5° and every limit held; without it (climb_pitch_deg 0) the rise is
     so slow that the DISTURBANCE watch latches (thrust on its floor, the error not shrinking)."""
-    sensors = replace(config.simulator.sensors, depth_noise_m=0.01, seed=1)
-    noisy = replace(config, simulator=replace(config.simulator, sensors=sensors))
-    rows = list(fly(noisy, CLIMB, seed=1))
-    verdict = judge(noisy, CLIMB, rows)
-    assert verdict.complete
-    assert verdict.excursions == 0, "out of the band once in it"
-    assert verdict.peak_pitch_deg <= 5.0
-    assert verdict.beyond_limits == 0 and verdict.failed_solves == 0
+    noisy = _noisy(config)
+    rows, _ = _flown_within_the_goals(noisy, CLIMB)
     climbing = [r for r in rows if r.leg == 3 and r.depth_m > 1.2]
     assert max(math.degrees(r.pitch_rad) for r in climbing) > 1.0, "nose up to climb"
 
