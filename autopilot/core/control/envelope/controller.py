@@ -169,10 +169,10 @@ class EnvelopeController:
         """The nose-up pitch that climbs the vehicle toward a shallower set-point at speed.
 
         The thrusters push down only (their floor is above 0), so a rise is the buoyancy's, and
-        at speed the hull's lift damps a rise made level (the k_αZ s₁ w of :mod:`.model`):
-        stepping up 1 m at 0.5 m/s the vehicle rose at about 2 cm/s, as the QP, which weighs
-        pitch off its set-point at the output weight, found a climb angle dearer than the depth
-        it buys over its horizon. Climbing, the set-point's pitch gets
+        at speed the hull's lift damps a rise made level (the k_αZ s₁ w of :mod:`.model`), so
+        slowly that the DISTURBANCE watch takes it for lost ground (docs/model.md, (C2)); the
+        QP, which weighs pitch off its set-point at the output weight, does not buy a climb
+        angle with the depth it gains over its horizon. Climbing, the set-point's pitch gets
 
             θ_c · tanh(e / e_c) · u² / (u² + u_c²)     for e = ẑ − z_ref > 0 and u > 0, else 0
 
