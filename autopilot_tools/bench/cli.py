@@ -41,14 +41,21 @@ from pathlib import Path
 
 from autopilot import cli
 from autopilot.config import VehicleConfig, load_config
-from autopilot.errors import ConfigError
+from autopilot.errors import AutopilotError, ConfigError
 from autopilot.resources import DEFAULT_CONFIG
 from autopilot_tools.bench import machine as bench_machine
 from autopilot_tools.bench.controller import PEERS
 from autopilot_tools.bench.envelope import ENVELOPE
 from autopilot_tools.bench.page import Run, render
 from autopilot_tools.bench.rows import format_bench_line
-from autopilot_tools.bench.sections import LOAD_S, QUICK_LOAD_S, SECTIONS, Options
+from autopilot_tools.bench.sections import (
+    LOAD_S,
+    QUICK_LOAD_S,
+    SECTIONS,
+    Options,
+    Section,
+    SectionResult,
+)
 
 DEFAULT_STEPS = 5000
 """Closed-loop samples per tuning: enough for a p99 of 50 samples, over many set-point steps."""
@@ -116,6 +123,17 @@ def benched(config: VehicleConfig, requested: Sequence[str] | None) -> tuple[str
     return unknown[0] if unknown else names
 
 
+def _run_sections(
+    chosen: Sequence[Section], config: VehicleConfig, options: Options
+) -> list[tuple[Section, SectionResult]] | None:
+    """Each section's result, or None once one could not measure (said on stderr)."""
+    try:
+        return [(section, section.run(config, options)) for section in chosen]
+    except AutopilotError as exc:
+        print(f"autopilot-bench: {exc}", file=sys.stderr)
+        return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -163,7 +181,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     calibration = bench_machine.calibrate(repeats)
     chosen = [SECTIONS[name] for name in sections]
-    results = [(section, section.run(config, options)) for section in chosen]
+    results = _run_sections(chosen, config, options)
+    if results is None:
+        return 1
     load = bench_machine.load_between(before, bench_machine.snapshot())
 
     machine_line = {

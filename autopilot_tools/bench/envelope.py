@@ -25,6 +25,7 @@ from autopilot.core.control.envelope.controller import (
     EnvelopeStep,
     Vector,
 )
+from autopilot.errors import AutopilotError
 from autopilot_tools.bench.rows import Row
 from sitl.flight_loop import Leg, fly
 
@@ -98,7 +99,7 @@ def envelope_rows(config: VehicleConfig, steps: int, progress: Callable[[str], N
         for _ in fly(config, legs, timed, max_duration_s=(steps + 2) * h):
             pass  # a sample or two beyond, since a run's first sample starts the observer
         if len(timed.steps) < steps:
-            raise RuntimeError(
+            raise AutopilotError(
                 f"the envelope's flight at {speed:g} m/s ended after {len(timed.steps)} of "
                 f"{steps} samples (a failsafe latched): its step is not timed on a short run"
             )

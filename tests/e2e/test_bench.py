@@ -193,6 +193,21 @@ def test_the_envelope_tunings_are_benched_once_as_the_envelope() -> None:
     assert bench.benched(replace(config, vertical_plane=None), [ENVELOPE]) == ENVELOPE
 
 
+def test_an_envelope_flight_cut_short_by_a_failsafe_stops_the_bench(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Its step is not timed on fewer samples than asked: the 1 → 2 m steps at speed go past
+    a 1.5 m depth limit, the DEPTH failsafe ends the flight, and the bench says so."""
+    text = CONFIG_PATH.read_text()
+    assert "  max_depth_m: 3.8 " in text
+    shallow = tmp_path / "shallow.yaml"
+    shallow.write_text(text.replace("  max_depth_m: 3.8 ", "  max_depth_m: 1.5 "))
+    argv = ["--config", str(shallow), "--tuning", ENVELOPE, "--peers", ""]
+    argv += ["--section", "controller", "--steps", "600"]
+    assert bench.main(argv) == 1
+    assert "a failsafe latched" in capsys.readouterr().err
+
+
 def _row(solver: str, kind: str, median_us: float, ratio: float, error_n: float) -> Row:
     tuning = Tuning(np=100, nc=8, r_w=8.0, r_o=50.0, output_weights=(1.0, 1.0))
     wall = np.full(10, median_us)
