@@ -40,7 +40,11 @@ out has its parameters this long after connecting at the earliest."""
 FTP_TIMEOUT = "FTP: request timed out"
 LOG_REQUEST_DATA_ID = mavlink2.MAVLINK_MSG_ID_LOG_REQUEST_DATA
 LOG_DATA_ID = mavlink2.MAVLINK_MSG_ID_LOG_DATA
-PARAM_LINE = re.compile(r"([A-Z][A-Z0-9_]{0,15})\s+(\S+)\s*$")
+PARAM_LINE = re.compile(
+    r"([A-Z][A-Z0-9_]{0,15})\s+([-+]?(?:\d+\.?\d*(?:[eE][-+]?\d+)?|nan|inf))(?:[A-Z_]+> ?)?\s*$"
+)
+"""A ``param show`` line: name and value, and MAVProxy's prompt where it printed it on the
+same line (``STABILIZE>``)."""
 LOG_LINE = re.compile(r"Log (\d+)\s+numLogs (\d+) lastLog (\d+) size (\d+)")
 BIG_LOG_BYTES = 2_000_000
 """A tlog of two minutes' flying: a download of some 11 s at the service's rate."""
